@@ -1,0 +1,29 @@
+"""The simulator core: maps, routes and the discrete-time warehouse simulation.
+
+Depends on numpy alone; the environments, policies and CLI are layers on top.
+"""
+
+from warehouse_marl.core.config import SimConfig, TrafficRules
+from warehouse_marl.core.grid import DOCK, FLOOR, GLYPHS, OBSTACLE, SHELF, MapError, WarehouseMap, load_map, parse_map
+from warehouse_marl.core.routing import RouteTable, bfs_fields
+from warehouse_marl.core.sim import (
+    AmrState,
+    Decision,
+    DispatchRequest,
+    InvalidDecision,
+    Metrics,
+    Simulation,
+    TaskKind,
+    TaskSet,
+    draw_starts,
+    generate_tasks,
+    replication_streams,
+    route_table,
+)
+
+__all__ = [
+    "DOCK", "FLOOR", "GLYPHS", "OBSTACLE", "SHELF",
+    "AmrState", "Decision", "DispatchRequest", "InvalidDecision", "MapError", "Metrics", "RouteTable",
+    "SimConfig", "Simulation", "TaskKind", "TaskSet", "TrafficRules", "WarehouseMap",
+    "bfs_fields", "draw_starts", "generate_tasks", "load_map", "parse_map", "replication_streams", "route_table",
+]

@@ -1,0 +1,97 @@
+"""Simulation configuration: frozen, validated dataclasses."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+ContactMode = Literal["hold", "count", "ignore"]
+_MODES = ("hold", "count", "ignore")
+
+
+@dataclass(frozen=True)
+class TrafficRules:
+    """How close encounters between AMRs are counted and what they cost.
+
+    The paper: "when multiple agents get closer than 4 ft., all agents will stay
+    at the current location for 15 time steps". Its other details are ours,
+    exposed here and set by calibration (README, "Calibration").
+
+    A *contact* starts when two AMRs come closer than ``radius_ft`` (Euclidean,
+    between cell centres) at a 1 ft motion sub-step, having been at least
+    ``radius_ft`` apart at the previous sub-step. A pair in contact is not
+    counted again until it has separated. What a new contact does depends on the
+    two AMRs' states, through a *mode*: ``"hold"`` counts one traffic event and
+    holds the AMRs named by ``holders``; ``"count"`` counts the event and holds
+    nobody; ``"ignore"`` neither counts nor holds.
+
+    Attributes:
+        radius_ft: Contact distance; closer than this is a contact.
+        hold_steps: Full time steps a held AMR stays still, after the rest of the
+            step in which the contact started. Loading and unloading go on.
+        holders: ``"all"``: both AMRs of the pair hold (a parked or handling AMR
+            then cannot leave before the hold ends); ``"moving"``: only those
+            travelling to a pickup or drop-off.
+        handling_contacts: Mode of a contact in which an AMR is loading or unloading.
+        parked_contacts: Mode of a contact with a parked AMR (and no handling one).
+    """
+
+    radius_ft: float = 4.0
+    hold_steps: int = 15
+    holders: Literal["all", "moving"] = "all"
+    handling_contacts: ContactMode = "hold"
+    parked_contacts: ContactMode = "hold"
+
+    def __post_init__(self) -> None:
+        if not 0 < self.radius_ft <= 100:
+            raise ValueError(f"TrafficRules.radius_ft must be in (0, 100], got {self.radius_ft}")
+        if not 0 <= self.hold_steps <= 10_000:
+            raise ValueError(f"TrafficRules.hold_steps must be in [0, 10000], got {self.hold_steps}")
+        if self.holders not in ("all", "moving"):
+            raise ValueError(f"TrafficRules.holders must be 'all' or 'moving', got {self.holders!r}")
+        for name in ("handling_contacts", "parked_contacts"):
+            if getattr(self, name) not in _MODES:
+                raise ValueError(f"TrafficRules.{name} must be one of {_MODES}, got {getattr(self, name)!r}")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Everything about a replication except the map and the seed.
+
+    Attributes:
+        num_amrs: Fleet size.
+        num_tasks: Tasks generated at t = 0 (the paper: 20).
+        speed_cells: Cells (ft) an AMR moves per time step (the paper: 4).
+        load_steps: Time steps to load at a pickup (the paper: 15).
+        unload_steps: Time steps to unload at a drop-off (the paper: 15).
+        retrieval_prob: Probability that a task is a retrieval (shelf to dock)
+            rather than a storage (dock to shelf); the paper: 1/2.
+        max_steps: Safety cap; a replication still running then is truncated.
+        traffic: The traffic rules.
+    """
+
+    num_amrs: int
+    num_tasks: int = 20
+    speed_cells: int = 4
+    load_steps: int = 15
+    unload_steps: int = 15
+    retrieval_prob: float = 0.5
+    max_steps: int = 20_000
+    traffic: TrafficRules = field(default_factory=TrafficRules)
+
+    def __post_init__(self) -> None:
+        for name, lo, hi in (
+            ("num_amrs", 1, 64),
+            ("num_tasks", 1, 10_000),
+            ("speed_cells", 1, 100),
+            ("load_steps", 0, 10_000),
+            ("unload_steps", 0, 10_000),
+            ("max_steps", 1, 10_000_000),
+        ):
+            value = getattr(self, name)
+            if not isinstance(value, int) or not lo <= value <= hi:
+                raise ValueError(f"SimConfig.{name} must be an integer in [{lo}, {hi}], got {value!r}")
+        if not 0.0 <= self.retrieval_prob <= 1.0:
+            raise ValueError(f"SimConfig.retrieval_prob must be in [0, 1], got {self.retrieval_prob}")
+        if not isinstance(self.traffic, TrafficRules):
+            raise ValueError(f"SimConfig.traffic must be a TrafficRules, got {type(self.traffic).__name__}")

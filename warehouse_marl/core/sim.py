@@ -1,0 +1,566 @@
+"""The discrete-time warehouse simulation (the paper's DES, made exact).
+
+One replication: at t = 0, ``num_tasks`` tasks are released (each a retrieval,
+shelf to dock, or a storage, dock to shelf); AMRs start on distinct random floor
+cells. An idle AMR asks for a dispatch, travels to the task's pickup, loads,
+carries it to the drop-off, unloads and asks again; with no task left it parks.
+
+Time. Integer times t = 0, 1, ... are step boundaries; step t runs from t to
+t + 1 and has ``speed_cells`` motion sub-steps, in each of which every moving
+AMR advances one cell (1 ft) and contacts are checked (:class:`TrafficRules`).
+At a boundary, in this order: AMRs that reached their goal during the last step
+start loading or unloading; handling that ends now completes (a load starts the
+trip to the drop-off, an unload delivers the task); idle AMRs ask for a dispatch
+in AMR order, each seeing the earlier choices. So an AMR that reaches a pickup
+during step t - 1 loads during steps t .. t + 14 and leaves in step t + 15; a
+task's delivery time is the boundary at which its unload ends. AMR states
+change only at boundaries: an AMR that reached its goal mid-step counts as
+travelling until the next boundary.
+
+Speed. Between boundaries the simulation does not loop over sub-steps: it takes
+every AMR's cells over the whole span to the next scheduled change (an arrival,
+the end of a load, unload or hold) as one array, finds the first new contact
+with numpy, and jumps there. ``tests/reference_sim.py`` is the plain sub-step
+loop; tests check that both give identical results.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from warehouse_marl.core.config import SimConfig
+from warehouse_marl.core.grid import WarehouseMap
+from warehouse_marl.core.routing import RouteTable
+
+_ROUTE_TABLES: dict[str, RouteTable] = {}
+
+
+def route_table(wmap: WarehouseMap) -> RouteTable:
+    """The process-wide cached :class:`RouteTable` of a map (keyed by its sha256)."""
+    table = _ROUTE_TABLES.get(wmap.sha256)
+    if table is None:
+        table = _ROUTE_TABLES[wmap.sha256] = RouteTable(wmap)
+    return table
+
+
+class AmrState(enum.IntEnum):
+    """What an AMR is doing. A traffic hold is separate (``held``)."""
+
+    IDLE = 0  # asking for a dispatch (only at a boundary)
+    TO_PICKUP = 1
+    LOADING = 2
+    CARRYING = 3
+    UNLOADING = 4
+    PARKED = 5  # no unassigned task was left when it asked
+
+
+class TaskKind(enum.IntEnum):
+    RETRIEVAL = 0  # shelf -> dock
+    STORAGE = 1  # dock -> shelf
+
+
+_TRAVELLING = (AmrState.TO_PICKUP, AmrState.CARRYING)
+_HANDLING = (AmrState.LOADING, AmrState.UNLOADING)
+
+
+class InvalidDecision(ValueError):
+    """A policy returned something that is not a valid dispatch decision."""
+
+
+@dataclass(frozen=True)
+class Decision:
+    """A dispatch choice: a task id and, optionally, waypoints to the pickup.
+
+    Attributes:
+        task: Id of an unassigned task.
+        waypoints: ``(row, col)`` cells visited in order on the way to the
+            pickup. Consecutive 4-neighbours are stepped directly; other legs
+            take the shortest route. ``None``: the shortest route.
+    """
+
+    task: int
+    waypoints: Sequence[tuple[int, int]] | None = None
+
+
+@dataclass(frozen=True)
+class TaskSet:
+    """Tasks as arrays (structure of arrays), sorted by id."""
+
+    ids: np.ndarray  # (M,) int32
+    kinds: np.ndarray  # (M,) int8 TaskKind
+    pickup_cells: np.ndarray  # (M,) int32 flat cells
+    dropoff_cells: np.ndarray  # (M,) int32 flat cells
+    pickups: np.ndarray  # (M, 2) int32 (row, col)
+    dropoffs: np.ndarray  # (M, 2) int32 (row, col)
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+
+@dataclass(frozen=True)
+class DispatchRequest:
+    """Everything a policy sees when an AMR asks for a task.
+
+    Attributes:
+        time: The boundary time of the request.
+        amr: Index of the requesting AMR.
+        positions: ``(num_amrs, 2) int32`` every AMR's ``(row, col)``.
+        cells: ``(num_amrs,) int32`` the same as flat cells.
+        states: ``(num_amrs,) int8`` :class:`AmrState` values.
+        held: ``(num_amrs,) bool`` whether each AMR is in a traffic hold.
+        routes: per AMR, the ``(L, 2) int32`` cells of its remaining route.
+        tasks: The unassigned tasks (at least one).
+        map: The map.
+        route_table: Distances and shortest routes on the map.
+    """
+
+    time: int
+    amr: int
+    positions: np.ndarray
+    cells: np.ndarray
+    states: np.ndarray
+    held: np.ndarray
+    routes: tuple[np.ndarray, ...]
+    tasks: TaskSet
+    map: WarehouseMap
+    route_table: RouteTable
+
+    def distances_to_pickups(self) -> np.ndarray:
+        """``(M,) int32`` grid steps from the requesting AMR to each task's pickup."""
+        table = self.route_table
+        return table.target_dist[table.target_index[self.tasks.pickup_cells], self.cells[self.amr]]
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """The outcome of a replication.
+
+    Attributes:
+        makespan: Time the last task was delivered (the cap if truncated).
+        mft: Mean flow time: mean over delivered tasks of delivery minus release time.
+        distance: Total ft moved by all AMRs.
+        traffic: Traffic events counted.
+        truncated: Whether the replication hit ``max_steps`` before finishing.
+        delivered: Tasks delivered.
+        amr_distance: ``(num_amrs,)`` ft moved per AMR.
+        amr_hold_steps: ``(num_amrs,)`` time steps each AMR spent in traffic holds.
+        amr_idle_steps: ``(num_amrs,)`` time steps each AMR spent parked before the end.
+        delivery_times: ``(num_tasks,)`` delivery time per task, -1 if not delivered.
+    """
+
+    makespan: int
+    mft: float
+    distance: int
+    traffic: int
+    truncated: bool
+    delivered: int
+    amr_distance: np.ndarray
+    amr_hold_steps: np.ndarray
+    amr_idle_steps: np.ndarray
+    delivery_times: np.ndarray
+
+    def summary(self) -> dict[str, float]:
+        """The paper's four measures as plain numbers."""
+        return {
+            "traffic": int(self.traffic),
+            "distance": int(self.distance),
+            "makespan": int(self.makespan),
+            "mft": float(self.mft),
+        }
+
+
+def generate_tasks(wmap: WarehouseMap, config: SimConfig, rng: np.random.Generator) -> TaskSet:
+    """Draw the tasks of a replication: kind, then shelf and dock location, uniformly."""
+    n = config.num_tasks
+    kinds = (rng.random(n) >= config.retrieval_prob).astype(np.int8)  # 0 retrieval, 1 storage
+    shelves = wmap.shelf_cells[rng.integers(len(wmap.shelf_cells), size=n)]
+    docks = wmap.dock_cells[rng.integers(len(wmap.dock_cells), size=n)]
+    pickups = np.where(kinds == TaskKind.RETRIEVAL, shelves, docks).astype(np.int32)
+    dropoffs = np.where(kinds == TaskKind.RETRIEVAL, docks, shelves).astype(np.int32)
+    return TaskSet(
+        np.arange(n, dtype=np.int32), kinds, pickups, dropoffs, wmap.rc(pickups), wmap.rc(dropoffs)
+    )
+
+
+def draw_starts(wmap: WarehouseMap, num_amrs: int, rng: np.random.Generator) -> np.ndarray:
+    """Distinct random start cells among the map's floor cells."""
+    if num_amrs > len(wmap.start_cells):
+        raise ValueError(f"map {wmap.name!r} has {len(wmap.start_cells)} start cells, fewer than {num_amrs} AMRs")
+    return rng.choice(wmap.start_cells, size=num_amrs, replace=False).astype(np.int64)
+
+
+def replication_streams(seed: int) -> tuple[np.random.SeedSequence, ...]:
+    """The child seed streams of a replication: ``(tasks, starts, policy)``.
+
+    New random features get new children appended, so existing seeds keep their
+    tasks and starts.
+    """
+    return tuple(np.random.SeedSequence(seed).spawn(3))
+
+
+class Simulation:
+    """One replication, advanced from dispatch request to dispatch request.
+
+    Example::
+
+        sim = Simulation(wmap, SimConfig(num_amrs=4), seed=7)
+        while sim.request is not None:
+            sim.dispatch(policy(sim.request))
+        print(sim.metrics().summary())
+
+    Args:
+        wmap: The map.
+        config: The rules and fleet.
+        seed: The replication seed; tasks and starts are a pure function of it.
+        tasks: Override the generated tasks (tests, custom studies).
+        starts: Override the start cells (flat), one per AMR.
+    """
+
+    def __init__(
+        self,
+        wmap: WarehouseMap,
+        config: SimConfig,
+        seed: int = 0,
+        *,
+        tasks: TaskSet | None = None,
+        starts: Sequence[int] | None = None,
+    ):
+        self.map = wmap
+        self.config = config
+        self.seed = seed
+        self.routes = route_table(wmap)
+        task_ss, start_ss, self.policy_seed = replication_streams(seed)
+        self.tasks = tasks if tasks is not None else generate_tasks(wmap, config, np.random.default_rng(task_ss))
+        n = config.num_amrs
+        if starts is None:
+            starts = draw_starts(wmap, n, np.random.default_rng(start_ss))
+        starts = np.asarray(starts, dtype=np.int64)
+        if starts.shape != (n,) or not wmap.passable[starts].all():
+            raise ValueError(f"starts must be {n} passable cells, got {starts.tolist()}")
+        self._speed = config.speed_cells
+        self._radius2 = config.traffic.radius_ft**2
+        self._pairs_i, self._pairs_j = (a.astype(np.intp) for a in np.triu_indices(n, 1))
+        # Per-AMR state: short Python lists (a handful of AMRs; scalar logic is faster on lists).
+        self.pos = starts.copy()  # (n,) int64 flat cells
+        self.state = [AmrState.IDLE] * n
+        self.task_of = [-1] * n
+        self.route: list[np.ndarray] = [np.empty(0, np.int64)] * n  # remaining-route cells
+        self.route_idx = [0] * n  # cells of route already travelled
+        self.handling_until = [0] * n
+        self.hold_until = [0] * n
+        self.parked_at = [-1] * n
+        self.amr_distance = np.zeros(n, np.int64)
+        self.amr_hold = np.zeros(n, np.int64)
+        # Tasks.
+        m = len(self.tasks)
+        self.assigned = np.full(m, -1, np.int32)  # AMR per task
+        self.delivery_time = np.full(m, -1, np.int64)
+        self.num_delivered = 0
+        # Contacts.
+        self.in_contact = self._close(self.pos[None, :])[0]  # (num_pairs,) bool; start contacts are not events
+        self.events: list[tuple[int, int, int, str]] = []  # (sub-step, amr_i, amr_j, mode) of each new contact
+        self.traffic = 0
+        self.substep = 0  # global sub-step counter; boundary t is substep t * speed
+        self._boundary_done = -1
+        self._queue: list[int] = []
+        self.done = False
+        self.truncated = False
+        self.request: DispatchRequest | None = None
+        self.advance()
+
+    # ----------------------------------------------------------------- public API
+    def run(self, policy) -> Metrics:
+        """Dispatch every request with ``policy`` until the end; return the metrics.
+
+        ``policy.reset(rng)``, if the policy has it, is called first with a
+        generator from this replication's policy stream.
+        """
+        reset = getattr(policy, "reset", None)
+        if callable(reset):
+            reset(np.random.default_rng(self.policy_seed))
+        while self.request is not None:
+            self.dispatch(policy(self.request))
+        return self.metrics()
+
+    @property
+    def time(self) -> int:
+        """The current boundary time, or the step in progress."""
+        return self.substep // self._speed
+
+    def dispatch(self, decision: int | Decision, *, until: int | None = None) -> DispatchRequest | None:
+        """Apply the policy's choice for :attr:`request` and advance to the next request.
+
+        Args:
+            decision: A task id or a :class:`Decision`.
+            until: Stop early at this boundary time (for frame-by-frame use).
+
+        Raises:
+            InvalidDecision: The choice is not an unassigned task id, or its
+                waypoints are not passable ``(row, col)`` cells. Nothing changes.
+        """
+        if self.request is None:
+            raise RuntimeError("no dispatch request is pending")
+        task, waypoints = self._validate(decision)
+        amr = self._queue.pop(0)
+        t = self.time
+        self.assigned[task] = amr
+        self.task_of[amr] = task
+        pickup = int(self.tasks.pickup_cells[task])
+        if waypoints:
+            cells = self.routes.route_via(int(self.pos[amr]), waypoints, pickup)
+        else:
+            cells = self.routes.route(int(self.pos[amr]), pickup)
+        self._set_route(amr, AmrState.TO_PICKUP, cells)
+        if not cells:
+            self._start_handling(amr, t)
+        self.request = None
+        return self.advance(until)
+
+    def advance(self, until: int | None = None) -> DispatchRequest | None:
+        """Run until the next dispatch request, the end, or boundary ``until``."""
+        speed = self._speed
+        while not self.done and self.request is None:
+            t, sub = divmod(self.substep, speed)
+            if sub == 0:
+                if self._boundary_done < t:
+                    self._boundary(t)
+                self._serve(t)
+                if self.request is not None or self.done:
+                    break
+            if until is not None and self.substep >= until * speed:
+                break
+            self._move(until)
+        return self.request
+
+    def metrics(self) -> Metrics:
+        """The replication's metrics (final once :attr:`done`)."""
+        delivered = self.delivery_time[self.delivery_time >= 0]
+        makespan = int(delivered.max()) if self.num_delivered == len(self.tasks) else self.time
+        idle = np.array([max(makespan - p, 0) if p >= 0 else 0 for p in self.parked_at], np.int64)
+        return Metrics(
+            makespan=makespan,
+            mft=float(delivered.mean()) if len(delivered) else float("nan"),
+            distance=int(self.amr_distance.sum()),
+            traffic=self.traffic,
+            truncated=self.truncated,
+            delivered=self.num_delivered,
+            amr_distance=self.amr_distance.copy(),
+            amr_hold_steps=self.amr_hold.copy(),
+            amr_idle_steps=idle,
+            delivery_times=self.delivery_time.copy(),
+        )
+
+    def unassigned(self) -> np.ndarray:
+        """Ids of unassigned tasks."""
+        return np.flatnonzero(self.assigned < 0).astype(np.int32)
+
+    def remaining_route(self, amr: int) -> np.ndarray:
+        """Flat cells of an AMR's route still ahead of it."""
+        return self.route[amr][self.route_idx[amr] :]
+
+    def held(self) -> np.ndarray:
+        """``(num_amrs,) bool``: in a traffic hold now."""
+        t = self.time
+        return np.array([h > t for h in self.hold_until], dtype=bool)
+
+    # ----------------------------------------------------------------- internals
+    def _validate(self, decision) -> tuple[int, list[int]]:
+        where = f"t={self.time}, amr_{self._queue[0]}"
+        waypoints = None
+        if isinstance(decision, Decision):
+            task, waypoints = decision.task, decision.waypoints
+        else:
+            task = decision
+        if isinstance(task, (bool, np.bool_)) or not isinstance(task, (int, np.integer)):
+            raise InvalidDecision(f"{where}: expected a task id (int) or Decision, got {decision!r}")
+        task = int(task)
+        if not 0 <= task < len(self.tasks) or self.assigned[task] >= 0:
+            raise InvalidDecision(
+                f"{where}: task {task} is not unassigned (unassigned: {self.unassigned().tolist()})"
+            )
+        cells = []
+        if waypoints is not None:
+            height, width = self.map.shape
+            try:
+                points = [tuple(p) for p in waypoints]
+            except TypeError:
+                raise InvalidDecision(f"{where}: waypoints must be a sequence of (row, col), got {waypoints!r}")
+            for p in points:
+                ok = len(p) == 2 and all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in p)
+                if not ok or not (0 <= p[0] < height and 0 <= p[1] < width):
+                    raise InvalidDecision(f"{where}: waypoint {p!r} is not a (row, col) inside the map")
+                cell = self.map.cell(int(p[0]), int(p[1]))
+                if not self.map.passable[cell]:
+                    raise InvalidDecision(f"{where}: waypoint {p!r} is an obstacle")
+                cells.append(cell)
+        return task, cells
+
+    def _set_route(self, amr: int, state: AmrState, cells) -> None:
+        self.state[amr] = state
+        self.route[amr] = np.asarray(cells, dtype=np.int64)
+        self.route_idx[amr] = 0
+
+    def _start_handling(self, amr: int, t: int) -> None:
+        """Start loading or unloading at the goal just reached; zero-length handling completes at once."""
+        if self.state[amr] == AmrState.TO_PICKUP:
+            self.state[amr] = AmrState.LOADING
+            self.handling_until[amr] = t + self.config.load_steps
+        else:
+            self.state[amr] = AmrState.UNLOADING
+            self.handling_until[amr] = t + self.config.unload_steps
+        if self.handling_until[amr] == t:
+            self._finish_handling(amr, t)
+
+    def _finish_handling(self, amr: int, t: int) -> None:
+        task = self.task_of[amr]
+        if self.state[amr] == AmrState.LOADING:
+            drop = int(self.tasks.dropoff_cells[task])
+            self._set_route(amr, AmrState.CARRYING, self.routes.route(int(self.pos[amr]), drop))
+            if len(self.route[amr]) == 0:
+                self._start_handling(amr, t)
+        else:
+            self.delivery_time[task] = t
+            self.num_delivered += 1
+            self.task_of[amr] = -1
+            self.state[amr] = AmrState.IDLE
+            self._queue.append(amr)
+
+    def _boundary(self, t: int) -> None:
+        """Arrivals, handling completions and dispatch requests at boundary ``t``."""
+        self._boundary_done = t
+        n = self.config.num_amrs
+        for i in range(n):
+            if self.state[i] in _TRAVELLING and self.route_idx[i] == len(self.route[i]):
+                self._start_handling(i, t)
+        for i in range(n):
+            if self.state[i] in _HANDLING and self.handling_until[i] == t:
+                self._finish_handling(i, t)
+        if t == 0:
+            self._queue = [i for i in range(n) if self.state[i] == AmrState.IDLE]
+
+    def _serve(self, t: int) -> None:
+        """At a boundary: end the replication, or pose the first queued AMR's request.
+
+        AMRs that find no unassigned task park.
+        """
+        if self.num_delivered == len(self.tasks):
+            self.done = True
+            return
+        if t >= self.config.max_steps:
+            self.done = self.truncated = True
+            return
+        while self._queue and not (self.assigned < 0).any():
+            amr = self._queue.pop(0)
+            self.state[amr] = AmrState.PARKED
+            self.parked_at[amr] = t
+        if not self._queue:
+            return
+        amr = self._queue[0]
+        ids = self.unassigned()
+        tk = self.tasks
+        tasks = TaskSet(ids, tk.kinds[ids], tk.pickup_cells[ids], tk.dropoff_cells[ids], tk.pickups[ids], tk.dropoffs[ids])
+        self.request = DispatchRequest(
+            time=t,
+            amr=amr,
+            positions=self.map.rc(self.pos).astype(np.int32),
+            cells=self.pos.astype(np.int32),
+            states=np.array(self.state, dtype=np.int8),
+            held=self.held(),
+            routes=tuple(self.map.rc(self.remaining_route(i)).reshape(-1, 2) for i in range(len(self.pos))),
+            tasks=tasks,
+            map=self.map,
+            route_table=self.routes,
+        )
+
+    def _close(self, cells: np.ndarray) -> np.ndarray:
+        """``(K, num_pairs) bool``: pairs closer than the contact radius, per row of ``cells (K, n)``."""
+        rows, cols = self.map.rows[cells], self.map.cols[cells]
+        dr = rows[:, self._pairs_i] - rows[:, self._pairs_j]
+        dc = cols[:, self._pairs_i] - cols[:, self._pairs_j]
+        return dr * dr + dc * dc < self._radius2
+
+    def _mode(self, i: int, j: int) -> str:
+        rules = self.config.traffic
+        if self.state[i] in _HANDLING or self.state[j] in _HANDLING:
+            return rules.handling_contacts
+        if self.state[i] == AmrState.PARKED or self.state[j] == AmrState.PARKED:
+            return rules.parked_contacts
+        return "hold"
+
+    def _move(self, until: int | None) -> None:
+        """Advance motion to the next scheduled change, or to the first new contact before it."""
+        speed, u = self._speed, self.substep
+        t = u // speed
+        n = self.config.num_amrs
+        mobile, horizon = [], self.config.max_steps
+        if until is not None:
+            horizon = min(horizon, until)
+        for i in range(n):
+            state = self.state[i]
+            if state in _HANDLING:
+                horizon = min(horizon, self.handling_until[i])
+            elif state in _TRAVELLING:
+                if self.hold_until[i] > t:
+                    horizon = min(horizon, self.hold_until[i])
+                else:
+                    remaining = len(self.route[i]) - self.route_idx[i]
+                    if remaining > 0:
+                        mobile.append(i)
+                        horizon = min(horizon, -(-(u + remaining) // speed))
+        horizon = max(horizon, t + 1)
+        span = horizon * speed - u
+        if not mobile or span <= 0:
+            self.substep = horizon * speed
+            return
+        steps = np.arange(1, span + 1)
+        cells = np.broadcast_to(self.pos, (span, n)).copy()  # (span, n) each AMR's cell after each sub-step
+        for i in mobile:
+            route, idx = self.route[i], self.route_idx[i]
+            cells[:, i] = route[np.minimum(idx + steps, len(route)) - 1]
+        close = self._close(cells)
+        new = close.copy()
+        new[0] &= ~self.in_contact
+        new[1:] &= ~close[:-1]
+        stop = span
+        if new.any():
+            modes = [self._mode(int(a), int(b)) for a, b in zip(self._pairs_i, self._pairs_j)]
+            live = np.array([m != "ignore" for m in modes])
+            hits = np.flatnonzero((new & live).any(axis=1))
+            if len(hits):
+                stop = int(hits[0]) + 1
+        for i in mobile:
+            idx = self.route_idx[i]
+            moved = min(idx + stop, len(self.route[i])) - idx
+            self.route_idx[i] = idx + moved
+            self.amr_distance[i] += moved
+        self.pos = cells[stop - 1].copy()
+        self.in_contact = close[stop - 1].copy()
+        self.substep = u + stop
+        if stop < span or (stop == span and new[stop - 1].any()):
+            self._contacts(new[stop - 1], (self.substep - 1) // speed)
+
+    def _contacts(self, new_pairs: np.ndarray, step: int) -> None:
+        """Count and apply the new contacts of one sub-step of step ``step``."""
+        rules = self.config.traffic
+        held = set()
+        for p in np.flatnonzero(new_pairs):
+            i, j = int(self._pairs_i[p]), int(self._pairs_j[p])
+            mode = self._mode(i, j)
+            if mode == "ignore":
+                continue
+            self.traffic += 1
+            self.events.append((self.substep, i, j, mode))
+            if mode == "hold":
+                for a in (i, j):
+                    if rules.holders == "all" or self.state[a] in _TRAVELLING:
+                        held.add(a)
+        until = step + 1 + rules.hold_steps
+        for a in held:
+            gained = until - max(self.hold_until[a], step + 1)
+            if gained > 0:
+                self.amr_hold[a] += gained
+                self.hold_until[a] = until

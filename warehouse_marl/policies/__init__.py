@@ -1,0 +1,43 @@
+"""Dispatch policies and their registry.
+
+``make_policy("std")`` builds a registered policy; ``register_policy`` adds one.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+from warehouse_marl.policies.base import Policy
+from warehouse_marl.policies.rules import RandomDispatch, ShortestTravelDistance
+
+_REGISTRY: dict[str, Callable[[], Policy]] = {
+    "std": ShortestTravelDistance,
+    "random": RandomDispatch,
+}
+
+
+def register_policy(name: str, factory: Callable[[], Policy]) -> None:
+    """Register a policy factory under ``name`` (lowercase, no commas)."""
+    if not name or name != name.lower() or "," in name:
+        raise ValueError(f"policy name must be lowercase without commas, got {name!r}")
+    _REGISTRY[name] = factory
+
+
+def policy_names() -> list[str]:
+    """Names of the registered policies."""
+    return sorted(_REGISTRY)
+
+
+def make_policy(name: str) -> Policy:
+    """A fresh instance of the registered policy ``name``.
+
+    Raises:
+        KeyError: Unknown name; the message lists the known ones.
+    """
+    try:
+        return _REGISTRY[name]()
+    except KeyError:
+        raise KeyError(f"unknown policy {name!r}; known: {', '.join(policy_names())}") from None
+
+
+__all__ = ["Policy", "RandomDispatch", "ShortestTravelDistance", "make_policy", "policy_names", "register_policy"]

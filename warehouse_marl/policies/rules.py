@@ -1,0 +1,36 @@
+"""Rule-based dispatchers: the paper's STD baseline and a random one."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from warehouse_marl.core import DispatchRequest
+
+
+class ShortestTravelDistance:
+    """STD: the unassigned task whose pickup is the fewest grid steps away.
+
+    Distance is the shortest 4-connected route from the requesting AMR's cell
+    to the task's pickup; ties go to the lowest task id. One array lookup in the
+    map's precomputed distance fields.
+    """
+
+    name = "std"
+
+    def __call__(self, request: DispatchRequest) -> int:
+        return int(request.tasks.ids[np.argmin(request.distances_to_pickups())])
+
+
+class RandomDispatch:
+    """A uniformly random unassigned task, from the replication's policy stream."""
+
+    name = "random"
+
+    def __init__(self) -> None:
+        self._rng = np.random.default_rng(0)
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self._rng = rng
+
+    def __call__(self, request: DispatchRequest) -> int:
+        return int(request.tasks.ids[self._rng.integers(len(request.tasks))])

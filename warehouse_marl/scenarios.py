@@ -1,0 +1,146 @@
+"""Scenarios: a map, a fleet and the rules, under a versioned id.
+
+``S1A2-v0``, ``S2A3-v0`` and ``S2A4-v0`` are the paper's three. Each carries
+its map file's sha256, so every number reported for it is tied to exact map
+bytes; any change to a map or a rule gets a new version.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+
+from warehouse_marl.core import MapError, Metrics, SimConfig, Simulation, TrafficRules, WarehouseMap, load_map
+
+# The v0 traffic rules, chosen by calibration against the paper's Tables 2-5 (README, "Calibration").
+V0_TRAFFIC = TrafficRules()
+
+
+def maps_dir() -> Path:
+    """The folder of the shipped maps (inside the installed package, or the checkout's ``maps/``)."""
+    packaged = Path(str(resources.files("warehouse_marl"))) / "maps"
+    if packaged.is_dir():
+        return packaged
+    return Path(__file__).resolve().parent.parent / "maps"
+
+
+@functools.lru_cache(maxsize=32)
+def _load_cached(path: str, sha256: str | None) -> WarehouseMap:
+    wmap = load_map(path)
+    if sha256 is not None and wmap.sha256 != sha256:
+        raise MapError(
+            f"{path}:0:0: sha256 {wmap.sha256[:12]}... does not match the scenario's {sha256[:12]}...; "
+            "a changed map needs a new scenario version"
+        )
+    return wmap
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A map, a fleet and the rules, under a versioned id.
+
+    Attributes:
+        id: Versioned id, e.g. ``"S2A4-v0"``.
+        map_path: The map file: a name in the shipped ``maps/`` folder or a path.
+        map_sha256: The map file's sha256; loading checks it (``None``: unchecked).
+        config: Fleet size, task count and rules.
+        description: One line for listings.
+    """
+
+    id: str
+    map_path: str
+    map_sha256: str | None
+    config: SimConfig
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        name, sep, version = self.id.rpartition("-v")
+        if not sep or not name or not version.isdigit():
+            raise ValueError(f"Scenario.id must look like 'NAME-vN', got {self.id!r}")
+
+    @property
+    def name(self) -> str:
+        """The id without its version, e.g. ``"S2A4"``."""
+        return self.id.rpartition("-v")[0]
+
+    def resolved_map_path(self) -> Path:
+        path = Path(self.map_path)
+        return path if path.is_absolute() or path.exists() else maps_dir() / self.map_path
+
+    def load_map(self) -> WarehouseMap:
+        """The scenario's map (cached per process), checked against ``map_sha256``."""
+        return _load_cached(str(self.resolved_map_path()), self.map_sha256)
+
+    def simulation(self, seed: int) -> Simulation:
+        """A fresh replication with this seed."""
+        return Simulation(self.load_map(), self.config, seed)
+
+    def run(self, policy, seed: int) -> Metrics:
+        """Run one replication under ``policy``; a pure function of (scenario, seed, policy)."""
+        return self.simulation(seed).run(policy)
+
+
+_SCENARIOS: dict[str, Scenario] = {}
+
+
+def register_scenario(scenario: Scenario) -> Scenario:
+    """Add a scenario to the registry (an id may be registered once)."""
+    if scenario.id in _SCENARIOS and _SCENARIOS[scenario.id] != scenario:
+        raise ValueError(f"scenario {scenario.id!r} is already registered differently")
+    _SCENARIOS[scenario.id] = scenario
+    return scenario
+
+
+def scenario_ids() -> list[str]:
+    """Registered scenario ids, sorted."""
+    return sorted(_SCENARIOS)
+
+
+def get_scenario(name: str) -> Scenario:
+    """A registered scenario by id (``"S2A4-v0"``) or bare name (``"S2A4"``: latest version).
+
+    Raises:
+        KeyError: Unknown name; the message lists the registered ids.
+    """
+    if name in _SCENARIOS:
+        return _SCENARIOS[name]
+    versions = [s for s in _SCENARIOS.values() if s.name.lower() == name.lower()]
+    if not versions:
+        raise KeyError(f"unknown scenario {name!r}; registered: {', '.join(scenario_ids())}")
+    return max(versions, key=lambda s: int(s.id.rpartition("-v")[2]))
+
+
+def custom_scenario(map_path: str | Path, num_amrs: int, scenario_id: str | None = None, **config) -> Scenario:
+    """A scenario from a user's map file and fleet size (not registered).
+
+    Args:
+        map_path: The map file (format: ``maps/README.md``); validated now.
+        num_amrs: Fleet size.
+        scenario_id: Defaults to ``"<map name>A<num_amrs>-v0"``.
+        **config: Other :class:`SimConfig` fields (``traffic`` defaults to the v0 rules).
+    """
+    path = Path(map_path).resolve()
+    sha = hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else None
+    wmap = _load_cached(str(path), sha)
+    config.setdefault("traffic", V0_TRAFFIC)
+    return Scenario(
+        id=scenario_id or f"{wmap.name}A{num_amrs}-v0",
+        map_path=str(path),
+        map_sha256=wmap.sha256,
+        config=SimConfig(num_amrs=num_amrs, **config),
+        description=f"custom: {path.name} with {num_amrs} AMRs",
+    )
+
+
+S1_SHA256 = None
+S2_SHA256 = None
+
+S1A2 = register_scenario(Scenario("S1A2-v0", "S1.txt", S1_SHA256, SimConfig(num_amrs=2, traffic=V0_TRAFFIC),
+                                  "S1 (LiDAR-mapped building), 2 AMRs"))
+S2A3 = register_scenario(Scenario("S2A3-v0", "S2.txt", S2_SHA256, SimConfig(num_amrs=3, traffic=V0_TRAFFIC),
+                                  "S2 (regular virtual layout), 3 AMRs"))
+S2A4 = register_scenario(Scenario("S2A4-v0", "S2.txt", S2_SHA256, SimConfig(num_amrs=4, traffic=V0_TRAFFIC),
+                                  "S2 (regular virtual layout), 4 AMRs"))
