@@ -9,14 +9,23 @@ from __future__ import annotations
 
 import functools
 import hashlib
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
 from warehouse_marl.core import MapError, Metrics, SimConfig, Simulation, TrafficRules, WarehouseMap, load_map
 
-# The v0 traffic rules, chosen by calibration against the paper's Tables 2-5 (README, "Calibration").
-V0_TRAFFIC = TrafficRules()
+# The v0 traffic rules, ours, chosen by calibration against the paper's Tables 2-5 (README, "Calibration"):
+# a contact between two travelling AMRs holds both 15 steps; a contact with an AMR that is loading, unloading
+# or parked counts but holds nobody; each AMR in a new contact counts one event.
+V0_TRAFFIC = TrafficRules(
+    radius_ft=4.0,
+    hold_steps=15,
+    holders="all",
+    handling_contacts="count",
+    parked_contacts="count",
+    event_unit="amr",
+)
 
 
 def maps_dir() -> Path:
@@ -135,8 +144,8 @@ def custom_scenario(map_path: str | Path, num_amrs: int, scenario_id: str | None
     )
 
 
-S1_SHA256 = None
-S2_SHA256 = None
+S1_SHA256 = "a67ecf5135cb043c3c1b7f3d20dff1732e4ff2b2f8e209640410a6585a8d1241"
+S2_SHA256 = "67f77be12abd027da01c210ff9851098b7eba92faf0206251cb06b02557fb1b1"
 
 S1A2 = register_scenario(Scenario("S1A2-v0", "S1.txt", S1_SHA256, SimConfig(num_amrs=2, traffic=V0_TRAFFIC),
                                   "S1 (LiDAR-mapped building), 2 AMRs"))

@@ -34,6 +34,11 @@ class TrafficRules:
             travelling to a pickup or drop-off.
         handling_contacts: Mode of a contact in which an AMR is loading or unloading.
         parked_contacts: Mode of a contact with a parked AMR (and no handling one).
+        event_unit: What one traffic event is: ``"pair"``, each pair of AMRs
+            that comes into contact; ``"amr"``, each AMR that comes into a new
+            contact at a sub-step (a pair then counts 2, three AMRs meeting
+            at once count 3). Pair contacts are always reported too
+            (``Metrics.contacts``).
     """
 
     radius_ft: float = 4.0
@@ -41,6 +46,7 @@ class TrafficRules:
     holders: Literal["all", "moving"] = "all"
     handling_contacts: ContactMode = "hold"
     parked_contacts: ContactMode = "hold"
+    event_unit: Literal["pair", "amr"] = "pair"
 
     def __post_init__(self) -> None:
         if not 0 < self.radius_ft <= 100:
@@ -49,6 +55,8 @@ class TrafficRules:
             raise ValueError(f"TrafficRules.hold_steps must be in [0, 10000], got {self.hold_steps}")
         if self.holders not in ("all", "moving"):
             raise ValueError(f"TrafficRules.holders must be 'all' or 'moving', got {self.holders!r}")
+        if self.event_unit not in ("pair", "amr"):
+            raise ValueError(f"TrafficRules.event_unit must be 'pair' or 'amr', got {self.event_unit!r}")
         for name in ("handling_contacts", "parked_contacts"):
             if getattr(self, name) not in _MODES:
                 raise ValueError(f"TrafficRules.{name} must be one of {_MODES}, got {getattr(self, name)!r}")

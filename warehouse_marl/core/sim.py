@@ -143,7 +143,8 @@ class Metrics:
         makespan: Time the last task was delivered (the cap if truncated).
         mft: Mean flow time: mean over delivered tasks of delivery minus release time.
         distance: Total ft moved by all AMRs.
-        traffic: Traffic events counted.
+        traffic: Traffic events counted (in ``TrafficRules.event_unit``).
+        contacts: Pair contacts counted (equals ``traffic`` when the unit is ``"pair"``).
         truncated: Whether the replication hit ``max_steps`` before finishing.
         delivered: Tasks delivered.
         amr_distance: ``(num_amrs,)`` ft moved per AMR.
@@ -156,6 +157,7 @@ class Metrics:
     mft: float
     distance: int
     traffic: int
+    contacts: int
     truncated: bool
     delivered: int
     amr_distance: np.ndarray
@@ -263,7 +265,8 @@ class Simulation:
         # Contacts.
         self.in_contact = self._close(self.pos[None, :])[0]  # (num_pairs,) bool; start contacts are not events
         self.events: list[tuple[int, int, int, str]] = []  # (sub-step, amr_i, amr_j, mode) of each new contact
-        self.traffic = 0
+        self.traffic = 0  # traffic events, in TrafficRules.event_unit
+        self.contacts = 0  # counted pair contacts
         self.substep = 0  # global sub-step counter; boundary t is substep t * speed
         self._boundary_done = -1
         self._queue: list[int] = []
@@ -346,6 +349,7 @@ class Simulation:
             mft=float(delivered.mean()) if len(delivered) else float("nan"),
             distance=int(self.amr_distance.sum()),
             traffic=self.traffic,
+            contacts=self.contacts,
             truncated=self.truncated,
             delivered=self.num_delivered,
             amr_distance=self.amr_distance.copy(),
@@ -510,7 +514,8 @@ class Simulation:
                     remaining = len(self.route[i]) - self.route_idx[i]
                     if remaining > 0:
                         mobile.append(i)
-                        horizon = min(horizon, -(-(u + remaining) // speed))
+                    # Arrival: the boundary after its last cell (the next one if it arrived mid-step).
+                    horizon = min(horizon, -(-(u + remaining) // speed))
         horizon = max(horizon, t + 1)
         span = horizon * speed - u
         if not mobile or span <= 0:
@@ -546,18 +551,21 @@ class Simulation:
     def _contacts(self, new_pairs: np.ndarray, step: int) -> None:
         """Count and apply the new contacts of one sub-step of step ``step``."""
         rules = self.config.traffic
-        held = set()
+        held, involved = set(), set()
+        contacts_before = self.contacts
         for p in np.flatnonzero(new_pairs):
             i, j = int(self._pairs_i[p]), int(self._pairs_j[p])
             mode = self._mode(i, j)
             if mode == "ignore":
                 continue
-            self.traffic += 1
+            self.contacts += 1
+            involved.update((i, j))
             self.events.append((self.substep, i, j, mode))
             if mode == "hold":
                 for a in (i, j):
                     if rules.holders == "all" or self.state[a] in _TRAVELLING:
                         held.add(a)
+        self.traffic += len(involved) if rules.event_unit == "amr" else self.contacts - contacts_before
         until = step + 1 + rules.hold_steps
         for a in held:
             gained = until - max(self.hold_until[a], step + 1)
