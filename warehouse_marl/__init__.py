@@ -1,0 +1,21 @@
+"""warehouse_marl: a benchmark for dispatching autonomous mobile robots in a warehouse.
+
+It reproduces Li et al., "Task selection by autonomous mobile robots in a
+warehouse using deep reinforcement learning" (WSC 2019). The simulator core
+(``warehouse_marl.core``) needs numpy alone.
+
+Quick use::
+
+    from warehouse_marl import get_scenario, make_policy
+    print(get_scenario("S2A4").run(make_policy("std"), seed=1).summary())
+"""
+
+from warehouse_marl.policies import make_policy, policy_names, register_policy
+from warehouse_marl.scenarios import custom_scenario, get_scenario, register_scenario, scenario_ids
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "__version__", "custom_scenario", "get_scenario", "make_policy", "policy_names", "register_policy",
+    "register_scenario", "scenario_ids",
+]

@@ -1,0 +1,28 @@
+# Developer shortcuts. Each target makes .venv on first use.
+PY := .venv/bin/python
+
+.PHONY: install test evaluate bench calibrate maps clean
+
+.venv:
+	python3 -m venv .venv
+
+install: .venv  ## editable install with the test tools
+	.venv/bin/pip install -e ".[test]"
+
+test: install  ## the test suite (what CI runs)
+	$(PY) -m pytest -q
+
+evaluate: install  ## STD and random on the paper's three scenarios, official seeds
+	.venv/bin/warehouse-marl evaluate --scenario all --policy std,random --replications 100
+
+bench: install  ## speed benchmarks
+	$(PY) benchmarks/sim_speed.py
+
+calibrate: install  ## STD vs the paper's Tables 2-5 on dev seeds, with rule variants
+	$(PY) benchmarks/calibrate.py --variants
+
+maps: install  ## regenerate maps/S1.txt and maps/S2.txt (then scenario versions need a bump)
+	$(PY) tools/make_maps.py
+
+clean:
+	rm -rf .venv build dist *.egg-info .pytest_cache .hypothesis
