@@ -76,6 +76,7 @@ class Scenario:
         return self.id.rpartition("-v")[0]
 
     def resolved_map_path(self) -> Path:
+        """The map file: ``map_path`` if it exists as given, else that name in :func:`maps_dir`."""
         path = Path(self.map_path)
         return path if path.is_absolute() or path.exists() else maps_dir() / self.map_path
 
@@ -109,13 +110,14 @@ def scenario_ids() -> list[str]:
 
 
 def get_scenario(name: str) -> Scenario:
-    """A registered scenario by id (``"S2A4-v0"``) or bare name (``"S2A4"``: latest version).
+    """A registered scenario by id (``"S2A4-v0"``) or bare name (``"S2A4"``: latest version), any case.
 
     Raises:
         KeyError: Unknown name; the message lists the registered ids.
     """
-    if name in _SCENARIOS:
-        return _SCENARIOS[name]
+    by_id = {sid.lower(): s for sid, s in _SCENARIOS.items()}
+    if name.lower() in by_id:
+        return by_id[name.lower()]
     versions = [s for s in _SCENARIOS.values() if s.name.lower() == name.lower()]
     if not versions:
         raise KeyError(f"unknown scenario {name!r}; registered: {', '.join(scenario_ids())}")

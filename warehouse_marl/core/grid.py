@@ -104,6 +104,7 @@ class WarehouseMap:
 
     @property
     def num_cells(self) -> int:
+        """``height * width``."""
         return self.kinds.size
 
     def cell(self, row: int, col: int) -> int:

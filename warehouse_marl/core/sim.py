@@ -165,8 +165,8 @@ class Metrics:
     amr_idle_steps: np.ndarray
     delivery_times: np.ndarray
 
-    def summary(self) -> dict[str, float]:
-        """The paper's four measures as plain numbers."""
+    def summary(self) -> dict[str, int | float]:
+        """The paper's four measures as plain numbers (``mft`` is NaN if nothing was delivered)."""
         return {
             "traffic": int(self.traffic),
             "distance": int(self.distance),

@@ -30,6 +30,7 @@ class RandomDispatch:
         self._rng = np.random.default_rng(0)
 
     def reset(self, rng: np.random.Generator) -> None:
+        """Use ``rng`` (the replication's policy stream) for the choices that follow."""
         self._rng = rng
 
     def __call__(self, request: DispatchRequest) -> int:

@@ -1,0 +1,403 @@
+"""The ``warehouse-marl`` command line.
+
+Subcommands:
+
+* ``evaluate``: run dispatch policies on a scenario's published seeds and print
+  the paper's Tables 2-5 (traffic, distance, makespan, MFT: mean and std per
+  policy, paired difference to the first policy), or JSON with ``--json``.
+* ``scenarios``: list the registered scenarios.
+
+Example::
+
+    warehouse-marl evaluate --scenario all --policy std,random --replications 100 --workers 4
+
+Bad arguments print one line on stderr and exit with status 2. Heavy modules
+(numpy, the simulator) are imported only once a subcommand runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import warnings
+from typing import Sequence
+
+PROG = "warehouse-marl"
+
+EXIT_OK, EXIT_FAILURE, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+# (measure key, table title, unit) in the order of the paper's Tables 2-5.
+_TABLES = (
+    ("traffic", "Traffic", "events"),
+    ("distance", "Distance", "ft"),
+    ("makespan", "Makespan", "time steps"),
+    ("mft", "MFT, mean flow time", "time steps"),
+)
+
+
+class UsageError(Exception):
+    """A command-line value that argparse accepted but is not valid; exits with status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose errors are one line on stderr (status 2), without the usage block."""
+
+    def error(self, message: str) -> None:  # noqa: D102 - argparse hook
+        message = " ".join(message.split())
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def _positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {value}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``warehouse-marl`` and its subcommands."""
+    parser = _Parser(
+        prog=PROG,
+        description="A benchmark for dispatching warehouse AMRs (reproducing the WSC 2019 task-selection DQN paper).",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    ev = sub.add_parser(
+        "evaluate",
+        help="run policies on a scenario's published seeds; print the paper's Tables 2-5",
+        description=(
+            "Run each policy on the same seeds of each scenario (paired replications) and print, per measure "
+            "(traffic, distance, makespan, MFT), each policy's mean and sample std, and the paired difference "
+            "of the first policy minus each other one (Diff. = first - other, as the paper's STD - DQN) with "
+            "its std, Diff. % and a 95% Student-t confidence interval."
+        ),
+    )
+    ev.add_argument(
+        "--scenario",
+        default="all",
+        metavar="NAME[,NAME...]",
+        help=(
+            "scenario(s) to evaluate: S1A2, S2A3, S2A4 (latest version) or a versioned id such as S2A4-v0, "
+            "case-insensitive, comma-separated; 'all' for every registered scenario (default: all)"
+        ),
+    )
+    ev.add_argument(
+        "--policy",
+        default="std",
+        metavar="NAME[,NAME...]",
+        help=(
+            "registered dispatch policies, comma-separated, e.g. std,random; the first is the baseline of the "
+            "Diff. columns (default: std)"
+        ),
+    )
+    ev.add_argument(
+        "--replications",
+        type=_positive_int,
+        default=100,
+        metavar="N",
+        help="replications per scenario and policy: the first N seeds of the seed set, 1..100 (default: 100)",
+    )
+    ev.add_argument(
+        "--seed-set",
+        choices=("official", "dev"),
+        default="official",
+        help=(
+            "'official': the published seeds results are reported on (never train or tune on them); "
+            "'dev': the development seeds, for tuning (default: official)"
+        ),
+    )
+    ev.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=1,
+        metavar="K",
+        help="worker processes; results are identical for any K (default: 1)",
+    )
+    ev.add_argument(
+        "--json",
+        action="store_true",
+        help=(
+            "print the results as JSON on stdout (means, stds and every replication) instead of tables; "
+            "an undefined value (the MFT of a replication that delivered nothing) is null"
+        ),
+    )
+    ev.add_argument("--no-progress", action="store_true", help="do not show the progress bar (on stderr)")
+    ev.set_defaults(handler=_cmd_evaluate)
+
+    sc = sub.add_parser(
+        "scenarios",
+        help="list the registered scenarios",
+        description="List the registered scenarios: id, map file, AMRs, tasks, map sha256 prefix, description.",
+    )
+    sc.set_defaults(handler=_cmd_scenarios)
+    return parser
+
+
+# --------------------------------------------------------------------------- argument resolution
+def resolve_scenarios(spec: str) -> list[str]:
+    """Scenario ids from a ``--scenario`` value.
+
+    Args:
+        spec: Comma-separated names (``S2A4``: its latest version) or ids
+            (``S2A4-v0``), case-insensitive, or ``all``.
+
+    Returns:
+        Registered ids, in the given order without repeats; for ``all``, the
+        latest version of every registered scenario name, sorted by id.
+
+    Raises:
+        UsageError: An empty or unknown name; the message lists the valid ones.
+    """
+    from warehouse_marl.scenarios import get_scenario, scenario_ids
+
+    ids = scenario_ids()
+    latest = {}
+    for sid in ids:
+        scenario = get_scenario(sid)
+        latest[scenario.name.lower()] = get_scenario(scenario.name).id
+    by_id = {sid.lower(): sid for sid in ids}
+    valid = ", ".join(sorted({get_scenario(i).name for i in ids}) + ["all"])
+    chosen: list[str] = []
+    for token in spec.split(","):
+        key = token.strip().lower()
+        if not key:
+            raise UsageError(f"empty scenario name in --scenario {spec!r}; valid: {valid}")
+        if key == "all":
+            found = sorted(set(latest.values()))
+        elif key in by_id:
+            found = [by_id[key]]
+        elif key in latest:
+            found = [latest[key]]
+        else:
+            raise UsageError(
+                f"unknown scenario {token.strip()!r} in --scenario {spec!r}; valid: {valid} "
+                f"(or an id: {', '.join(ids)})"
+            )
+        chosen += [sid for sid in found if sid not in chosen]
+    return chosen
+
+
+def resolve_policies(spec: str) -> list[str]:
+    """Policy names from a ``--policy`` value (comma-separated, case-insensitive).
+
+    Raises:
+        UsageError: An empty or unknown name; the message lists the registered ones.
+    """
+    from warehouse_marl.policies import policy_names
+
+    known = policy_names()
+    chosen: list[str] = []
+    for token in spec.split(","):
+        name = token.strip().lower()
+        if not name:
+            raise UsageError(f"empty policy name in --policy {spec!r}; valid: {', '.join(known)}")
+        if name not in known:
+            raise UsageError(f"unknown policy {token.strip()!r} in --policy {spec!r}; valid: {', '.join(known)}")
+        if name not in chosen:
+            chosen.append(name)
+    return chosen
+
+
+# --------------------------------------------------------------------------- evaluate
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from warehouse_marl.core import MapError
+    from warehouse_marl.evaluation import all_seeds, evaluate
+
+    scenarios = resolve_scenarios(args.scenario)
+    policies = resolve_policies(args.policy)
+    for sid in scenarios:
+        available = len(all_seeds(sid, args.seed_set))
+        if args.replications > available:
+            raise UsageError(
+                f"--replications {args.replications} exceeds the {available} seeds of the {args.seed_set!r} "
+                f"seed set of {sid}; valid: 1..{available}"
+            )
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            results = evaluate(
+                scenarios, policies, args.replications, args.seed_set, args.workers, progress=not args.no_progress
+            )
+    except MapError as exc:
+        print(f"{PROG} evaluate: error: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    for warning in caught:
+        print(f"{PROG} evaluate: warning: {warning.message}", file=sys.stderr)
+    if args.json:
+        json.dump(_json_safe({"results": results}), sys.stdout, indent=2, allow_nan=False)
+        sys.stdout.write("\n")
+    else:
+        sys.stdout.write(format_report(results))
+    return EXIT_OK
+
+
+def _json_safe(value):
+    """``value`` with every NaN float replaced by ``None`` (JSON has no NaN; it is written as null)."""
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_json_safe(v) for v in value]
+    return value
+
+
+def _num(value: float) -> str:
+    return "n/a" if math.isnan(value) else f"{value:.2f}"
+
+
+def format_report(results: Sequence[dict]) -> str:
+    """The human-readable report of :func:`warehouse_marl.evaluation.evaluate` results.
+
+    One table per measure, laid out like the paper's Tables 2-5: a row pair per
+    scenario, each policy's mean over its (std), and, when there are several
+    policies, for each other policy the paired Diff. (first minus it) over its
+    (std), Diff. % of the first policy's mean and the 95% confidence interval.
+
+    Args:
+        results: The list :func:`~warehouse_marl.evaluation.evaluate` returns.
+
+    Returns:
+        The text, ending with a newline.
+    """
+    from warehouse_marl.evaluation.stats import paired_difference
+
+    first = results[0]
+    policies = list(first["policies"])
+    base, others = policies[0], policies[1:]
+    lines = [
+        f"Seed set: {first['seed_set']}; {first['replications']} replications per scenario and policy "
+        f"(paired: every policy runs on the same seeds).",
+        "",
+    ]
+    for key, title, unit in _TABLES:
+        group = [""] * (1 + len(policies))
+        header = ["Scenario", *policies]
+        for other in others:
+            group += [f"{base} - {other}", "", ""]
+            header += ["Diff.", "Diff. %", "95% CI of Diff."]
+        rows = []
+        for entry in results:
+            stats = entry["policies"]
+            top = [entry["scenario"]] + [_num(stats[p][key]["mean"]) for p in policies]
+            bottom = [""] + [f"({_num(stats[p][key]['std'])})" for p in policies]
+            values = {p: [r[key] for r in stats[p]["per_replication"]] for p in policies}
+            for other in others:
+                diff = paired_difference(values[base], values[other])
+                ci = "n/a" if math.isnan(diff.ci_low) else f"[{_num(diff.ci_low)}, {_num(diff.ci_high)}]"
+                top += [_num(diff.mean), _num(diff.percent), ci]
+                bottom += [f"({_num(diff.std)})", "", ""]
+            rows += [top, bottom]
+        lines.append(f"{title} ({unit}): mean over (std)")
+        lines += _render(group if others else None, header, rows)
+        lines.append("")
+    lines.append("Mean over (sample standard deviation, ddof=1) across the replications.")
+    if others:
+        names = ", ".join(repr(o) for o in others)
+        lines.append(f"Diff. = {base!r} - other ({names}), per seed (paired): mean over (std).")
+        lines.append(f"Diff. % = 100 x Diff. / mean of {base!r}; 95% CI of the mean Diff.: Student t, n-1 df.")
+    return "\n".join(lines) + "\n"
+
+
+def _render(group: list[str] | None, header: list[str], rows: list[list[str]]) -> list[str]:
+    """Text table lines: the first column left-aligned, the others right-aligned.
+
+    ``group`` labels span three columns each (a group of Diff. columns), centred.
+    """
+    widths = [max(len(row[i]) for row in [header, *rows]) for i in range(len(header))]
+    gap = "  "
+    if group is not None:
+        for start in range(len(group)):
+            if group[start]:
+                span = sum(widths[start : start + 3]) + 2 * len(gap)
+                if len(group[start]) > span:
+                    widths[start + 2] += len(group[start]) - span
+    out = []
+    if group is not None:
+        cells, i = [], 0
+        while i < len(header):
+            if group[i]:
+                span = sum(widths[i : i + 3]) + 2 * len(gap)
+                cells.append(group[i].center(span))
+                i += 3
+            else:
+                cells.append(" " * widths[i])
+                i += 1
+        out.append(gap.join(cells).rstrip())
+
+    def line(row: list[str]) -> str:
+        return gap.join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(row, widths))).rstrip()
+
+    out.append(line(header))
+    out.append(gap.join("-" * w for w in widths))
+    out += [line(row) for row in rows]
+    return out
+
+
+# --------------------------------------------------------------------------- scenarios
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    import hashlib
+
+    from warehouse_marl.evaluation.seeds import OFFICIAL_SEEDS, scenario_name
+    from warehouse_marl.scenarios import get_scenario, scenario_ids
+
+    header = ["id", "map", "AMRs", "tasks", "map sha256", "seeds", "description"]
+    rows = []
+    for sid in scenario_ids():
+        scenario = get_scenario(sid)
+        path = scenario.resolved_map_path()
+        if path.is_file():
+            sha = hashlib.sha256(path.read_bytes()).hexdigest()[:12]
+            if scenario.map_sha256 is not None and not scenario.map_sha256.startswith(sha):
+                sha += " (MISMATCH)"
+        else:
+            sha = "(map missing)"
+        seeds = "published" if scenario_name(sid) in OFFICIAL_SEEDS else "derived"
+        rows.append([sid, scenario.map_path, str(scenario.config.num_amrs), str(scenario.config.num_tasks), sha, seeds,
+                     scenario.description])
+    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
+    for row in [header, ["-" * w for w in widths], *rows]:
+        print("  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip())
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------- entry point
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line.
+
+    Args:
+        argv: Arguments without the program name (default: ``sys.argv[1:]``).
+
+    Returns:
+        The exit status: 0 success, 1 failure (e.g. a missing map file), 2 bad
+        arguments (one line on stderr), 130 interrupted.
+    """
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help (0) or an argparse error (2, message already printed)
+        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
+    try:
+        return args.handler(args)
+    except UsageError as exc:
+        print(f"{PROG} {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:  # stdout closed early (e.g. piped into head): stop quietly
+        import os
+
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_FAILURE
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

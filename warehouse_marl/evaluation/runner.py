@@ -1,0 +1,180 @@
+"""Run replications of (scenario, policy, seed) and collect the paper's measures.
+
+:func:`evaluate` runs every policy on the same seeds of each scenario (paired
+replications), optionally over several worker processes, and returns plain
+dicts and lists, ready for ``json.dumps``. Results are ordered by seed and do
+not depend on the number of workers: a replication is a pure function of
+(scenario, policy, seed), and each gets a fresh policy instance.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import math
+import sys
+import warnings
+from typing import Iterable, Sequence
+
+from warehouse_marl.evaluation.seeds import seeds_for
+from warehouse_marl.evaluation.stats import summarize
+from warehouse_marl import policies as _policies
+from warehouse_marl.scenarios import Scenario, get_scenario
+
+MEASURES = ("traffic", "distance", "makespan", "mft")
+"""The paper's four performance measures, in the order of its Tables 2-5."""
+
+# Chunks per worker: enough to balance the load, few enough to keep IPC small.
+_CHUNKS_PER_WORKER = 4
+
+
+def run_replication(scenario: Scenario, policy_name: str, seed: int) -> tuple[dict[str, float], bool]:
+    """One replication under a fresh instance of a registered policy.
+
+    Args:
+        scenario: The scenario.
+        policy_name: A name from :func:`warehouse_marl.policies.policy_names`.
+        seed: The replication seed.
+
+    Returns:
+        ``({"seed", "traffic", "distance", "makespan", "mft"}, truncated)``.
+    """
+    metrics = scenario.run(_policies.make_policy(policy_name), seed)
+    return {"seed": int(seed), **metrics.summary()}, bool(metrics.truncated)
+
+
+def _run_chunk(scenario: Scenario, policy_name: str, seeds: Sequence[int]) -> list[tuple[dict[str, float], bool]]:
+    """Replications of one (scenario, policy) over consecutive seeds; the unit of work of a worker."""
+    return [run_replication(scenario, policy_name, seed) for seed in seeds]
+
+
+def _resolve(scenario: str | Scenario) -> Scenario:
+    return scenario if isinstance(scenario, Scenario) else get_scenario(scenario)
+
+
+def _chunks(seeds: Sequence[int], size: int) -> list[tuple[int, Sequence[int]]]:
+    """``(offset, seeds)`` pieces of at most ``size`` seeds."""
+    return [(i, seeds[i : i + size]) for i in range(0, len(seeds), size)]
+
+
+def evaluate(
+    scenario_ids: Iterable[str | Scenario],
+    policy_names: Iterable[str],
+    replications: int,
+    seed_set: str = "official",
+    workers: int = 1,
+    progress: bool = True,
+) -> list[dict]:
+    """Run each policy on the first ``replications`` seeds of each scenario's seed set.
+
+    Args:
+        scenario_ids: Registered scenario ids or names (``"S2A4-v0"``, ``"S2A4"``)
+            or :class:`~warehouse_marl.scenarios.Scenario` objects (custom ones).
+        policy_names: Registered policy names; the first is the baseline of
+            paired comparisons (see :mod:`warehouse_marl.evaluation.stats`).
+        replications: Seeds per scenario, ``>= 1`` and at most the seed set's size.
+        seed_set: ``"official"`` (reporting) or ``"dev"`` (development).
+        workers: Worker processes; 1 runs everything in this process. Workers
+            start by the platform's default method; a policy registered at run
+            time (not on import of its module) is only seen by forked workers.
+        progress: Show a tqdm progress bar on stderr.
+
+    Returns:
+        One dict per scenario, in the given order::
+
+            {"scenario": "S2A4-v0", "seed_set": "official", "replications": 100,
+             "policies": {"std": {"traffic": {"mean": .., "std": ..}, "distance": {..},
+                                  "makespan": {..}, "mft": {..},
+                                  "per_replication": [{"seed": .., "traffic": .., "distance": ..,
+                                                       "makespan": .., "mft": ..}, ..]}}}
+
+        ``per_replication`` is in seed-set order; std is the sample std (``ddof=1``).
+        A :class:`RuntimeWarning` is issued for replications that hit the
+        scenario's ``max_steps`` cap (their measures are those at the cap).
+
+    Raises:
+        KeyError: Unknown scenario or policy.
+        ValueError: ``replications`` or ``workers`` below 1, ``replications``
+            more than the seed set holds, or an unknown seed set.
+        warehouse_marl.core.MapError: A scenario's map is missing or invalid.
+    """
+    scenarios = [_resolve(s) for s in scenario_ids]
+    policies = list(dict.fromkeys(policy_names))
+    known = set(_policies.policy_names())
+    for name in policies:
+        if name not in known:
+            raise KeyError(f"unknown policy {name!r}; known: {', '.join(sorted(known))}")
+    if not scenarios or not policies:
+        raise ValueError("evaluate needs at least one scenario and one policy")
+    if replications < 1:
+        raise ValueError(f"replications must be >= 1, got {replications}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    seeds = {s.id: seeds_for(s.id, seed_set, replications) for s in scenarios}
+    for scenario in scenarios:
+        scenario.load_map()  # fail fast, here, on a missing or changed map
+
+    size = max(1, math.ceil(replications * len(scenarios) * len(policies) / (workers * _CHUNKS_PER_WORKER)))
+    size = min(size, replications)
+    jobs = [
+        (k, name, offset, chunk)
+        for k, scenario in enumerate(scenarios)
+        for name in policies
+        for offset, chunk in _chunks(seeds[scenario.id], size)
+    ]
+    rows: dict[tuple[int, str], list] = {
+        (k, name): [None] * replications for k in range(len(scenarios)) for name in policies
+    }
+
+    def store(job, results) -> None:
+        k, name, offset, _ = job
+        rows[k, name][offset : offset + len(results)] = results
+
+    total = replications * len(scenarios) * len(policies)
+    if workers == 1 or len(jobs) == 1:
+        with _progress_bar(total, progress) as bar:
+            for job in jobs:
+                k, name, _, chunk = job
+                store(job, _run_chunk(scenarios[k], name, chunk))
+                bar.update(len(chunk))
+    else:
+        with concurrent.futures.ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
+            # Submit before the progress bar exists: forked workers then start before its monitor thread.
+            futures = {pool.submit(_run_chunk, scenarios[job[0]], job[1], job[3]): job for job in jobs}
+            try:
+                with _progress_bar(total, progress) as bar:
+                    for future in concurrent.futures.as_completed(futures):
+                        job = futures[future]
+                        store(job, future.result())
+                        bar.update(len(job[3]))
+            except BaseException:  # a failed replication or Ctrl-C: drop the queued work, do not wait for it
+                pool.shutdown(wait=True, cancel_futures=True)
+                raise
+
+    results = []
+    truncated = 0
+    for k, scenario in enumerate(scenarios):
+        entry = {"scenario": scenario.id, "seed_set": seed_set, "replications": replications, "policies": {}}
+        for name in policies:
+            reps = [summary for summary, _ in rows[k, name]]
+            truncated += sum(flag for _, flag in rows[k, name])
+            stats = {m: summarize([r[m] for r in reps]) for m in MEASURES}
+            entry["policies"][name] = {**stats, "per_replication": reps}
+        results.append(entry)
+    if truncated:
+        warnings.warn(
+            f"{truncated} replication(s) hit max_steps before delivering every task; "
+            "their measures are those at the cap",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+    return results
+
+
+def _progress_bar(total: int, enabled: bool):
+    """A tqdm bar on stderr (imported lazily; a no-op bar when disabled)."""
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc="replications", unit="rep", file=sys.stderr, disable=not enabled, dynamic_ncols=True)
+
+
+__all__ = ["MEASURES", "evaluate", "run_replication"]
