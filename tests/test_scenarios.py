@@ -16,7 +16,7 @@ from warehouse_marl.scenarios import Scenario, custom_scenario, get_scenario, sc
 GOLDEN_STD = [
     ("S1A2-v0", 1205762772, {"traffic": 18, "distance": 1708, "makespan": 541, "mft": 280.9}),
     ("S1A2-v0", 1146966802, {"traffic": 16, "distance": 2041, "makespan": 661, "mft": 359.35}),
-    ("S1A2-v0", 59562919, {"traffic": 22, "distance": 1769, "makespan": 605, "mft": 301.25}),
+    ("S1A2-v0", 59562919, {"traffic": 20, "distance": 1769, "makespan": 559, "mft": 291.3}),
     ("S2A3-v0", 47041510, {"traffic": 10, "distance": 2333, "makespan": 447, "mft": 233.15}),
     ("S2A3-v0", 1723555123, {"traffic": 16, "distance": 2144, "makespan": 464, "mft": 240.8}),
     ("S2A3-v0", 1367744687, {"traffic": 18, "distance": 2111, "makespan": 448, "mft": 255.15}),

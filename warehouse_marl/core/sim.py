@@ -303,20 +303,26 @@ class Simulation:
 
         Raises:
             InvalidDecision: The choice is not an unassigned task id, or its
-                waypoints are not passable ``(row, col)`` cells. Nothing changes.
+                waypoints are not passable ``(row, col)`` cells reachable in
+                order. Nothing changes.
         """
         if self.request is None:
             raise RuntimeError("no dispatch request is pending")
         task, waypoints = self._validate(decision)
-        amr = self._queue.pop(0)
+        amr = self._queue[0]
+        pickup = int(self.tasks.pickup_cells[task])
+        if waypoints:
+            try:
+                cells = self.routes.route_via(int(self.pos[amr]), waypoints, pickup)
+            except ValueError as exc:  # a waypoint in a pocket the AMR cannot reach
+                raise InvalidDecision(f"t={self.time}, amr_{amr}: waypoints {decision.waypoints!r}: {exc}") from None
+        else:
+            cells = self.routes.route(int(self.pos[amr]), pickup)
+        # Valid: only now change state.
+        self._queue.pop(0)
         t = self.time
         self.assigned[task] = amr
         self.task_of[amr] = task
-        pickup = int(self.tasks.pickup_cells[task])
-        if waypoints:
-            cells = self.routes.route_via(int(self.pos[amr]), waypoints, pickup)
-        else:
-            cells = self.routes.route(int(self.pos[amr]), pickup)
         self._set_route(amr, AmrState.TO_PICKUP, cells)
         if not cells:
             self._start_handling(amr, t)
@@ -508,14 +514,14 @@ class Simulation:
             if state in _HANDLING:
                 horizon = min(horizon, self.handling_until[i])
             elif state in _TRAVELLING:
-                if self.hold_until[i] > t:
+                remaining = len(self.route[i]) - self.route_idx[i]
+                if remaining == 0:  # arrived mid-step (held or not): handling starts at the next boundary
+                    horizon = min(horizon, t + 1)
+                elif self.hold_until[i] > t:
                     horizon = min(horizon, self.hold_until[i])
                 else:
-                    remaining = len(self.route[i]) - self.route_idx[i]
-                    if remaining > 0:
-                        mobile.append(i)
-                    # Arrival: the boundary after its last cell (the next one if it arrived mid-step).
-                    horizon = min(horizon, -(-(u + remaining) // speed))
+                    mobile.append(i)
+                    horizon = min(horizon, -(-(u + remaining) // speed))  # the boundary after its last cell
         horizon = max(horizon, t + 1)
         span = horizon * speed - u
         if not mobile or span <= 0:
@@ -568,7 +574,5 @@ class Simulation:
         self.traffic += len(involved) if rules.event_unit == "amr" else self.contacts - contacts_before
         until = step + 1 + rules.hold_steps
         for a in held:
-            gained = until - max(self.hold_until[a], step + 1)
-            if gained > 0:
-                self.amr_hold[a] += gained
-                self.hold_until[a] = until
+            self.amr_hold[a] += max(until - max(self.hold_until[a], step + 1), 0)
+            self.hold_until[a] = max(self.hold_until[a], until)
