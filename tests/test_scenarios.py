@@ -113,3 +113,17 @@ print(get_scenario('S1A2').run(make_policy('std'), 1).delivered)
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "20"
+
+
+def test_run_resumes_a_paused_simulation():
+    scenario = get_scenario("S2A4")
+    whole = scenario.run(make_policy("std"), 5)
+    sim = scenario.simulation(5)
+    policy = make_policy("std")
+    while sim.time < 40:
+        if sim.request is not None:
+            sim.dispatch(policy(sim.request), until=40)
+        else:
+            sim.advance(until=40)
+    assert sim.request is None and not sim.done
+    assert sim.run(policy).summary() == whole.summary()

@@ -285,6 +285,7 @@ class Simulation:
         reset = getattr(policy, "reset", None)
         if callable(reset):
             reset(np.random.default_rng(self.policy_seed))
+        self.advance()  # resumes a simulation paused with ``until``
         while self.request is not None:
             self.dispatch(policy(self.request))
         return self.metrics()
