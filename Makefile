@@ -6,7 +6,8 @@ PY := .venv/bin/python
 .venv:
 	python3 -m venv .venv
 
-install: .venv  ## editable install with the test tools
+install: .venv  ## editable install with the test tools (torch first: the CPU build)
+	.venv/bin/pip install torch==2.13.0
 	.venv/bin/pip install -e ".[test]"
 
 test: install  ## the test suite (what CI runs)
