@@ -1,0 +1,124 @@
+"""rgb_array frames, the pygame window and video files."""
+
+import os
+
+import numpy as np
+import pytest
+
+from warehouse_marl.core import AmrState, SimConfig, Simulation, TaskSet, parse_map
+from warehouse_marl.policies import make_policy
+from warehouse_marl.render import AMR_COLOURS, MapCanvas, render_simulation
+from warehouse_marl.render.rgb import HOLD_COLOUR, PALLET_COLOUR
+from warehouse_marl.render.video import render_replication, simulation_frames, step_boundaries, write_video
+from warehouse_marl.scenarios import get_scenario
+
+CORRIDOR = parse_map("name: c\nsource: t\nnotes: t\n\n###############\n#S...........D#\n###############\n")
+
+
+def corridor_sim(**traffic):
+    """Two AMRs head-on in a corridor: AMR 0 from the west end to the dock, AMR 1 from the east end to the shelf."""
+    wmap = CORRIDOR
+    s, d = wmap.cell(1, 1), wmap.cell(1, 13)
+    tasks = TaskSet(np.array([0, 1], np.int32), np.array([1, 0], np.int8), np.array([d, s], np.int32),
+                    np.array([s, d], np.int32), wmap.rc([d, s]), wmap.rc([s, d]))
+    return Simulation(wmap, SimConfig(num_amrs=2, num_tasks=2), 0, tasks=tasks, starts=[wmap.cell(1, 2), wmap.cell(1, 12)])
+
+
+def colour_count(frame, colour):
+    return int((frame == np.array(colour, np.uint8)).all(axis=-1).sum())
+
+
+def test_frame_shape_dtype_and_scale():
+    sim = get_scenario("S2A4").simulation(1)
+    for scale in (1, 3):
+        frame = render_simulation(sim, scale=scale)
+        canvas = MapCanvas(sim.map, scale)
+        assert frame.dtype == np.uint8 and frame.shape == canvas.shape
+        assert frame.shape[:2] == (110 * scale + canvas.bar_height, 110 * scale)
+    with pytest.raises(ValueError, match="scale must be an integer in"):
+        MapCanvas(sim.map, 0)
+
+
+def test_same_seed_same_frames():
+    a = list(simulation_frames(get_scenario("S1A2").simulation(4), make_policy("std"), scale=2, every=25))
+    b = list(simulation_frames(get_scenario("S1A2").simulation(4), make_policy("std"), scale=2, every=25))
+    assert len(a) == len(b) > 3
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    assert not np.array_equal(a[0], a[1])  # the AMRs move
+
+
+def test_step_boundaries_match_a_plain_run():
+    sim = get_scenario("S2A3").simulation(9)
+    times = list(step_boundaries(sim, make_policy("std")))
+    assert times == list(range(times[-1] + 1))
+    assert sim.metrics().summary() == get_scenario("S2A3").run(make_policy("std"), 9).summary()
+
+
+def test_a_hold_is_red_and_a_carried_pallet_shows():
+    sim = corridor_sim()
+    policy = lambda request: int(request.tasks.ids[0])  # noqa: E731
+    frames = {}
+    for t in step_boundaries(sim, policy):
+        held = sim.held()
+        frames[t] = (render_simulation(sim, scale=4), held.copy(), list(sim.state))
+    # Head-on meeting: both AMRs held at some boundary, drawn red there and not before.
+    held_times = [t for t, (_, held, _) in frames.items() if held.all()]
+    assert held_times, "the corridor meeting must hold both AMRs"
+    frame, _, _ = frames[held_times[0]]
+    assert colour_count(frame, HOLD_COLOUR) > 0
+    assert colour_count(frames[0][0], HOLD_COLOUR) == 0
+    # A carrying AMR has a pallet; an AMR on its way to a pickup has none.
+    carrying = [t for t, (_, held, states) in frames.items() if AmrState.CARRYING in states and not held.any()]
+    assert carrying and colour_count(frames[carrying[0]][0], PALLET_COLOUR) > 0
+    assert colour_count(frames[0][0], PALLET_COLOUR) == 0
+    assert colour_count(frames[0][0], AMR_COLOURS[AmrState.TO_PICKUP]) > 0
+
+
+@pytest.mark.parametrize("suffix", [".mp4", ".gif"])
+def test_video_decodes_with_one_frame_per_step(tmp_path, suffix):
+    imageio = pytest.importorskip("imageio.v2")
+    scenario = get_scenario("S1A2")
+    makespan = scenario.run(make_policy("std"), 2).makespan
+    out = tmp_path / f"run{suffix}"
+    every = 1 if suffix == ".mp4" else 10
+    count = render_replication(scenario, make_policy("std"), 2, out, scale=2, every=every, progress=False)
+    expected = makespan + 1 if every == 1 else len(range(0, makespan + 1, every)) + (makespan % every != 0)
+    assert count == expected
+    if suffix == ".mp4":
+        decoded = sum(1 for _ in imageio.get_reader(out))
+    else:
+        decoded = len(imageio.mimread(out, memtest=False))
+    assert decoded == expected
+    assert not list(tmp_path.glob(".*partial*"))
+
+
+def test_write_video_rejects_bad_paths(tmp_path):
+    with pytest.raises(ValueError, match="must end in .mp4 or .gif"):
+        write_video([], tmp_path / "x.avi")
+
+
+def test_human_viewer_headless(monkeypatch):
+    pytest.importorskip("pygame")
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    from warehouse_marl.render.viewer import Viewer
+
+    viewer = Viewer(fps=1000)
+    frame = render_simulation(get_scenario("S2A4").simulation(0), scale=2)
+    viewer.show(frame)
+    viewer.show(frame)
+    assert viewer._screen.get_size() == (frame.shape[1], frame.shape[0])
+    viewer.close()
+    assert viewer.closed
+
+
+def test_rendering_does_not_import_pygame_or_imageio():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from warehouse_marl.scenarios import get_scenario; from warehouse_marl.render import render_simulation;"
+        "render_simulation(get_scenario('S2A4').simulation(0));"
+        "print('pygame' in sys.modules, 'imageio' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=dict(os.environ))
+    assert out.stdout.split() == ["False", "False"]
