@@ -15,6 +15,13 @@ from warehouse_marl.scenarios import custom_scenario, get_scenario, register_sce
 
 __version__ = "0.1.0"
 
+try:  # the environments need gymnasium; the simulator core does not
+    import gymnasium as _gymnasium  # noqa: F401
+except ImportError:  # pragma: no cover - exercised by the numpy-only import test
+    pass
+else:
+    import warehouse_marl.envs.dispatch  # noqa: F401  registers warehouse_marl/Dispatch-*-v0
+
 __all__ = [
     "__version__", "custom_scenario", "get_scenario", "make_policy", "policy_names", "register_policy",
     "register_scenario", "scenario_ids",

@@ -1,0 +1,768 @@
+"""The paper's dispatching-agent view (``warehouse_marl.envs.dispatch``).
+
+Exact rules on tiny inline maps (every reward and ending, obstacle hits,
+routes, passes), the episode generators' counts and ranges, determinism, both
+env checkers on every registered id, building episodes from live simulator
+requests, the shortest-path expert, a plain reference implementation that the
+fast env must match frame for frame, and a QR-DQN smoke test.
+"""
+
+from __future__ import annotations
+
+import collections
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from warehouse_marl.core import DOCK, OBSTACLE, SHELF, Decision, MapError, parse_map, route_table
+from warehouse_marl.envs.dispatch import (
+    DISPATCH_ENV_IDS,
+    PIXEL_ACTIVE_AMR,
+    PIXEL_AGENT,
+    PIXEL_EMPTY,
+    PIXEL_OBSTACLE,
+    PIXEL_PICKUP,
+    REWARD_CONFLICT,
+    REWARD_MOVE,
+    REWARD_OBSTACLE,
+    REWARD_PICKUP,
+    DispatchEnv,
+    DispatchState,
+    register_dispatch_envs,
+    sample_paper_state,
+    state_from_request,
+)
+from warehouse_marl.evaluation.seeds import is_training_seed
+from warehouse_marl.scenarios import get_scenario
+
+N, S, W, E = 0, 1, 2, 3
+MOVES = ((-1, 0), (1, 0), (0, -1), (0, 1))
+
+
+def grid(*rows: str):
+    """A map from grid rows (header added)."""
+    return parse_map("name: t\nsource: t\nnotes: t\n\n" + "\n".join(rows) + "\n")
+
+
+CORRIDOR = grid(
+    "#########",
+    "#S.....D#",
+    "#########",
+)  # floor (1,2)..(1,6); shelf (1,1), dock (1,7)
+
+OPEN = grid(
+    ".....",
+    ".S.D.",
+    ".....",
+)  # no walls: the border is the edge of the map
+
+LONG = grid(
+    "######################",
+    "#S..................D#",
+    "######################",
+)
+
+
+def env_on(wmap, agent, pickups, amrs=(), pickup_tasks=None, **kwargs):
+    """A custom-map env reset to a hand-made state (``(row, col)`` cells)."""
+    env = DispatchEnv(wmap=wmap, num_amrs=len(amrs) + 1, **kwargs)
+    state = DispatchState.from_cells(wmap, agent, pickups, amrs, pickup_tasks)
+    obs, info = env.reset(seed=0, options={"state": state})
+    return env, obs, info
+
+
+def rc(env, cell):
+    return divmod(cell, env.map.shape[1])
+
+
+# --------------------------------------------------------------------------- rewards and endings
+def test_move_to_empty_space():
+    env, obs, _ = env_on(OPEN, (0, 0), [(1, 3)])
+    obs, reward, terminated, truncated, info = env.step(E)
+    assert (reward, terminated, truncated, info) == (REWARD_MOVE, False, False, {})
+    assert rc(env, env.agent_cell) == (0, 1)
+    assert obs[-1, 0, 1] == PIXEL_AGENT and obs[-1, 0, 0] == PIXEL_EMPTY
+    assert obs[-2, 0, 0] == PIXEL_AGENT  # the previous frame
+
+
+def test_a_shelf_that_is_not_a_pickup_is_empty_space():
+    env, obs, _ = env_on(CORRIDOR, (1, 2), [(1, 7)])
+    assert obs[-1, 1, 1] == PIXEL_EMPTY and obs[-1, 1, 7] == PIXEL_PICKUP
+    _, reward, terminated, _, _ = env.step(W)
+    assert (reward, terminated) == (REWARD_MOVE, False)
+    assert rc(env, env.agent_cell) == (1, 1)
+
+
+def test_obstacle_hit_keeps_the_position():
+    env, _, _ = env_on(CORRIDOR, (1, 4), [(1, 1)])
+    for action in (N, S):
+        obs, reward, terminated, truncated, info = env.step(action)
+        assert (reward, terminated, truncated) == (REWARD_OBSTACLE, False, False)
+        assert rc(env, env.agent_cell) == (1, 4)
+        assert obs[-1, 1, 4] == PIXEL_AGENT
+    *_, info = run_actions(env, [W, W, W])
+    assert info["outcome"] == "success"
+    assert info["obstacle_hits"] == 2
+    assert info["path"] == [(1, 4), (1, 3), (1, 2), (1, 1)]  # bumps add no cell
+
+
+def test_moving_off_the_map_is_an_obstacle_hit():
+    env, _, _ = env_on(OPEN, (0, 0), [(1, 3)])
+    for action in (N, W):
+        _, reward, terminated, _, _ = env.step(action)
+        assert (reward, terminated) == (REWARD_OBSTACLE, False)
+        assert rc(env, env.agent_cell) == (0, 0)
+    env, _, _ = env_on(OPEN, (2, 4), [(1, 3)])
+    for action in (S, E):
+        assert env.step(action)[1] == REWARD_OBSTACLE
+        assert rc(env, env.agent_cell) == (2, 4)
+
+
+def run_actions(env, actions):
+    """Step through ``actions``; return the last step's result."""
+    for action in actions:
+        result = env.step(action)
+    return result
+
+
+def test_reaching_a_pickup_terminates_with_success():
+    env, _, _ = env_on(CORRIDOR, (1, 3), [(1, 7), (1, 1)], pickup_tasks=[5, 9])
+    assert env.step(W)[1:4] == (REWARD_MOVE, False, False)
+    obs, reward, terminated, truncated, info = env.step(W)
+    assert (reward, terminated, truncated) == (REWARD_PICKUP, True, False)
+    assert info == {
+        "outcome": "success", "is_success": True, "steps": 2, "obstacle_hits": 0, "traffic": 0,
+        "path": [(1, 3), (1, 2), (1, 1)], "pickup": (1, 1), "pickup_index": 1, "task": 9,
+    }
+    assert obs[-1, 1, 1] == PIXEL_AGENT
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(W)
+
+
+def test_conflict_moving_onto_a_standing_amr():
+    env, _, _ = env_on(CORRIDOR, (1, 3), [(1, 1)], amrs=[[(1, 4)]])
+    obs, reward, terminated, truncated, info = env.step(E)
+    assert (reward, terminated, truncated) == (REWARD_CONFLICT, True, False)
+    assert info["outcome"] == "conflict" and not info["is_success"]
+    assert info["pickup"] is None and info["task"] is None
+    assert obs[-1, 1, 4] == PIXEL_AGENT  # drawn on top of the AMR
+
+
+def test_conflict_when_swapping_cells():
+    env, _, _ = env_on(CORRIDOR, (1, 3), [(1, 7)], amrs=[[(1, 4), (1, 3), (1, 2)]])
+    _, reward, terminated, _, info = env.step(E)
+    assert (reward, terminated, info["outcome"]) == (REWARD_CONFLICT, True, "conflict")
+
+
+def test_conflict_when_an_amr_moves_onto_the_agent():
+    """The agent bumps into a wall and stays; the AMR arrives: conflict, not an obstacle reward."""
+    env, _, _ = env_on(CORRIDOR, (1, 3), [(1, 7)], amrs=[[(1, 4), (1, 3)]])
+    _, reward, terminated, _, info = env.step(N)
+    assert (reward, terminated, info["outcome"]) == (REWARD_CONFLICT, True, "conflict")
+    assert info["obstacle_hits"] == 1
+
+
+def test_following_an_amr_is_not_a_conflict():
+    env, _, _ = env_on(CORRIDOR, (1, 2), [(1, 1)], amrs=[[(1, 3), (1, 4), (1, 5), (1, 6)]])
+    for _ in range(3):
+        _, reward, terminated, _, _ = env.step(E)
+        assert (reward, terminated) == (REWARD_MOVE, False)
+    *_, info = run_actions(env, [W, W, W, W])
+    assert info["outcome"] == "success"
+    assert info["traffic"] == 0  # in contact from the start and never apart
+
+
+def test_conflict_wins_over_success():
+    env, _, _ = env_on(CORRIDOR, (1, 2), [(1, 1)], amrs=[[(1, 1)]])
+    _, reward, terminated, _, info = env.step(W)
+    assert (reward, info["outcome"], info["pickup"]) == (REWARD_CONFLICT, "conflict", None)
+
+
+def test_sharing_a_cell_at_the_start_is_not_a_conflict():
+    env, _, _ = env_on(CORRIDOR, (1, 3), [(1, 1)], amrs=[[(1, 3), (1, 4), (1, 5)]])
+    assert env.step(W)[1:3] == (REWARD_MOVE, False)
+
+
+@pytest.mark.parametrize("max_steps", [1, 3, 100])
+def test_truncation_after_max_steps(max_steps):
+    env, _, _ = env_on(CORRIDOR, (1, 4), [(1, 1)], max_steps=max_steps)
+    for _ in range(max_steps - 1):
+        assert env.step(N)[2:4] == (False, False)
+    _, reward, terminated, truncated, info = env.step(N)
+    assert (reward, terminated, truncated) == (REWARD_OBSTACLE, False, True)
+    assert info["outcome"] == "timeout" and info["steps"] == max_steps
+    assert info["obstacle_hits"] == max_steps and info["pickup"] is None
+
+
+def test_success_on_the_last_step_is_termination():
+    env, _, _ = env_on(CORRIDOR, (1, 2), [(1, 1)], max_steps=1)
+    _, reward, terminated, truncated, info = env.step(W)
+    assert (reward, terminated, truncated, info["outcome"]) == (REWARD_PICKUP, True, False, "success")
+
+
+# --------------------------------------------------------------------------- active AMRs and passes
+def test_active_amr_follows_its_route_then_stays():
+    route = [(1, 8), (1, 9), (1, 10), (1, 11)]
+    env, obs, _ = env_on(LONG, (1, 2), [(1, 1)], amrs=[route])
+    assert obs[-1, 1, 8] == PIXEL_ACTIVE_AMR
+    for t in range(1, 8):
+        obs, _, terminated, _, _ = env.step(N)  # stand still (bump)
+        where = route[min(t, len(route) - 1)]
+        assert rc(env, env.amr_cells[0]) == where
+        assert not terminated
+        assert [tuple(p) for p in np.argwhere(obs[-1] == PIXEL_ACTIVE_AMR)] == [where]
+
+
+def test_passes_count_new_contacts_only():
+    """A pass is closer than 4 ft after a step, having been 4 ft or more apart before."""
+    env, _, _ = env_on(LONG, (1, 4), [(1, 20)], amrs=[[(1, 10)]])  # 6 apart
+    actions = [E, E, E, W, E, W, W, E, E]  # distance 5 4 3(pass) 4 3(pass) 4 5 4 3(pass)
+    for action in actions:
+        env.step(action)
+    *_, info = run_actions(env, [N] * (100 - len(actions)))
+    assert info["outcome"] == "timeout"
+    assert info["traffic"] == 3
+
+
+def test_pass_radius_is_euclidean():
+    wmap = grid(
+        "#########",
+        "#S......#",
+        "#.......#",
+        "#.......#",
+        "#......D#",
+        "#########",
+    )
+    # AMR at (4,5); agent from (1,2) (dr 3, dc 3: 18) to (2,2) (dr 2, dc 3: 13 < 16): a pass.
+    env, _, _ = env_on(wmap, (1, 2), [(1, 1)], amrs=[[(4, 5)]])
+    env.step(S)
+    *_, info = run_actions(env, [N, W])
+    assert info["outcome"] == "success" and info["traffic"] == 1
+    # (1,2) -> (1,3): dr 3, dc 2 = 13, a pass; at the start 18 was not.
+    env, _, _ = env_on(wmap, (1, 2), [(1, 1)], amrs=[[(4, 5)]])
+    env.step(E)
+    *_, info = run_actions(env, [W, W])
+    assert info["traffic"] == 1
+
+
+# --------------------------------------------------------------------------- observations
+def test_tiny_map_observation_is_the_map_shape_or_padded():
+    env, obs, _ = env_on(CORRIDOR, (1, 3), [(1, 1)])
+    assert env.observation_space.shape == obs.shape == (4, 3, 9)
+    expected = np.where(CORRIDOR.kinds == OBSTACLE, PIXEL_OBSTACLE, PIXEL_EMPTY)
+    expected[1, 1], expected[1, 3] = PIXEL_PICKUP, PIXEL_AGENT
+    assert (obs == expected).all()  # all four frames are the start frame
+    env, obs, _ = env_on(CORRIDOR, (1, 3), [(1, 1)], frame_shape=(110, 110))
+    assert obs.shape == (4, 110, 110)
+    assert (obs[:, :3, :9] == expected).all()
+    assert (obs[:, 3:, :] == PIXEL_OBSTACLE).all() and (obs[:, :, 9:] == PIXEL_OBSTACLE).all()
+
+
+def test_frames_are_stacked_oldest_first():
+    env, _, _ = env_on(LONG, (1, 2), [(1, 20)])
+    for _ in range(5):
+        obs, *_ = env.step(E)
+    # After 5 moves east the agent is at col 7; the stack shows cols 4, 5, 6, 7.
+    assert [int(np.argwhere(frame == PIXEL_AGENT)[0, 1]) for frame in obs] == [4, 5, 6, 7]
+
+
+def test_egocentric_view_centres_the_agent_and_pads_as_obstacle():
+    env, obs, _ = env_on(LONG, (1, 2), [(1, 20)], amrs=[[(1, 5)]], view="egocentric", frame_shape=(7, 9))
+    assert obs.shape == (4, 7, 9)
+    frame = obs[-1]
+    assert frame[3, 4] == PIXEL_AGENT
+    assert frame[3, 7] == PIXEL_ACTIVE_AMR  # 3 cells east
+    assert frame[3, 3] == PIXEL_EMPTY  # the shelf (1, 1), not a candidate
+    assert frame[3, 2] == PIXEL_OBSTACLE  # the wall (1, 0)
+    assert frame[3, 1] == frame[3, 0] == PIXEL_OBSTACLE  # off the map: padding
+    assert (frame[:2] == PIXEL_OBSTACLE).all() and (frame[5:] == PIXEL_OBSTACLE).all()
+    obs, *_ = env.step(E)
+    assert obs[-1, 3, 4] == PIXEL_AGENT and obs[-1, 3, 6] == PIXEL_ACTIVE_AMR
+
+
+def test_registered_ids_observation_space():
+    for env_id in DISPATCH_ENV_IDS:
+        for view in ("global", "egocentric"):
+            env = gym.make(env_id, view=view)
+            assert env.observation_space == gym.spaces.Box(0, 255, (4, 110, 110), np.uint8)
+            assert env.action_space == gym.spaces.Discrete(4)
+            obs, _ = env.reset(seed=1)
+            assert obs.shape == (4, 110, 110) and obs.dtype == np.uint8
+            values = set(np.unique(obs).tolist())
+            assert {PIXEL_OBSTACLE, PIXEL_AGENT, PIXEL_EMPTY} <= values
+            assert view == "egocentric" or PIXEL_PICKUP in values  # a far pickup can lie outside the window
+            assert (obs[-1] == PIXEL_AGENT).sum() == 1
+    assert register_dispatch_envs() == list(DISPATCH_ENV_IDS)  # idempotent
+
+
+def test_render_rgb_array():
+    env = DispatchEnv(wmap=CORRIDOR, num_amrs=2, render_mode="rgb_array")
+    env.reset(seed=0, options={"state": DispatchState.from_cells(CORRIDOR, (1, 3), [(1, 1)], [[(1, 5)]])})
+    image = env.render()
+    assert image.shape == (3, 9, 3) and image.dtype == np.uint8
+    assert tuple(image[0, 0]) == (0, 0, 0) and tuple(image[1, 2]) == (255, 255, 255)
+    assert len({tuple(image[1, c]) for c in (1, 3, 5)}) == 3  # pickup, agent, active AMR differ
+    assert DispatchEnv(wmap=CORRIDOR, num_amrs=1).render() is None
+
+
+# --------------------------------------------------------------------------- generators
+@pytest.mark.parametrize("env_id, num_active", [
+    ("warehouse_marl/Dispatch-S1A2-v0", 1), ("warehouse_marl/Dispatch-S2A3-v0", 2),
+    ("warehouse_marl/Dispatch-S2A4-v0", 3),
+])
+def test_paper_generator_counts_and_ranges(env_id, num_active):
+    env = gym.make(env_id)
+    env.reset(seed=3)
+    base = env.unwrapped
+    wmap, table = base.map, route_table(base.map)
+    kinds = wmap.kinds.ravel()
+    starts = set(wmap.start_cells.tolist())
+    counts, dock_pickups, total_pickups = collections.Counter(), 0, 0
+    for _ in range(300):
+        _, info = env.reset()
+        state = base.state
+        assert state.num_active == num_active == info["num_active"]
+        cells = [state.agent, *state.amr_cells.tolist()]
+        assert len(set(cells)) == len(cells) and set(cells) <= starts
+        pickups = state.pickups
+        assert 1 <= len(pickups) <= 15 and len(set(pickups.tolist())) == len(pickups) == info["num_pickups"]
+        assert np.isin(kinds[pickups], (SHELF, DOCK)).all()
+        counts[len(pickups)] += 1
+        dock_pickups += int((kinds[pickups] == DOCK).sum())
+        total_pickups += len(pickups)
+        for start, route in zip(state.amr_cells.tolist(), state.amr_routes):
+            assert 0 < len(route) <= base.max_steps
+            if len(route) < base.max_steps:  # whole: shortest to a pickup, then shortest to a drop-off
+                end = int(route[-1])
+                assert kinds[end] in (SHELF, DOCK)
+                legs = [
+                    k for k in range(len(route))
+                    if kinds[route[k]] in (SHELF, DOCK) and kinds[route[k]] != kinds[end]
+                    and table.distance(start, int(route[k])) == k + 1
+                    and table.distance(int(route[k]), end) == len(route) - k - 1
+                ]
+                assert legs
+    assert min(counts) == 1 and max(counts) == 15 and len(counts) == 15
+    assert 0.2 < dock_pickups / total_pickups < 0.6  # both kinds (fewer docks: there are few, and pickups are distinct)
+
+
+def test_a_single_pickup_is_a_dock_half_the_time():
+    """One pickup is drawn like a DES task's: a storage (dock) with probability 1 - retrieval_prob."""
+    wmap = get_scenario("S2A3").load_map()
+    rng = np.random.default_rng(0)
+    kinds = [wmap.kinds.flat[sample_paper_state(wmap, 0, rng, max_pickups=1).pickups[0]] for _ in range(2000)]
+    assert 0.45 < np.mean(np.array(kinds) == DOCK) < 0.55  # 2000 draws: sd 0.011
+    kinds = [
+        wmap.kinds.flat[sample_paper_state(wmap, 0, rng, max_pickups=1, retrieval_prob=0.8).pickups[0]]
+        for _ in range(2000)
+    ]
+    assert 0.16 < np.mean(np.array(kinds) == DOCK) < 0.24
+
+
+def test_des_mode_states_come_from_training_seed_requests():
+    env = gym.make("warehouse_marl/Dispatch-S2A4-v0", mode="des")
+    env.reset(seed=11)
+    base = env.unwrapped
+    seen_seeds, times = set(), []
+    for _ in range(40):
+        _, info = env.reset()
+        sim = base.simulation
+        request = sim.request
+        assert is_training_seed(sim.seed)
+        seen_seeds.add(sim.seed)
+        state = base.state
+        assert state.agent == int(request.cells[request.amr])
+        assert set(state.pickups.tolist()) == set(request.tasks.pickup_cells.tolist())
+        assert state.num_active == 3 and info["num_active"] == 3
+        assert state.pickup_tasks is not None
+        times.append((sim.seed, request.time))
+    assert len(seen_seeds) >= 2  # replications end and new ones start
+    for (s0, t0), (s1, t1) in zip(times, times[1:]):
+        assert s0 != s1 or t1 >= t0  # requests in order within a replication
+
+
+# --------------------------------------------------------------------------- determinism
+@pytest.mark.parametrize("mode", ["paper", "des"])
+@pytest.mark.parametrize("view", ["global", "egocentric"])
+def test_reset_seed_determinism(mode, view):
+    def trace(seed):
+        env = gym.make("warehouse_marl/Dispatch-S2A3-v0", mode=mode, view=view)
+        actions = np.random.default_rng(5).integers(0, 4, 400)
+        out = [env.reset(seed=seed)[0]]
+        for action in actions:
+            obs, reward, terminated, truncated, info = env.step(int(action))
+            out += [obs, reward, terminated, truncated, sorted(info.items())]
+            if terminated or truncated:
+                out.append(env.reset()[0])
+        return out
+
+    one, two, other = trace(7), trace(7), trace(8)
+    assert len(one) == len(two)
+    assert all(np.array_equal(a, b) if isinstance(a, np.ndarray) else a == b for a, b in zip(one, two))
+    assert not np.array_equal(one[0], other[0])
+
+
+# --------------------------------------------------------------------------- API checkers
+@pytest.mark.parametrize("view", ["global", "egocentric"])
+@pytest.mark.parametrize("env_id", list(DISPATCH_ENV_IDS))
+def test_env_checkers(env_id, view):
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = gym.make(env_id, view=view)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped)
+        sb3_check_env(env.unwrapped)
+
+
+def test_env_checkers_des_mode_and_custom_map():
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(gym.make("warehouse_marl/Dispatch-S1A2-v0", mode="des").unwrapped)
+        sb3_check_env(gym.make("warehouse_marl/Dispatch-S2A4-v0", mode="des", view="egocentric").unwrapped)
+    tiny = DispatchEnv(wmap=LONG, num_amrs=2, mode="des", frame_shape=(36, 36))
+    check_env(tiny, skip_render_check=True)
+    sb3_check_env(tiny)
+
+
+# --------------------------------------------------------------------------- live requests
+def test_episode_from_live_requests_and_dispatch_back():
+    """At every request of an S2A4 replication: the env's state is the request's; the expert's rollout
+    gives a task and waypoints that the simulator accepts."""
+    sim = get_scenario("S2A4").simulation(2**31 + 5)
+    env = DispatchEnv.from_request(sim.request, view="egocentric")
+    width = sim.map.shape[1]
+    checked_routes = successes = 0
+    while sim.request is not None:
+        request = sim.request
+        state = state_from_request(request)
+        assert state.agent == request.cells[request.amr]
+        others = [i for i in range(4) if i != request.amr]
+        assert state.amr_cells.tolist() == request.cells[others].tolist()
+        for i, route in zip(others, state.amr_routes):
+            assert route.tolist() == (request.routes[i][:, 0] * width + request.routes[i][:, 1]).tolist()
+        for cell, task in zip(state.pickups.tolist(), state.pickup_tasks.tolist()):
+            same = request.tasks.ids[request.tasks.pickup_cells == cell]
+            assert task == same.min()
+        assert set(state.pickups.tolist()) == set(request.tasks.pickup_cells.tolist())
+        if state.start_pickup() is not None:
+            with pytest.raises(ValueError, match="no rollout"):
+                env.reset(options={"state": state})
+            sim.dispatch(int(state.pickup_tasks[state.start_pickup()]))
+            continue
+        env.reset(options={"request": request})
+        t, info = 0, {}
+        while not info:
+            _, _, _, _, info = env.step(env.expert_action())
+            t += 1
+            for i, cells in zip(others, env.amr_cells):  # each active AMR walks its remaining route
+                route = request.routes[i]
+                if len(route):
+                    assert divmod(cells, width) == tuple(route[min(t, len(route)) - 1])
+                    checked_routes += 1
+        if info["outcome"] == "success":
+            successes += 1
+            task = info["task"]
+            assert tuple(request.tasks.pickups[request.tasks.ids == task][0]) == info["pickup"]
+            sim.dispatch(Decision(task, waypoints=info["path"][1:]))
+        else:
+            sim.dispatch(int(request.tasks.ids[np.argmin(request.distances_to_pickups())]))
+    assert successes >= 10 and checked_routes > 100
+    assert sim.metrics().delivered == 20
+
+
+def test_from_request_is_cheap_to_reuse():
+    sim = get_scenario("S1A2").simulation(2**31)
+    first = DispatchEnv.from_request(sim.request)
+    second = DispatchEnv.from_request(sim.request)
+    assert first._tables is second._tables  # per-map tables built once
+    obs, info = second.reset(options={"request": sim.request})
+    assert obs.shape == (4, 110, 110) and info["num_active"] == 1
+
+
+# --------------------------------------------------------------------------- the expert
+def bfs(wmap, sources):
+    """Plain BFS distances (dict cell -> steps) from a set of (row, col) sources."""
+    height, width = wmap.shape
+    dist = {s: 0 for s in sources}
+    queue = collections.deque(sources)
+    while queue:
+        r, c = queue.popleft()
+        for dr, dc in MOVES:
+            nr, nc = r + dr, c + dc
+            if 0 <= nr < height and 0 <= nc < width and wmap.kinds[nr, nc] != OBSTACLE and (nr, nc) not in dist:
+                dist[(nr, nc)] = dist[(r, c)] + 1
+                queue.append((nr, nc))
+    return dist
+
+
+@pytest.mark.parametrize("scenario", ["S1A2", "S2A3"])
+def test_expert_reaches_the_nearest_pickup_in_the_fewest_moves(scenario):
+    env = DispatchEnv(scenario, num_amrs=1, max_steps=400)  # no active AMRs: nothing to run into
+    env.reset(seed=0)
+    for _ in range(15):
+        _, _ = env.reset()
+        wmap, state = env.map, env.state
+        dist = bfs(wmap, [divmod(int(p), wmap.shape[1]) for p in state.pickups])
+        expected = dist[divmod(state.agent, wmap.shape[1])]
+        info = {}
+        while not info:
+            _, _, _, _, info = env.step(env.expert_action())
+        assert info["outcome"] == "success"
+        assert info["steps"] == expected and info["obstacle_hits"] == 0
+
+
+def test_expert_matches_the_simulator_route_to_a_single_pickup():
+    wmap = get_scenario("S2A3").load_map()
+    table = route_table(wmap)
+    env = DispatchEnv("S2A3", num_amrs=1)
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        agent = int(rng.choice(wmap.start_cells))
+        pickup = int(rng.choice(wmap.shelf_cells))
+        env.reset(options={"state": DispatchState(wmap, agent, np.empty(0, np.int64), (), np.array([pickup]))})
+        assert wmap.neighbours[agent, env.expert_action()] == table.route(agent, pickup)[0]
+
+
+# --------------------------------------------------------------------------- reference implementation
+class ReferenceDispatch:
+    """The env's rules re-implemented plainly from its docstring, for checking the fast env."""
+
+    def __init__(self, state, view, frame_shape, num_frames, max_steps):
+        wmap = state.map
+        self.kinds = wmap.kinds
+        self.height, self.width = wmap.shape
+        self.view, self.frame_shape, self.max_steps = view, frame_shape, max_steps
+        to_rc = lambda cell: divmod(int(cell), self.width)  # noqa: E731
+        self.agent = to_rc(state.agent)
+        self.tracks = [[to_rc(c)] + [to_rc(x) for x in route] for c, route in zip(state.amr_cells, state.amr_routes)]
+        self.pickups = [to_rc(p) for p in state.pickups]
+        self.t = self.hits = self.passes = 0
+        self.path = [self.agent]
+        self.contact = [self.close(self.amr(i)) for i in range(len(self.tracks))]
+        self.frames = [self.render()] * num_frames
+
+    def amr(self, i, t=None):
+        track = self.tracks[i]
+        return track[min(self.t if t is None else t, len(track) - 1)]
+
+    def close(self, cell):
+        return (cell[0] - self.agent[0]) ** 2 + (cell[1] - self.agent[1]) ** 2 < 16
+
+    def render(self):
+        fh, fw = self.frame_shape
+        frame = np.full((fh, fw), PIXEL_OBSTACLE, dtype=np.uint8)
+        if self.view == "global":
+            oy, ox = 0, 0
+        else:
+            oy, ox = fh // 2 - self.agent[0], fw // 2 - self.agent[1]
+
+        def put(cell, value):
+            y, x = cell[0] + oy, cell[1] + ox
+            if 0 <= y < fh and 0 <= x < fw:
+                frame[y, x] = value
+
+        rows, cols = np.mgrid[0 : self.height, 0 : self.width]
+        ys, xs = rows + oy, cols + ox
+        inside = (ys >= 0) & (ys < fh) & (xs >= 0) & (xs < fw)
+        frame[ys[inside], xs[inside]] = np.where(self.kinds == OBSTACLE, PIXEL_OBSTACLE, PIXEL_EMPTY)[inside]
+        for p in self.pickups:
+            put(p, PIXEL_PICKUP)
+        for i in range(len(self.tracks)):
+            put(self.amr(i), PIXEL_ACTIVE_AMR)
+        put(self.agent, PIXEL_AGENT)
+        return frame
+
+    def step(self, action):
+        self.t += 1
+        old = self.agent
+        r, c = old[0] + MOVES[action][0], old[1] + MOVES[action][1]
+        if 0 <= r < self.height and 0 <= c < self.width and self.kinds[r, c] != OBSTACLE:
+            self.agent = (r, c)
+            self.path.append(self.agent)
+            reward = REWARD_MOVE
+        else:
+            self.hits += 1
+            reward = REWARD_OBSTACLE
+        conflict = False
+        for i in range(len(self.tracks)):
+            now, before = self.amr(i), self.amr(i, self.t - 1)
+            if now == self.agent or (self.agent != old and now == old and before == self.agent):
+                conflict = True
+            close = self.close(now)
+            self.passes += close and not self.contact[i]
+            self.contact[i] = close
+        outcome = None
+        if conflict:
+            reward, outcome = REWARD_CONFLICT, "conflict"
+        elif self.agent in self.pickups:
+            reward, outcome = REWARD_PICKUP, "success"
+        elif self.t >= self.max_steps:
+            outcome = "timeout"
+        self.frames = self.frames[1:] + [self.render()]
+        return np.stack(self.frames), reward, outcome in ("conflict", "success"), outcome == "timeout", outcome
+
+
+def compare(env, state, actions_rng, expert_share=0.6, max_episode=200):
+    """Run env and reference side by side from ``state``; assert identical results every step."""
+    obs, _ = env.reset(options={"state": state})
+    ref = ReferenceDispatch(state, env.view, env.frame_shape, env.num_frames, env.max_steps)
+    assert np.array_equal(obs, np.stack(ref.frames))
+    for _ in range(max_episode):
+        action = int(actions_rng.integers(4))
+        if actions_rng.random() < expert_share:
+            try:
+                action = env.expert_action()
+            except ValueError:  # no pickup reachable from here (random maps)
+                pass
+        obs, reward, terminated, truncated, info = env.step(action)
+        ref_obs, ref_reward, ref_term, ref_trunc, outcome = ref.step(action)
+        assert np.array_equal(obs, ref_obs)
+        assert (reward, terminated, truncated) == (ref_reward, ref_term, ref_trunc)
+        if terminated or truncated:
+            assert info["outcome"] == outcome
+            assert (info["obstacle_hits"], info["traffic"], info["path"]) == (ref.hits, ref.passes, ref.path)
+            assert info["pickup"] == (ref.agent if outcome == "success" else None)
+            return outcome
+    raise AssertionError("the episode did not end")
+
+
+@pytest.mark.parametrize("view, frame_shape", [("global", None), ("egocentric", None), ("egocentric", (31, 40))])
+def test_fast_env_matches_reference_on_s2(view, frame_shape):
+    env = DispatchEnv("S2A4", view=view, frame_shape=frame_shape, max_steps=60)
+    env.reset(seed=21)
+    rng = np.random.default_rng(21)
+    outcomes = collections.Counter()
+    for _ in range(6):
+        env.reset()
+        outcomes[compare(env, env.state, rng)] += 1
+    assert sum(outcomes.values()) == 6
+
+
+@st.composite
+def scenes(draw):
+    """A random small valid map and a random episode state on it (routes are random walks)."""
+    height, width = draw(st.integers(2, 7)), draw(st.integers(2, 9))
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    glyphs = np.where(rng.random((height, width)) < draw(st.sampled_from([0.0, 0.15, 0.3])), "#", ".")
+    cells = rng.permutation(height * width)
+    glyphs.flat[cells[0]], glyphs.flat[cells[1]] = "S", "D"
+    try:
+        wmap = parse_map("name: h\nsource: h\nnotes: h\n\n" + "\n".join("".join(r) for r in glyphs) + "\n")
+    except MapError:
+        return None
+    free = np.flatnonzero(wmap.passable)
+    agent = int(rng.choice(free))
+    others = free[free != agent]
+    if others.size == 0:
+        return None
+    pickups = rng.choice(others, size=int(rng.integers(1, min(4, others.size) + 1)), replace=False)
+    starts, routes = [], []
+    for _ in range(int(rng.integers(0, 4))):  # AMRs anywhere (sharing cells too), random-walk routes
+        cell = int(rng.choice(free))
+        starts.append(cell)
+        route = []
+        for _ in range(int(rng.integers(0, 12))):
+            options = [n for n in wmap.neighbours[cell].tolist() if n >= 0]
+            if not options:
+                break
+            cell = int(rng.choice(options))
+            route.append(cell)
+        routes.append(np.array(route, np.int64))
+    state = DispatchState(wmap, agent, np.array(starts, np.int64), tuple(routes), pickups.astype(np.int64))
+    view = draw(st.sampled_from(["global", "egocentric"]))
+    frame_shape = None if draw(st.booleans()) else (draw(st.integers(1, 12)), draw(st.integers(1, 12)))
+    if view == "global" and frame_shape is not None:
+        frame_shape = (height + frame_shape[0] - 1, width + frame_shape[1] - 1)
+    return state, view, frame_shape, draw(st.integers(1, 4)), draw(st.integers(1, 30)), int(rng.integers(2**31))
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@given(scenes())
+def test_fast_env_matches_reference_on_random_scenes(scene):
+    if scene is None:
+        return
+    state, view, frame_shape, num_frames, max_steps, seed = scene
+    env = DispatchEnv(wmap=state.map, num_amrs=state.num_active + 1, view=view, frame_shape=frame_shape,
+                      num_frames=num_frames, max_steps=max_steps)
+    compare(env, state, np.random.default_rng(seed), expert_share=0.3)
+
+
+# --------------------------------------------------------------------------- errors
+@pytest.mark.parametrize("kwargs, message", [
+    ({"scenario": "S2A3", "view": "top"}, "view must be one of"),
+    ({"scenario": "S2A3", "mode": "live"}, "mode must be one of"),
+    ({"scenario": "S2A3", "max_steps": 0}, "max_steps must be an integer"),
+    ({"scenario": "S2A3", "num_frames": 1.5}, "num_frames must be an integer"),
+    ({"scenario": "S2A3", "frame_shape": (100, 110)}, "smaller than the map"),
+    ({"scenario": "S2A3", "frame_shape": "big"}, "frame_shape must be"),
+    ({"scenario": "S2A3", "render_mode": "human"}, "render_mode must be"),
+    ({"scenario": "S2A3", "wmap": CORRIDOR}, "exactly one of scenario"),
+    ({}, "exactly one of scenario"),
+    ({"scenario": "S9A9"}, "scenario: unknown scenario 'S9A9'; registered: S1A2-v0"),
+    ({"wmap": CORRIDOR}, "needs num_amrs"),
+])
+def test_bad_arguments(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        DispatchEnv(**kwargs)
+
+
+def test_bad_actions_and_options():
+    env, _, _ = env_on(CORRIDOR, (1, 3), [(1, 1)])
+    for action in (4, -1):
+        with pytest.raises(ValueError, match=r"action must be 0 \(N\), 1 \(S\), 2 \(W\) or 3 \(E\)"):
+            env.step(action)
+    with pytest.raises(ValueError, match="'state' or 'request'"):
+        env.reset(options={"seed": 1})
+    with pytest.raises(ValueError, match="must be a DispatchState"):
+        env.reset(options={"state": (1, 3)})
+    with pytest.raises(ValueError, match="no rollout"):
+        env.reset(options={"state": DispatchState.from_cells(CORRIDOR, (1, 1), [(1, 1)])})
+    with pytest.raises(ValueError, match="is for map"):
+        env.reset(options={"state": DispatchState.from_cells(LONG, (1, 3), [(1, 1)])})
+    fresh = DispatchEnv(wmap=CORRIDOR, num_amrs=1)
+    with pytest.raises(RuntimeError, match="reset"):
+        fresh.step(0)
+    with pytest.raises(RuntimeError, match="reset"):
+        fresh.expert_action()
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"agent": (0, 0)}, "agent: cell 0 is off the map or an obstacle"),
+    ({"pickups": []}, "at least one pickup"),
+    ({"pickups": [(1, 1), (1, 1)]}, "pickups must be distinct"),
+    ({"pickups": [(0, 1)]}, "pickups: obstacle"),
+    ({"amrs": [[(1, 2), (1, 4)]]}, r"amr_routes\[0\]: step 0 jumps"),
+    ({"amrs": [[(1, 2), (0, 2)]]}, r"amr_routes\[0\]: obstacle"),
+    ({"pickup_tasks": [1, 2]}, "one task id per pickup"),
+])
+def test_bad_states(kwargs, message):
+    args = {"agent": (1, 3), "pickups": [(1, 1)], "amrs": (), "pickup_tasks": None} | kwargs
+    with pytest.raises(ValueError, match=message):
+        DispatchState.from_cells(CORRIDOR, **args)
+
+
+# --------------------------------------------------------------------------- learning smoke test
+def test_qrdqn_cnn_policy_runs():
+    import torch
+    from sb3_contrib import QRDQN
+
+    torch.manual_seed(0)
+    env = gym.make("warehouse_marl/Dispatch-S2A3-v0", view="egocentric")
+    model = QRDQN(
+        "CnnPolicy", env, buffer_size=1000, learning_starts=268, batch_size=32, train_freq=4,  # 8 updates
+        policy_kwargs={"n_quantiles": 25}, seed=0, device="cpu", verbose=0,
+    )
+    model.learn(300)
+    assert model.num_timesteps == 300
+    assert model._n_updates == 8
+    action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
+    assert env.action_space.contains(int(action))
