@@ -20,6 +20,8 @@ from hypothesis import strategies as st
 
 from warehouse_marl.core import DOCK, OBSTACLE, SHELF, Decision, MapError, parse_map, route_table
 from warehouse_marl.envs.dispatch import (
+    ACTIVE_COLOUR,
+    AGENT_COLOUR,
     DISPATCH_ENV_IDS,
     PIXEL_ACTIVE_AMR,
     PIXEL_AGENT,
@@ -300,13 +302,24 @@ def test_registered_ids_observation_space():
 
 
 def test_render_rgb_array():
-    env = DispatchEnv(wmap=CORRIDOR, num_amrs=2, render_mode="rgb_array")
+    env = DispatchEnv(wmap=CORRIDOR, num_amrs=2, render_mode="rgb_array", render_scale=3)
     env.reset(seed=0, options={"state": DispatchState.from_cells(CORRIDOR, (1, 3), [(1, 1)], [[(1, 5)]])})
     image = env.render()
-    assert image.shape == (3, 9, 3) and image.dtype == np.uint8
-    assert tuple(image[0, 0]) == (0, 0, 0) and tuple(image[1, 2]) == (255, 255, 255)
-    assert len({tuple(image[1, c]) for c in (1, 3, 5)}) == 3  # pickup, agent, active AMR differ
+    assert image.dtype == np.uint8 and image.shape[1] == 9 * 3 and image.shape[0] > 3 * 3
+    agent, active = np.array(AGENT_COLOUR, np.uint8), np.array(ACTIVE_COLOUR, np.uint8)
+    assert (image == agent).all(-1).any() and (image == active).all(-1).any()
+    env.step(3)  # east: the path taken is drawn, so the frame changes
+    assert not np.array_equal(env.render(), image)
     assert DispatchEnv(wmap=CORRIDOR, num_amrs=1).render() is None
+
+
+def test_render_human_headless(monkeypatch):
+    pytest.importorskip("pygame")
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    env = DispatchEnv(scenario="S2A3", render_mode="human", render_scale=2)
+    env.reset(seed=0)
+    assert env.render() is None and env._viewer is not None
+    env.close()
 
 
 # --------------------------------------------------------------------------- generators
@@ -704,7 +717,7 @@ def test_fast_env_matches_reference_on_random_scenes(scene):
     ({"scenario": "S2A3", "num_frames": 1.5}, "num_frames must be an integer"),
     ({"scenario": "S2A3", "frame_shape": (100, 110)}, "smaller than the map"),
     ({"scenario": "S2A3", "frame_shape": "big"}, "frame_shape must be"),
-    ({"scenario": "S2A3", "render_mode": "human"}, "render_mode must be"),
+    ({"scenario": "S2A3", "render_mode": "video"}, "render_mode must be"),
     ({"scenario": "S2A3", "wmap": CORRIDOR}, "exactly one of scenario"),
     ({}, "exactly one of scenario"),
     ({"scenario": "S9A9"}, "scenario: unknown scenario 'S9A9'; registered: S1A2-v0"),

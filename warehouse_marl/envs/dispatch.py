@@ -24,7 +24,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from warehouse_marl.core import OBSTACLE, DispatchRequest, SimConfig, WarehouseMap, load_map
+from warehouse_marl.core import OBSTACLE, AmrState, DispatchRequest, SimConfig, WarehouseMap, load_map
 from warehouse_marl.envs.dispatch_state import (
     DesRequestStream,
     DispatchState,
@@ -33,6 +33,7 @@ from warehouse_marl.envs.dispatch_state import (
     sample_paper_state,
     state_from_request,
 )
+from warehouse_marl.render.rgb import AMR_COLOURS, PICKUP_COLOUR, MapCanvas
 from warehouse_marl.scenarios import V0_TRAFFIC, Scenario, get_scenario
 
 ACTIONS = ("N", "S", "W", "E")
@@ -67,14 +68,9 @@ OUTCOMES = ("success", "conflict", "timeout")
 
 _RADIUS2 = TRAFFIC_RADIUS_FT**2
 
-# RGB colours for render(): the paper's Figure 2 has white space and black obstacles.
-_PALETTE = np.zeros((256, 3), dtype=np.uint8)
-_PALETTE[PIXEL_EMPTY] = (255, 255, 255)
-_PALETTE[PIXEL_OBSTACLE] = (0, 0, 0)
-_PALETTE[PIXEL_PICKUP] = (0, 170, 0)
-_PALETTE[PIXEL_ACTIVE_AMR] = (220, 30, 30)
-_PALETTE[PIXEL_AGENT] = (30, 90, 255)
-_PALETTE.setflags(write=False)
+# Colours of rendered frames (the simulator's palette, warehouse_marl.render.rgb).
+ACTIVE_COLOUR = AMR_COLOURS[AmrState.TO_PICKUP]
+AGENT_COLOUR = (210, 0, 160)
 
 
 class _MapTables:
@@ -275,16 +271,20 @@ class DispatchEnv(gym.Env):
         num_frames: Frames stacked (the paper: 4).
         frame_shape: ``(H, W)`` of a frame; default the map's shape. The global
             view needs at least the map's shape.
-        render_mode: ``None`` or ``"rgb_array"`` (the newest frame in colour,
-            ``(H, W, 3) uint8``: white space, black obstacles, green pickups,
-            red active AMRs, blue dispatching AMR).
+        render_mode: ``None``; ``"rgb_array"``: ``render()`` returns the whole
+            floor in colour, ``(H, W, 3) uint8`` (the map, candidate pickups as
+            dark green dots, active AMRs in blue with their remaining routes,
+            the dispatching AMR in magenta with the path it has taken, and a
+            status line: step, passes, obstacle hits); ``"human"``: the same
+            in a pygame window at ``metadata["render_fps"]``.
+        render_scale: Pixels per cell of rendered frames.
 
     ## Version History
 
     * v0: initial version.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
 
     def __init__(
         self,
@@ -301,6 +301,7 @@ class DispatchEnv(gym.Env):
         num_frames: int = 4,
         frame_shape: tuple[int, int] | None = None,
         render_mode: str | None = None,
+        render_scale: int = 4,
     ):
         if (scenario is None) == (wmap is None):
             raise ValueError(
@@ -337,8 +338,10 @@ class DispatchEnv(gym.Env):
         if mode not in MODES:
             raise ValueError(f"DispatchEnv mode must be one of {MODES}, got {mode!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"DispatchEnv render_mode must be None or 'rgb_array', got {render_mode!r}")
+            raise ValueError(f"DispatchEnv render_mode must be None, 'rgb_array' or 'human', got {render_mode!r}")
         self.view, self.mode, self.render_mode = view, mode, render_mode
+        self.render_scale = _check_int("render_scale", render_scale, 1, 32)
+        self._canvas = self._viewer = None
         self.max_steps = _check_int("max_steps", max_steps, 1, 100_000)
         self.max_pickups = _check_int("max_pickups", max_pickups, 1, 100_000)
         self.num_frames = _check_int("num_frames", num_frames, 1, 64)
@@ -481,10 +484,36 @@ class DispatchEnv(gym.Env):
         return self._observation(), reward, False, False, {}
 
     def render(self):
-        """The newest frame in colour, ``(H, W, 3) uint8`` (``render_mode="rgb_array"``), else ``None``."""
-        if self.render_mode != "rgb_array":
+        """The floor now, ``(H, W, 3) uint8`` for ``render_mode="rgb_array"``; shown in a window for ``"human"``."""
+        if self.render_mode is None or self.state is None:
             return None
-        return _PALETTE[self._ring[self._head]]
+        if self._canvas is None:
+            self._canvas = MapCanvas(self.map, self.render_scale)
+        canvas = self._canvas
+        image = canvas.blank()
+        ahead = self._traj[self._t + 1 :]
+        for i in range(self.state.num_active):
+            canvas.fill(image, [row[i] for row in ahead], ACTIVE_COLOUR, alpha=0.45)
+        canvas.fill(image, self.state.pickups, PICKUP_COLOUR)
+        canvas.fill(image, self._path, AGENT_COLOUR, alpha=0.55)
+        for cell in self.amr_cells:
+            canvas.amr(image, cell, ACTIVE_COLOUR, loaded=False)
+        canvas.amr(image, self._agent, AGENT_COLOUR, loaded=False)
+        canvas.text(image, 0, f"STEP {self._t}/{self.max_steps}  PASSES {self._traffic}  OBSTACLE HITS {self._obstacle_hits}")
+        if self.render_mode == "human":
+            if self._viewer is None:
+                from warehouse_marl.render.viewer import Viewer
+
+                self._viewer = Viewer("warehouse_marl dispatching agent", self.metadata["render_fps"])
+            self._viewer.show(image)
+            return None
+        return image
+
+    def close(self):
+        """Close the window of ``render_mode="human"``, if open."""
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
 
     # ----------------------------------------------------------------- extras
     @property
