@@ -1,7 +1,7 @@
 # Developer shortcuts. Each target makes .venv on first use.
 PY := .venv/bin/python
 
-.PHONY: install test evaluate bench calibrate maps clean
+.PHONY: install test evaluate bench calibrate maps leaderboard clean
 
 .venv:
 	python3 -m venv .venv
@@ -21,6 +21,10 @@ bench: install  ## speed benchmarks
 
 calibrate: install  ## STD vs the paper's Tables 2-5 on dev seeds, with rule variants
 	$(PY) benchmarks/calibrate.py --variants
+
+leaderboard: install  ## score the baseline entries again (after any change to the simulator's numbers)
+	.venv/bin/warehouse-marl submit leaderboard/baselines/std.py --name std --overwrite --workers 2
+	.venv/bin/warehouse-marl submit leaderboard/baselines/random.py --name random --overwrite --workers 2
 
 maps: install  ## regenerate maps/S1.txt and maps/S2.txt (then scenario versions need a bump)
 	$(PY) tools/make_maps.py

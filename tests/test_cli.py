@@ -265,3 +265,27 @@ def test_sim_speed_benchmark_quick():
     for sid in ("S1A2-v0", "S2A3-v0", "S2A4-v0"):
         assert sid in proc.stdout
     assert "reps/s" in proc.stdout and "route table" in proc.stdout
+
+
+# --------------------------------------------------------------------------- submit and leaderboard (tests/test_leaderboard.py has the rest)
+def test_submit_and_leaderboard_help_document_every_flag(capsys):
+    code, out, _ = run_cli(capsys, "submit", "--help")
+    assert code == 0
+    for flag in ("POLICY_FILE", "--name", "--weights", "--workers", "--overwrite", "--check", "--decision-timeout",
+                 "--setup-timeout", "--time-limit", "--leaderboard-dir", "--no-progress"):
+        assert flag in out
+    code, out, _ = run_cli(capsys, "leaderboard", "--help")
+    assert code == 0
+    for flag in ("--leaderboard-dir", "--markdown", "--write"):
+        assert flag in out
+    code, out, _ = run_cli(capsys, "--help")
+    assert code == 0 and "submit" in out and "leaderboard" in out
+
+
+def test_submit_timeout_defaults_are_the_sandbox_defaults():
+    from warehouse_marl.cli import build_parser
+    from warehouse_marl.evaluation.sandbox import Limits
+
+    args = build_parser().parse_args(["submit", "x.py"])
+    assert (args.decision_timeout, args.setup_timeout, args.time_limit) == (
+        Limits().decision_s, Limits().setup_s, Limits().total_s)

@@ -6,10 +6,19 @@ Subcommands:
   the paper's Tables 2-5 (traffic, distance, makespan, MFT: mean and std per
   policy, paired difference to the first policy), or JSON with ``--json``.
 * ``scenarios``: list the registered scenarios.
+* ``submit``: score a policy file (``leaderboard/README.md`` documents the
+  format) on S1A2, S2A3 and S2A4 with the official seeds, in separate
+  processes with time limits, and add its entry to the leaderboard; with
+  ``--check``, a quick validation on dev seeds that writes nothing.
+* ``leaderboard``: print the current leaderboard (``--write`` regenerates its
+  README tables and chart from the entries).
 
-Example::
+Examples::
 
     warehouse-marl evaluate --scenario all --policy std,random --replications 100 --workers 4
+    warehouse-marl submit --check my_policy.py
+    warehouse-marl submit my_policy.py --name my-team --workers 2
+    warehouse-marl leaderboard
 
 Bad arguments print one line on stderr and exit with status 2. Heavy modules
 (numpy, the simulator) are imported only once a subcommand runs.
@@ -136,7 +145,128 @@ def build_parser() -> argparse.ArgumentParser:
         description="List the registered scenarios: id, map file, AMRs, tasks, map sha256 prefix, description.",
     )
     sc.set_defaults(handler=_cmd_scenarios)
+    _add_submit_parser(sub)
+    _add_leaderboard_parser(sub)
     return parser
+
+
+def _positive_float(text: str) -> float:
+    """argparse type: a finite number > 0 (seconds)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {text!r}") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {text}")
+    return value
+
+
+def _add_leaderboard_dir(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--leaderboard-dir",
+        default="leaderboard",
+        metavar="DIR",
+        help=(
+            "the leaderboard folder, holding entries/*.json, README.md and chart.png (default: 'leaderboard' in "
+            "the current directory, i.e. the repository's when run from a checkout)"
+        ),
+    )
+
+
+def _add_submit_parser(sub) -> None:
+    from warehouse_marl.evaluation.sandbox import Limits  # light: the package import already loaded numpy
+
+    defaults = Limits()
+    su = sub.add_parser(
+        "submit",
+        help="score a policy file on S1A2/S2A3/S2A4 (official seeds) and add it to the leaderboard",
+        description=(
+            "Score a policy file on S1A2, S2A3 and S2A4 with the official seeds (100 replications each), paired "
+            "with STD on the same seeds, and write leaderboard/entries/NAME.json; then regenerate the "
+            "leaderboard's README tables and chart. The file defines make_policy(weights_path) -> policy "
+            "(leaderboard/README.md documents the format). It runs in separate processes with time limits; a "
+            "policy that fails to import, raises, hangs or returns an invalid choice is rejected with one message "
+            "naming the scenario, seed and decision, and nothing is written (exit status 1)."
+        ),
+    )
+    su.add_argument("policy_file", metavar="POLICY_FILE", help="the Python file that defines make_policy(weights_path)")
+    su.add_argument(
+        "--name",
+        metavar="NAME",
+        help=(
+            "the entry's name: 1-64 lowercase letters, digits, '.', '_' or '-' (the file entries/NAME.json); "
+            "required unless --check"
+        ),
+    )
+    su.add_argument(
+        "--weights",
+        metavar="FILE",
+        help="a weights file, passed by absolute path to make_policy (the harness never loads it); its sha256 is "
+        "recorded in the entry",
+    )
+    su.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=1,
+        metavar="K",
+        help="worker processes for the policy (and for STD); the entry's numbers are identical for any K (default: 1)",
+    )
+    su.add_argument("--overwrite", action="store_true", help="replace an existing entry of the same name")
+    su.add_argument(
+        "--check",
+        action="store_true",
+        help="a quick validation instead: run the policy on a few dev seeds per scenario (never the official "
+        "ones) under the same sandbox and limits, print its means next to STD's, and write nothing",
+    )
+    su.add_argument(
+        "--decision-timeout",
+        type=_positive_float,
+        default=defaults.decision_s,
+        metavar="SECONDS",
+        help=f"wall-clock limit of one policy(request) call (and of reset(rng)) "
+        f"(default: {defaults.decision_s:g})",
+    )
+    su.add_argument(
+        "--setup-timeout",
+        type=_positive_float,
+        default=defaults.setup_s,
+        metavar="SECONDS",
+        help=f"wall-clock limit of importing the file in a worker, and of one make_policy call "
+        f"(default: {defaults.setup_s:g})",
+    )
+    su.add_argument(
+        "--time-limit",
+        type=_positive_float,
+        default=defaults.total_s,
+        metavar="SECONDS",
+        help=f"wall-clock limit of the whole run of the policy (default: {defaults.total_s:g})",
+    )
+    _add_leaderboard_dir(su)
+    su.add_argument("--no-progress", action="store_true", help="do not show the progress bar (on stderr)")
+    su.set_defaults(handler=_cmd_submit)
+
+
+def _add_leaderboard_parser(sub) -> None:
+    le = sub.add_parser(
+        "leaderboard",
+        help="print the current leaderboard",
+        description=(
+            "Print the leaderboard from its entries: the ranking (score = mean over the scenarios of the entry's "
+            "mean makespan over STD's on the same seeds; lower is better) and a table per scenario in the paper's "
+            "layout. Every entry is validated against the schema first; an invalid one is reported (file and "
+            "field) with exit status 1."
+        ),
+    )
+    _add_leaderboard_dir(le)
+    le.add_argument(
+        "--markdown", action="store_true", help="print the generated Markdown (what README.md holds) instead of text"
+    )
+    le.add_argument(
+        "--write",
+        action="store_true",
+        help="also regenerate README.md (below its generated marker) and chart.png from the entries, atomically",
+    )
+    le.set_defaults(handler=_cmd_leaderboard)
 
 
 # --------------------------------------------------------------------------- argument resolution
@@ -364,6 +494,69 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
     widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
     for row in [header, ["-" * w for w in widths], *rows]:
         print("  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip())
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------- submit and leaderboard
+def _cmd_submit(args: argparse.Namespace) -> int:
+    from warehouse_marl.core import MapError
+    from warehouse_marl.evaluation import leaderboard as lb
+    from warehouse_marl.evaluation import submission
+    from warehouse_marl.evaluation.sandbox import Limits, SubmissionRejected
+
+    where = f"{PROG} submit"
+    limits = Limits(args.decision_timeout, args.setup_timeout, args.time_limit)
+    try:
+        if args.name is not None:
+            submission.validate_name(args.name)
+        if args.check:
+            blocks = submission.check(args.policy_file, args.weights, args.workers, limits, not args.no_progress)
+            sys.stdout.write(submission.format_check(blocks))
+            return EXIT_OK
+        if args.name is None:
+            raise UsageError("--name NAME is required (or pass --check for a quick validation that writes nothing)")
+        result = submission.submit(
+            args.policy_file, args.name, args.weights, args.leaderboard_dir, args.workers, args.overwrite, limits,
+            not args.no_progress,
+        )
+    except submission.SubmissionError as exc:
+        raise UsageError(str(exc)) from None
+    except SubmissionRejected as exc:
+        print(f"{where}: rejected: {exc}; nothing was written", file=sys.stderr)
+        return EXIT_FAILURE
+    except (lb.EntryError, lb.LeaderboardError) as exc:
+        print(f"{where}: error: the leaderboard is invalid, nothing was written: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    except MapError as exc:
+        print(f"{where}: error: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    entry = result.entry
+    truncated = sum(b["truncated"] for b in entry["scenarios"].values())
+    if truncated:
+        print(f"{where}: warning: {truncated} replication(s) hit max_steps before delivering every task",
+              file=sys.stderr)
+    print(
+        f"Scored {entry['name']!r} on {', '.join(entry['scenarios'])} ({entry['replications']} {entry['seed_set']} "
+        f"replications each) in {entry['wall_time_s']:.1f} s: score {result.score:.3f}, rank {result.rank} of "
+        f"{result.num_entries}."
+    )
+    print("Wrote " + ", ".join(str(p) for p in result.written) + ".")
+    return EXIT_OK
+
+
+def _cmd_leaderboard(args: argparse.Namespace) -> int:
+    from warehouse_marl.evaluation import leaderboard as lb
+
+    try:
+        entries = lb.load_entries(args.leaderboard_dir)
+        if args.write:
+            written = lb.regenerate(args.leaderboard_dir, entries)
+    except (lb.EntryError, lb.LeaderboardError) as exc:
+        print(f"{PROG} leaderboard: error: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    sys.stdout.write(lb.render_markdown(entries) if args.markdown else lb.render_text(entries))
+    if args.write:
+        print("Wrote " + ", ".join(str(p) for p in written) + ".", file=sys.stderr)
     return EXIT_OK
 
 

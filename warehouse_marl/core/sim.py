@@ -396,6 +396,8 @@ class Simulation:
         cells = []
         if waypoints is not None:
             height, width = self.map.shape
+            if isinstance(waypoints, (str, bytes)):
+                raise InvalidDecision(f"{where}: waypoints must be a sequence of (row, col), got {waypoints!r}")
             try:
                 points = [tuple(p) for p in waypoints]
             except TypeError:

@@ -1,0 +1,401 @@
+"""Submissions: score a user's policy file and add it to the leaderboard.
+
+:func:`submit` is what ``warehouse-marl submit my_policy.py --name NAME`` does:
+
+1. check the arguments (the file, the weights, the name; an existing entry
+   needs ``overwrite``) and that the leaderboard's current entries are valid,
+   so a broken table is reported before minutes of scoring, not after;
+2. run STD (the built-in ``std`` policy, trusted code, in this process or a
+   pool) on the same seeds, for the paired differences;
+3. run the policy file in separate processes with time limits
+   (:mod:`warehouse_marl.evaluation.sandbox`) on S1A2, S2A3 and S2A4 with the
+   official seeds, 100 replications each; any failure rejects the submission
+   and nothing is written;
+4. build the entry (schema: :mod:`warehouse_marl.evaluation.leaderboard`),
+   validate it, and render the README tables and the chart in memory;
+5. write ``entries/NAME.json``, ``chart.png`` and ``README.md``, each
+   atomically (temporary file, then rename).
+
+:func:`check` runs steps 2-3 on a few *dev* seeds and writes nothing: a quick
+validation before the real run.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import warnings
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Iterator, Sequence
+
+from warehouse_marl.evaluation import leaderboard as lb
+from warehouse_marl.evaluation.runner import MEASURES, evaluate
+from warehouse_marl.evaluation.sandbox import (
+    Limits,
+    SandboxResult,
+    SubmissionRejected,
+    check_policy_path,
+    run_policy_file,
+)
+from warehouse_marl.evaluation.seeds import seeds_for
+from warehouse_marl.evaluation.stats import mean, paired_difference, summarize
+from warehouse_marl.scenarios import Scenario, get_scenario
+
+LEADERBOARD_SCENARIOS = ("S1A2", "S2A3", "S2A4")
+"""The scenarios every entry is scored on (their latest versions)."""
+
+OFFICIAL_REPLICATIONS = 100
+"""Replications per scenario of an entry: the whole official seed set."""
+
+CHECK_REPLICATIONS = 5
+"""Replications per scenario of ``submit --check`` (dev seeds)."""
+
+BASELINE = "std"
+"""The registered policy every entry is paired against."""
+
+
+class SubmissionError(ValueError):
+    """A bad argument to a submission (file, weights, name, existing entry); nothing was run or written."""
+
+
+@dataclass(frozen=True)
+class SubmitResult:
+    """What :func:`submit` did.
+
+    Attributes:
+        entry: The entry written.
+        entry_path: Its file.
+        written: Every file written, in order (entry, chart, README).
+        rank: The entry's place in the new ranking (1 is best).
+        num_entries: Entries in the new ranking.
+        score: The entry's score (mean relative makespan; STD is 1).
+    """
+
+    entry: dict
+    entry_path: Path
+    written: list[Path]
+    rank: int
+    num_entries: int
+    score: float
+
+
+# --------------------------------------------------------------------------- arguments
+def validate_name(name: str) -> str:
+    """An entry name, checked against :data:`~warehouse_marl.evaluation.leaderboard.NAME_PATTERN`.
+
+    Raises:
+        SubmissionError: Not a valid name; the message says what is allowed.
+    """
+    if not isinstance(name, str) or not lb.NAME_PATTERN.match(name):
+        raise SubmissionError(
+            f"--name {name!r}: use 1-64 lowercase letters, digits, '.', '_' or '-', starting with a letter or digit "
+            "(it becomes the file name entries/NAME.json)"
+        )
+    return name
+
+
+def _check_paths(policy_file, weights) -> tuple[Path, Path | None]:
+    try:
+        path = check_policy_path(policy_file)
+    except ValueError as exc:
+        raise SubmissionError(str(exc)) from None
+    weights_path = None
+    if weights is not None:
+        weights_path = Path(weights).expanduser()
+        if not weights_path.is_file():
+            raise SubmissionError(f"--weights {str(weights)!r}: no such file")
+        weights_path = weights_path.resolve()
+    return path, weights_path
+
+
+def leaderboard_scenarios() -> list[Scenario]:
+    """The latest registered versions of :data:`LEADERBOARD_SCENARIOS`."""
+    return [get_scenario(name) for name in LEADERBOARD_SCENARIOS]
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+# --------------------------------------------------------------------------- scoring
+def _std_rows(scenarios: Sequence[Scenario], seed_set: str, replications: int, workers: int) -> list[list[dict]]:
+    """STD's per-replication measures on each scenario's seeds (trusted code: no sandbox)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a truncated STD replication is still STD's number
+        results = evaluate(scenarios, [BASELINE], replications, seed_set, workers, progress=False)
+    return [r["policies"][BASELINE]["per_replication"] for r in results]
+
+
+def _nan_to_none(value):
+    """``value`` with NaN floats replaced by ``None`` (JSON has no NaN)."""
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _nan_to_none(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_nan_to_none(v) for v in value]
+    return value
+
+
+def scenario_block(scenario: Scenario, rows: Sequence[dict], std_rows: Sequence[dict], truncated: int) -> dict:
+    """An entry's ``scenarios[ID]`` object from the policy's and STD's replications on the same seeds."""
+    if [r["seed"] for r in rows] != [r["seed"] for r in std_rows]:
+        raise ValueError(f"{scenario.id}: the policy's and STD's replications are not on the same seeds")
+    metrics, diffs = {}, {}
+    for m in MEASURES:
+        values = [r[m] for r in rows]
+        base = [r[m] for r in std_rows]
+        metrics[m] = summarize(values)
+        diffs[m] = {"std_mean": mean(base), **paired_difference(base, values, lb.CONFIDENCE).as_dict()}
+    return _nan_to_none({
+        "map_sha256": scenario.map_sha256 or scenario.load_map().sha256,
+        "truncated": int(truncated),
+        "metrics": metrics,
+        "per_replication": [dict(r) for r in rows],
+        "vs_std": diffs,
+    })
+
+
+def build_entry(
+    name: str,
+    policy_file: Path,
+    weights: Path | None,
+    scenarios: Sequence[Scenario],
+    seed_set: str,
+    replications: int,
+    result: SandboxResult,
+    std_rows: Sequence[Sequence[dict]],
+    workers: int,
+    limits: Limits,
+    date: datetime | None = None,
+) -> dict:
+    """The entry (schema: :mod:`warehouse_marl.evaluation.leaderboard`) of a scored policy."""
+    from warehouse_marl import __version__
+
+    date = date or datetime.now(timezone.utc)
+    return {
+        "schema_version": lb.SCHEMA_VERSION,
+        "name": name,
+        "policy_file": policy_file.name,
+        "policy_sha256": _sha256(policy_file),
+        "weights_file": None if weights is None else weights.name,
+        "weights_sha256": None if weights is None else _sha256(weights),
+        "package_version": __version__,
+        "seed_set": seed_set,
+        "replications": replications,
+        "date": date.astimezone(timezone.utc).strftime(lb.DATE_FORMAT),
+        "wall_time_s": round(result.wall_time_s, 2),
+        "workers": workers,
+        "limits": limits.as_dict(),
+        "scenarios": {
+            s.id: scenario_block(s, rows, std, trunc)
+            for s, rows, std, trunc in zip(scenarios, result.per_replication, std_rows, result.truncated)
+        },
+    }
+
+
+def iter_entry_json(entry: dict) -> Iterator[str]:
+    """The entry as JSON text, in pieces: two-space indents, one line per replication and per leaf object.
+
+    Raises:
+        ValueError: A NaN or infinite number (JSON has none), at the point it is reached.
+    """
+    import json
+
+    def leafy(value) -> bool:
+        if isinstance(value, dict):
+            return all(not isinstance(v, (dict, list)) for v in value.values())
+        if isinstance(value, list):
+            return all(not isinstance(v, (dict, list)) for v in value)
+        return True
+
+    def walk(value, pad: str) -> Iterator[str]:
+        if leafy(value):
+            yield json.dumps(value, allow_nan=False)
+            return
+        inner = pad + "  "
+        items = list(value.items()) if isinstance(value, dict) else list(enumerate(value))
+        yield "{\n" if isinstance(value, dict) else "[\n"
+        for i, (key, item) in enumerate(items):
+            yield inner + (json.dumps(key) + ": " if isinstance(value, dict) else "")
+            yield from walk(item, inner)
+            yield ",\n" if i < len(items) - 1 else "\n"
+        yield pad + ("}" if isinstance(value, dict) else "]")
+
+    yield from walk(entry, "")
+    yield "\n"
+
+
+def write_entry(entry: dict, path: str | Path) -> Path:
+    """Write an entry atomically: a crash or an error midway leaves no partial file (and any old one intact)."""
+    return lb.atomic_write(path, iter_entry_json(entry))
+
+
+def score_policy(
+    policy_file: str | Path,
+    weights: str | Path | None = None,
+    scenarios: Sequence[Scenario] | None = None,
+    seed_set: str = "official",
+    replications: int = OFFICIAL_REPLICATIONS,
+    workers: int = 1,
+    limits: Limits = Limits(),
+    progress: bool = True,
+    label: str = "scoring",
+) -> tuple[SandboxResult, list[list[dict]]]:
+    """Run STD and, sandboxed, the policy file on the first ``replications`` seeds of each scenario.
+
+    Returns:
+        ``(sandbox result, STD's per-replication rows per scenario)``.
+
+    Raises:
+        SubmissionError: Bad file or weights path.
+        SubmissionRejected: The policy failed.
+        warehouse_marl.core.MapError: A scenario's map is missing or changed.
+    """
+    path, weights_path = _check_paths(policy_file, weights)
+    scenarios = list(scenarios) if scenarios is not None else leaderboard_scenarios()
+    seeds = [seeds_for(s.id, seed_set, replications) for s in scenarios]
+    std_rows = _std_rows(scenarios, seed_set, replications, workers)
+    result = run_policy_file(path, scenarios, seeds, weights_path, workers, limits, progress, label)
+    return result, std_rows
+
+
+# --------------------------------------------------------------------------- submit and check
+def submit(
+    policy_file: str | Path,
+    name: str,
+    weights: str | Path | None = None,
+    directory: str | Path = "leaderboard",
+    workers: int = 1,
+    overwrite: bool = False,
+    limits: Limits = Limits(),
+    progress: bool = True,
+    scenarios: Sequence[Scenario] | None = None,
+    replications: int = OFFICIAL_REPLICATIONS,
+) -> SubmitResult:
+    """Score a policy file and add its entry to a leaderboard folder (see the module docstring).
+
+    Args:
+        policy_file: The ``.py`` file defining ``make_policy(weights_path)``.
+        name: The entry's name (:func:`validate_name`).
+        weights: A file passed to ``make_policy`` by path, recorded by sha256.
+        directory: The leaderboard folder (created if missing).
+        workers: Worker processes; the entry is identical for any number.
+        overwrite: Replace an existing entry of the same name.
+        limits: Time limits of the policy.
+        progress: Show a progress bar on stderr.
+        scenarios: Override the scenarios (tests, custom studies); default
+            :data:`LEADERBOARD_SCENARIOS`.
+        replications: Official seeds per scenario; default all 100.
+
+    Raises:
+        SubmissionError: Bad arguments, or the name is taken without ``overwrite``.
+        SubmissionRejected: The policy failed; nothing was written.
+        warehouse_marl.evaluation.leaderboard.EntryError: An existing entry is invalid.
+        warehouse_marl.evaluation.leaderboard.LeaderboardError: The entries cannot share a table.
+    """
+    validate_name(name)
+    _check_paths(policy_file, weights)
+    if workers < 1:
+        raise SubmissionError(f"--workers must be >= 1, got {workers}")
+    directory = Path(directory)
+    target = lb.entry_path(directory, name)
+    if target.exists() and not overwrite:
+        raise SubmissionError(f"entry {name!r} already exists ({target}); pass --overwrite to replace it")
+    others = [e for e in lb.load_entries(directory) if e["name"] != name]  # fail now on a broken table
+    for other in others[:1]:
+        if other["replications"] != replications:
+            raise lb.LeaderboardError(
+                f"{lb.entry_path(directory, other['name'])}: field replications: {other['replications']} differs "
+                f"from this run's {replications}; entries in one table must be scored on the same seeds"
+            )
+    scenarios = list(scenarios) if scenarios is not None else leaderboard_scenarios()
+    result, std_rows = score_policy(policy_file, weights, scenarios, "official", replications, workers, limits,
+                                    progress, label=f"scoring {name}")
+    path, weights_path = _check_paths(policy_file, weights)
+    entry = build_entry(name, path, weights_path, scenarios, "official", replications, result, std_rows, workers,
+                        limits)
+    lb.validate_entry(entry, f"new entry {name!r}")
+    entries = sorted([*others, entry], key=lambda e: e["name"])
+    lb.check_compatible(entries)
+    readme = directory / "README.md"
+    current = readme.read_text(encoding="utf-8") if readme.is_file() else None
+    readme_text = lb.readme_text(current, entries)
+    chart = lb.render_chart(entries)
+    lb.entries_dir(directory).mkdir(parents=True, exist_ok=True)
+    if target.exists() and not overwrite:  # someone else took the name while we were scoring
+        raise SubmissionError(f"entry {name!r} already exists ({target}); pass --overwrite to replace it")
+    written = [write_entry(entry, target), lb.atomic_write(directory / "chart.png", chart),
+               lb.atomic_write(readme, readme_text)]
+    ranked = lb.rank(entries)
+    position = next(i for i, r in enumerate(ranked, 1) if r["entry"]["name"] == name)
+    return SubmitResult(entry, target, written, position, len(entries), ranked[position - 1]["score"])
+
+
+def check(
+    policy_file: str | Path,
+    weights: str | Path | None = None,
+    workers: int = 1,
+    limits: Limits = Limits(),
+    progress: bool = True,
+    scenarios: Sequence[Scenario] | None = None,
+    replications: int = CHECK_REPLICATIONS,
+) -> list[dict]:
+    """A quick validation of a policy file on the first dev seeds; writes nothing.
+
+    The same sandbox and limits as :func:`submit`, on ``replications`` *dev*
+    seeds per scenario (never the official ones).
+
+    Returns:
+        Per scenario, the ``scenarios[ID]`` block an entry would have (on dev
+        seeds), with ``"scenario"`` added.
+
+    Raises:
+        SubmissionError: Bad file or weights path.
+        SubmissionRejected: The policy failed.
+    """
+    scenarios = list(scenarios) if scenarios is not None else leaderboard_scenarios()
+    result, std_rows = score_policy(policy_file, weights, scenarios, "dev", replications, workers, limits, progress,
+                                    label="checking")
+    return [
+        {"scenario": s.id, **scenario_block(s, rows, std, trunc)}
+        for s, rows, std, trunc in zip(scenarios, result.per_replication, std_rows, result.truncated)
+    ]
+
+
+def format_check(blocks: Sequence[dict]) -> str:
+    """A short text report of :func:`check`: per scenario, the policy's and STD's means."""
+    n = len(blocks[0]["per_replication"]) if blocks else 0
+    lines = [f"Check passed: {n} dev replications per scenario ran without error; nothing was written.", ""]
+    header = ["Scenario"]
+    for m in MEASURES:
+        header += [m, "STD"]
+    rows = []
+    for b in blocks:
+        cells = [b["scenario"]]
+        for m in MEASURES:
+            cells += [_fmt(b["metrics"][m]["mean"]), _fmt(b["vs_std"][m]["std_mean"])]
+        rows.append(cells)
+    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
+    for row in [header, ["-" * w for w in widths], *rows]:
+        lines.append("  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(row, widths))))
+    truncated = sum(b["truncated"] for b in blocks)
+    if truncated:
+        lines.append(f"warning: {truncated} replication(s) hit max_steps before delivering every task")
+    lines.append("")
+    lines.append("Means of the policy and of STD on the same dev seeds (not the official ones); submit without --check "
+                 "to score on the official seeds.")
+    return "\n".join(lines) + "\n"
+
+
+def _fmt(value) -> str:
+    return "n/a" if value is None else f"{value:.2f}"
+
+
+__all__ = [
+    "BASELINE", "CHECK_REPLICATIONS", "LEADERBOARD_SCENARIOS", "OFFICIAL_REPLICATIONS", "SubmissionError",
+    "SubmissionRejected", "SubmitResult", "build_entry", "check", "format_check", "iter_entry_json",
+    "leaderboard_scenarios", "scenario_block", "score_policy", "submit", "validate_name", "write_entry",
+]
