@@ -122,3 +122,21 @@ def test_rendering_does_not_import_pygame_or_imageio():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=dict(os.environ))
     assert out.stdout.split() == ["False", "False"]
+
+
+def test_render_command(tmp_path, capsys):
+    from warehouse_marl.cli import main
+
+    out = tmp_path / "run.gif"
+    assert main(["render", "--scenario", "S1A2", "--seed", "1", "--out", str(out), "--scale", "1", "--every", "20",
+                 "--no-progress"]) == 0
+    assert out.is_file() and "frames of S1A2-v0 under 'std', seed 1" in capsys.readouterr().out
+    for argv, message in (
+        (["--out", str(tmp_path / "x.avi")], "--out must end in .mp4 or .gif"),
+        (["--out", str(tmp_path / "nowhere" / "x.gif")], "does not exist"),
+        (["--out", str(out), "--policy", "std,random"], "--policy must name one policy"),
+        (["--out", str(out), "--scenario", "all"], "--scenario must name one scenario"),
+        (["--out", str(out), "--scenario", "S9"], "unknown scenario 'S9'"),
+    ):
+        assert main(["render", *argv]) == 2
+        assert message in capsys.readouterr().err

@@ -106,7 +106,12 @@ def write_video(frames, path: str | Path, fps: float = 10.0, total: int | None =
 
 def render_replication(scenario, policy, seed: int, out: str | Path, scale: int = 4, fps: float = 10.0,
                        every: int = 1, progress: bool = True) -> int:
-    """Write a video of one replication of ``scenario`` under ``policy``; return its frame count."""
-    sim = scenario.simulation(seed)
-    # A frame per boundary; the final count is known only at the end, so the bar shows progress, not a total.
-    return write_video(simulation_frames(sim, policy, scale, every), out, fps=fps, progress=progress)
+    """Write a video of one replication of ``scenario`` under ``policy``; return its frame count.
+
+    The replication runs once without frames first (milliseconds) to learn its
+    length for the progress bar; ``policy.reset`` makes the second run identical.
+    """
+    makespan = scenario.simulation(seed).run(policy).makespan
+    total = len(range(0, makespan + 1, every)) + (makespan % every != 0)
+    frames = simulation_frames(scenario.simulation(seed), policy, scale, every)
+    return write_video(frames, out, fps=fps, total=total, progress=progress)
