@@ -140,3 +140,50 @@ def test_render_command(tmp_path, capsys):
     ):
         assert main(["render", *argv]) == 2
         assert message in capsys.readouterr().err
+
+
+def test_aec_env_frames_and_human_mode(monkeypatch):
+    import warehouse_marl
+
+    env = warehouse_marl.env(scenario="S1A2", render_mode="rgb_array", render_scale=2)
+    env.reset(seed=3)
+    first = env.render()
+    assert first.dtype == np.uint8 and first.shape == MapCanvas(get_scenario("S1A2").load_map(), 2).shape
+    for agent in env.agent_iter(6):
+        _, _, term, trunc, _ = env.last()
+        env.step(None if term or trunc else int(np.flatnonzero(env.observe(agent)["action_mask"])[0]))
+    assert not np.array_equal(env.render(), first)
+    pytest.importorskip("pygame")
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    human = warehouse_marl.env(scenario="S1A2", render_mode="human", render_scale=1)
+    human.reset(seed=0)
+    assert human.render() is None
+    human.close()
+
+
+def test_record_video_wrappers(tmp_path):
+    pytest.importorskip("moviepy")
+    import gymnasium
+    from gymnasium.wrappers import RecordVideo
+    from pettingzoo.utils.wrappers import RecordVideo as AecRecordVideo
+
+    import warehouse_marl
+
+    gym_env = RecordVideo(gymnasium.make("warehouse_marl/Dispatch-S2A3-v0", render_mode="rgb_array", render_scale=1),
+                          str(tmp_path / "gym"), episode_trigger=lambda episode: True)
+    gym_env.reset(seed=0)
+    done = False
+    while not done:
+        _, _, term, trunc, _ = gym_env.step(gym_env.unwrapped.expert_action())
+        done = term or trunc
+    gym_env.close()
+    assert list((tmp_path / "gym").glob("*.mp4"))
+
+    aec = AecRecordVideo(warehouse_marl.raw_env(scenario="S1A2", render_mode="rgb_array", render_scale=1),
+                         str(tmp_path / "aec"), episode_trigger=lambda episode: True)
+    aec.reset(seed=0)
+    for agent in aec.agent_iter():
+        _, _, term, trunc, _ = aec.last()
+        aec.step(None if term or trunc else int(np.flatnonzero(aec.observe(agent)["action_mask"])[0]))
+    aec.close()
+    assert list((tmp_path / "aec").glob("*.mp4"))
