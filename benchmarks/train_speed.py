@@ -197,8 +197,46 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"(SB3's default layout: {replay['sb3_default_per_transition']:,} B)")
     print(f"  add {replay['add_first_us']:.1f} us while first filling, {replay['add_us']:.1f} us after; "
           f"sample(32) {replay['sample_ms']:.2f} ms, update_priorities(32) {replay['update_priorities_ms']:.3f} ms")
+    decision = paper_dqn_decision_times(args.repeats)
+    if decision:
+        print("\npaper-dqn decision time (the shipped model, live requests of STD replications on dev seeds):")
+        for name, row in decision.items():
+            print(f"  {name}: {row['ms']:.1f} ms per decision (mean over {row['n']}), "
+                  f"{row['steps']:.1f} rollout steps per decision")
     print(f"\nload average at end {os.getloadavg()[0]:.2f}")
     return 0
+
+
+def paper_dqn_decision_times(replications: int) -> dict:
+    """Mean wall time of one ``paper-dqn`` decision per scenario (empty if no model is shipped)."""
+    import time
+
+    from warehouse_marl.evaluation.seeds import seeds_for
+    from warehouse_marl.policies import make_policy
+    from warehouse_marl.policies.paper_dqn import _task_at_agent, models_dir
+    from warehouse_marl.scenarios import get_scenario
+
+    out = {}
+    policy = make_policy("paper-dqn")
+    std = make_policy("std")
+    for name in ("S1A2", "S2A3", "S2A4"):
+        scenario = get_scenario(name)
+        if not (models_dir() / scenario.load_map().name / "model.pt").is_file():
+            continue
+        spent, count, steps = 0.0, 0, 0
+        for seed in seeds_for(scenario.id, "dev", min(replications, 5)):
+            sim = scenario.simulation(seed)
+            while sim.request is not None:
+                request = sim.request
+                if _task_at_agent(request) is None:
+                    start = time.perf_counter()
+                    info = policy.model_for(request).rollout(request)
+                    spent += time.perf_counter() - start
+                    count += 1
+                    steps += info["steps"]
+                sim.dispatch(std(request))
+        out[name] = {"ms": 1000 * spent / max(count, 1), "n": count, "steps": steps / max(count, 1)}
+    return out
 
 
 if __name__ == "__main__":

@@ -148,7 +148,42 @@ def build_parser() -> argparse.ArgumentParser:
     _add_submit_parser(sub)
     _add_leaderboard_parser(sub)
     _add_render_parser(sub)
+    _add_train_parser(sub)
     return parser
+
+
+def _add_train_parser(sub) -> None:
+    tr = sub.add_parser(
+        "train",
+        help="train the paper's DQN on the dispatching-agent env",
+        description="Train the paper's DQN (QR-DQN with a dueling head, double-Q targets and prioritized replay) "
+        "on the dispatching-agent env, writing weights, config, CSV logs, checkpoints and a Figure 3 plot into "
+        "--out. Needs the rl extra: pip install torch==2.13.0 \"warehouse-marl[rl]\".",
+    )
+    tr.add_argument("--scenario", default="S2A3", help="scenario whose map and fleet the episodes use (default: S2A3)")
+    tr.add_argument("--recipe", choices=("cpu", "paper"), default="cpu",
+                    help="cpu: compact net, egocentric view, des episodes, expert demonstrations, margin loss, "
+                    "3-step returns (ours; the shipped models); paper: Table 1 net, global view, paper episodes, "
+                    "no aids (default: cpu)")
+    tr.add_argument("--arch", choices=("compact", "paper"), default=None, help="network (default: the recipe's)")
+    tr.add_argument("--timesteps", type=_positive_int, default=100_000, help="env steps to train (default: 100000)")
+    tr.add_argument("--out", required=True, help="the run's folder")
+    tr.add_argument("--view", choices=("global", "egocentric"), default=None, help="observation view (default: the recipe's)")
+    tr.add_argument("--mode", choices=("paper", "des"), default=None, help="episode generator (default: the recipe's)")
+    tr.add_argument("--demos", type=int, default=None, help="expert demonstration transitions (default: the recipe's)")
+    tr.add_argument("--exploration-fraction", type=float, default=None,
+                    help="fraction of training over which epsilon falls linearly from 1 to 0 (default: the recipe's)")
+    tr.add_argument("--shaping", type=float, default=None,
+                    help="potential-based shaping per grid step to the nearest pickup (ours; 0 = off; "
+                    "default: the recipe's)")
+    tr.add_argument("--eval-every", type=int, default=10_000, help="env steps between held-out evaluations (default: 10000)")
+    tr.add_argument("--eval-seeds", type=_positive_int, default=10, help="dev seeds per evaluation (default: 10)")
+    tr.add_argument("--checkpoint-every", type=_positive_int, default=10_000, help="env steps between checkpoints")
+    tr.add_argument("--seed", type=int, default=0, help="seed of the env, the model and the demonstrations")
+    tr.add_argument("--threads", type=_positive_int, default=1, help="torch CPU threads (default: 1)")
+    tr.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    tr.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    tr.set_defaults(handler=_cmd_train)
 
 
 def _add_render_parser(sub) -> None:
@@ -447,6 +482,14 @@ def format_report(results: Sequence[dict]) -> str:
         lines.append(f"{title} ({unit}): mean over (std)")
         lines += _render(group if others else None, header, rows)
         lines.append("")
+    for entry in results:
+        for name, stats in entry["policies"].items():
+            if "fallback_rate" in stats:
+                reps = stats["per_replication"]
+                lines.append(
+                    f"{entry['scenario']} {name}: fell back to STD in {sum(r['fallbacks'] for r in reps)} of "
+                    f"{sum(r['decisions'] for r in reps)} decisions ({100 * stats['fallback_rate']:.1f}%)."
+                )
     lines.append("Mean over (sample standard deviation, ddof=1) across the replications.")
     if others:
         names = ", ".join(repr(o) for o in others)
@@ -606,6 +649,39 @@ def _cmd_render(args: argparse.Namespace) -> int:
     frames = render_replication(scenario, make_policy(policy_name), args.seed, out, scale=args.scale,
                                 fps=args.fps, every=args.every, progress=not args.no_progress)
     print(f"Wrote {out}: {frames} frames of {scenario.id} under {policy_name!r}, seed {args.seed}.")
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------- train
+def _cmd_train(args: argparse.Namespace) -> int:
+    import shlex
+
+    from warehouse_marl.rl.train import TrainConfig, train
+
+    (scenario,) = resolve_scenarios(args.scenario)[:1] or [None]
+    changes = {"scenario": scenario, "timesteps": args.timesteps, "eval_every": args.eval_every,
+               "eval_seeds": args.eval_seeds, "checkpoint_every": args.checkpoint_every, "seed": args.seed,
+               "threads": args.threads}
+    for name, value in (("view", args.view), ("mode", args.mode), ("demo_transitions", args.demos),
+                        ("shaping", args.shaping)):
+        if value is not None:
+            changes[name] = value
+    dqn = {}
+    if args.arch is not None:
+        dqn["arch"] = args.arch
+    if args.exploration_fraction is not None:
+        if not 0 < args.exploration_fraction <= 1:
+            raise UsageError(f"--exploration-fraction must be in (0, 1], got {args.exploration_fraction}")
+        dqn["exploration_fraction"] = args.exploration_fraction
+    try:
+        config = TrainConfig.for_recipe(args.recipe, dqn=dqn, **changes)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    command = "warehouse-marl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    result = train(config, args.out, resume=args.resume, progress=not args.no_progress, command=command)
+    print(f"Trained {config.timesteps} steps on {scenario}; held-out success {result['success']:.1%}, "
+          f"conflict {result['conflict']:.1%}, timeout {result['timeout']:.1%} over {result['requests']} "
+          f"live requests of {config.eval_seeds} dev seeds. Wrote {args.out}/model.pt, config.json, figure3.png.")
     return EXIT_OK
 
 

@@ -539,6 +539,32 @@ class DispatchEnv(gym.Env):
         """Steps taken in this episode."""
         return self._t
 
+    def active_cells_at(self, step: int) -> tuple[int, ...]:
+        """Flat cells of the active AMRs at episode step ``step`` (their routes are known in advance)."""
+        return self._traj[min(max(int(step), 0), len(self._traj) - 1)]
+
+    def safe_expert_action(self) -> int:
+        """The shortest-path expert, but never into a conflict (ours, for demonstrations).
+
+        Among the moves that do not end on an active AMR's next cell or swap
+        cells with one, the one leaving the agent closest to the nearest
+        pickup (ties in the order N, S, W, E); bumping into an obstacle counts
+        as staying put. If every move conflicts, the plain expert's move.
+        """
+        plain = self.expert_action()
+        field, here = self._field, self._agent
+        now, nxt = self.active_cells_at(self._t), self.active_cells_at(self._t + 1)
+        best, best_dist = None, None
+        for action in range(4):
+            target = int(self.map.neighbours[here, action])
+            target = here if target < 0 else target
+            swap = any(a == target and b == here for a, b in zip(now, nxt))
+            if target in nxt or swap or field[target] < 0:
+                continue
+            if best is None or field[target] < best_dist:
+                best, best_dist = action, field[target]
+        return plain if best is None else best
+
     def expert_action(self) -> int:
         """The shortest-path expert's action now (see :func:`~warehouse_marl.envs.dispatch_state.expert_action`).
 

@@ -27,24 +27,36 @@ MEASURES = ("traffic", "distance", "makespan", "mft")
 _CHUNKS_PER_WORKER = 4
 
 
-def run_replication(scenario: Scenario, policy_name: str, seed: int) -> tuple[dict[str, float], bool]:
-    """One replication under a fresh instance of a registered policy.
+def run_replication(scenario: Scenario, policy_name: str, seed: int, policy=None) -> tuple[dict[str, float], bool]:
+    """One replication under a registered policy.
 
     Args:
         scenario: The scenario.
         policy_name: A name from :func:`warehouse_marl.policies.policy_names`.
         seed: The replication seed.
+        policy: An instance of that policy to reuse (its ``reset`` starts the
+            replication afresh); default a new one.
 
     Returns:
-        ``({"seed", "traffic", "distance", "makespan", "mft"}, truncated)``.
+        ``({"seed", "traffic", "distance", "makespan", "mft"}, truncated)``; a
+        policy that counts fallbacks to another rule (``fallbacks`` and
+        ``decisions`` attributes, like ``paper-dqn``) adds both counts.
     """
-    metrics = scenario.run(_policies.make_policy(policy_name), seed)
-    return {"seed": int(seed), **metrics.summary()}, bool(metrics.truncated)
+    policy = policy if policy is not None else _policies.make_policy(policy_name)
+    metrics = scenario.run(policy, seed)
+    row = {"seed": int(seed), **metrics.summary()}
+    if hasattr(policy, "fallbacks") and hasattr(policy, "decisions"):
+        row.update(fallbacks=int(policy.fallbacks), decisions=int(policy.decisions))
+    return row, bool(metrics.truncated)
 
 
 def _run_chunk(scenario: Scenario, policy_name: str, seeds: Sequence[int]) -> list[tuple[dict[str, float], bool]]:
-    """Replications of one (scenario, policy) over consecutive seeds; the unit of work of a worker."""
-    return [run_replication(scenario, policy_name, seed) for seed in seeds]
+    """Replications of one (scenario, policy) over consecutive seeds; the unit of work of a worker.
+
+    One policy instance serves the chunk (a learned policy loads its model once); ``reset`` separates replications.
+    """
+    policy = _policies.make_policy(policy_name)
+    return [run_replication(scenario, policy_name, seed, policy) for seed in seeds]
 
 
 def _resolve(scenario: str | Scenario) -> Scenario:
@@ -88,6 +100,9 @@ def evaluate(
                                                        "makespan": .., "mft": ..}, ..]}}}
 
         ``per_replication`` is in seed-set order; std is the sample std (``ddof=1``).
+        A policy that falls back to another rule (``paper-dqn``) also gets
+        ``"fallback_rate"`` (fallbacks / decisions over all replications) and
+        per-replication ``"fallbacks"`` and ``"decisions"``.
         A :class:`RuntimeWarning` is issued for replications that hit the
         scenario's ``max_steps`` cap (their measures are those at the cap).
 
@@ -158,6 +173,9 @@ def evaluate(
             reps = [summary for summary, _ in rows[k, name]]
             truncated += sum(flag for _, flag in rows[k, name])
             stats = {m: summarize([r[m] for r in reps]) for m in MEASURES}
+            if reps and "fallbacks" in reps[0]:
+                decisions = sum(r["decisions"] for r in reps)
+                stats["fallback_rate"] = sum(r["fallbacks"] for r in reps) / max(decisions, 1)
             entry["policies"][name] = {**stats, "per_replication": reps}
         results.append(entry)
     if truncated:

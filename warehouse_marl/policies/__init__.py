@@ -10,9 +10,16 @@ from typing import Callable
 from warehouse_marl.policies.base import Policy
 from warehouse_marl.policies.rules import RandomDispatch, ShortestTravelDistance
 
+def _paper_dqn() -> Policy:
+    from warehouse_marl.policies.paper_dqn import PaperDQNPolicy  # lazy: needs torch
+
+    return PaperDQNPolicy()
+
+
 _REGISTRY: dict[str, Callable[[], Policy]] = {
     "std": ShortestTravelDistance,
     "random": RandomDispatch,
+    "paper-dqn": _paper_dqn,
 }
 
 

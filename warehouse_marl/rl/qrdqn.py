@@ -491,6 +491,7 @@ def save_weights(model_or_policy: PaperQRDQN | QRDQN | DuelingQRDQNPolicy, path:
     os.close(handle)
     try:
         th.save(state, temporary)
+        os.chmod(temporary, 0o644)  # mkstemp makes it private; a shipped model must be readable by all
         os.replace(temporary, path)
     finally:
         if os.path.exists(temporary):

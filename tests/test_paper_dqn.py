@@ -1,0 +1,162 @@
+"""The trainer (`warehouse-marl train`) and the `paper-dqn` dispatch policy."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torch")
+pytest.importorskip("sb3_contrib")
+
+import torch  # noqa: E402
+
+from warehouse_marl.core import Decision  # noqa: E402
+from warehouse_marl.evaluation import evaluate  # noqa: E402
+from warehouse_marl.policies import make_policy  # noqa: E402
+from warehouse_marl.policies.paper_dqn import GreedyDQN, PaperDQNPolicy, models_dir  # noqa: E402
+from warehouse_marl.rl.train import TrainConfig, train  # noqa: E402
+from warehouse_marl.scenarios import get_scenario  # noqa: E402
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def tiny_config(**changes):
+    settings = dict(scenario="S1A2", timesteps=300, demo_transitions=200, eval_every=0, eval_seeds=1,
+                    checkpoint_every=100, dqn={"learning_starts": 50, "buffer_size": 1000})
+    return TrainConfig.for_recipe("cpu", **{**settings, **changes})
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    result = train(tiny_config(), out, progress=False, command="test")
+    return out, result
+
+
+def test_training_writes_weights_config_logs_and_plot(tiny_run):
+    out, result = tiny_run
+    for name in ("model.pt", "config.json", "episodes.csv", "eval.csv", "figure3.png", "checkpoint.pt"):
+        assert (out / name).is_file(), name
+    meta = json.loads((out / "config.json").read_text())
+    assert meta["scenario"] == "S1A2-v0" and meta["map"] == "S1" and meta["timesteps"] == 300
+    assert meta["commands"] == ["test"] and meta["wall_s"] > 0
+    assert "compact network instead of Table 1" in meta["aids"] and "egocentric view" in meta["aids"]
+    assert meta["demonstrations"]["transitions"] == 200
+    assert TrainConfig.from_dict(meta["train"]) == tiny_config()
+    episodes = list(csv.DictReader((out / "episodes.csv").open()))
+    assert episodes and {r["outcome"] for r in episodes} <= {"success", "conflict", "timeout"}
+    assert [int(r["episode"]) for r in episodes] == list(range(1, len(episodes) + 1))
+    assert 0 <= result["success"] <= 1 and result["requests"] > 0
+    state = torch.load(out / "model.pt", weights_only=True)
+    assert all(isinstance(v, torch.Tensor) for v in state.values())
+    assert (out / "model.pt").stat().st_size < 20 * 2**20
+
+
+def test_resume_continues_and_refuses_other_arguments(tiny_run, tmp_path):
+    out, _ = tiny_run
+    before = len(list(csv.DictReader((out / "episodes.csv").open())))
+    train(tiny_config(), out, resume=True, progress=False)  # the budget is spent: nothing more to learn
+    assert len(list(csv.DictReader((out / "episodes.csv").open()))) == before
+    with pytest.raises(ValueError, match="arguments differ"):
+        train(tiny_config(seed=5), out, resume=True, progress=False)
+    with pytest.raises(ValueError, match="below the 300 steps already done"):
+        train(tiny_config(timesteps=200), out, resume=True, progress=False)
+
+
+def test_resume_extends_a_finished_run(tmp_path):
+    out = tmp_path / "run"
+    train(tiny_config(timesteps=200), out, progress=False, command="first")
+    train(tiny_config(timesteps=300), out, resume=True, progress=False, command="second")
+    meta = json.loads((out / "config.json").read_text())
+    assert meta["timesteps"] == 300 and meta["commands"] == ["first", "second"]
+    assert json.loads((out / "state.json").read_text())["timesteps"] == 300
+    with pytest.raises(FileNotFoundError, match="no checkpoint"):
+        train(tiny_config(), tmp_path / "empty", resume=True, progress=False)
+
+
+def test_train_config_validation_and_recipes():
+    paper = TrainConfig.for_recipe("paper", timesteps=2_000_000)
+    assert (paper.view, paper.mode, paper.demo_transitions, paper.dqn.arch) == ("global", "paper", 0, "paper")
+    assert paper.dqn.exploration_fraction == pytest.approx(0.5)  # epsilon over 1e6 steps, as the paper
+    assert paper.dqn.dueling and paper.dqn.double_q and paper.dqn.prioritized and paper.dqn.n_step == 1
+    with pytest.raises(ValueError, match="TrainConfig.view"):
+        TrainConfig(view="top")
+    with pytest.raises(ValueError, match="recipe must be"):
+        TrainConfig.for_recipe("fast")
+
+
+def test_paper_dqn_policy_dispatches_a_replication(tiny_run):
+    out, _ = tiny_run
+    policy = PaperDQNPolicy(models={"S1": out})
+    scenario = get_scenario("S1A2")
+    decisions = []
+
+    def recording(request):
+        choice = policy(request)
+        decisions.append((request, choice))
+        return choice
+
+    policy.reset(np.random.default_rng(0))
+    metrics = scenario.simulation(7).run(recording)
+    assert metrics.delivered == 20 and not metrics.truncated
+    assert 0 <= policy.fallbacks <= policy.decisions == len(decisions)
+    for request, choice in decisions:
+        if isinstance(choice, Decision):  # a successful rollout: contiguous waypoints ending on the task's pickup
+            cells = [tuple(request.positions[request.amr]), *choice.waypoints]
+            assert all(abs(a[0] - b[0]) + abs(a[1] - b[1]) == 1 for a, b in zip(cells, cells[1:]))
+            index = list(request.tasks.ids).index(choice.task)
+            assert cells[-1] == tuple(request.tasks.pickups[index])
+
+
+def test_weights_only_reload_gives_identical_actions(tiny_run):
+    out, _ = tiny_run
+    a, b = GreedyDQN.load(out), GreedyDQN.load(out)
+    obs = np.random.default_rng(0).integers(0, 256, size=(16, 4, 110, 110), dtype=np.uint8)
+    assert [a.act(o) for o in obs] == [b.act(o) for o in obs]
+
+
+def test_missing_model_is_a_clear_error(tmp_path):
+    policy = PaperDQNPolicy(models={"S1": tmp_path})
+    request = get_scenario("S1A2").simulation(0).request
+    with pytest.raises(FileNotFoundError, match="paper-dqn has no model for map 'S1'"):
+        policy.model_for(request)
+
+
+@pytest.mark.skipif(not (models_dir() / "S1" / "model.pt").is_file(), reason="no shipped model")
+def test_shipped_models_evaluate_with_fallback_counts():
+    results = evaluate(["S1A2", "S2A4"], ["std", "paper-dqn"], replications=2, seed_set="dev", progress=False)
+    for entry in results:
+        dqn = entry["policies"]["paper-dqn"]
+        assert 0 <= dqn["fallback_rate"] <= 1
+        assert all(r["decisions"] >= 20 for r in dqn["per_replication"])
+        assert "fallback_rate" not in entry["policies"]["std"]
+    assert make_policy("paper-dqn").name == "paper-dqn"
+
+
+def test_potential_shaping_telescopes():
+    from warehouse_marl.envs.dispatch import DispatchEnv
+    from warehouse_marl.envs.dispatch_state import nearest_pickup_field
+    from warehouse_marl.rl.train import PotentialShaping
+
+    plain = DispatchEnv(scenario="S2A3")
+    shaped = PotentialShaping(DispatchEnv(scenario="S2A3"), scale=0.05, gamma=1.0)
+    plain.reset(seed=4)
+    shaped.reset(seed=4)
+    start = nearest_pickup_field(plain.map, plain.state.pickups)[plain.agent_cell]
+    total_plain = total_shaped = 0.0
+    done = False
+    while not done:
+        action = plain.expert_action()
+        _, r1, t1, u1, _ = plain.step(action)
+        _, r2, t2, u2, _ = shaped.step(action)
+        total_plain, total_shaped, done = total_plain + r1, total_shaped + r2, t1 or u1
+        assert (t1, u1) == (t2, u2)
+    # With gamma = 1 the shaping terms telescope to phi(end) - phi(start) = 0 - (-0.05 * start).
+    assert total_shaped == pytest.approx(total_plain + 0.05 * start)

@@ -1,0 +1,154 @@
+"""The paper's DQN as a dispatch policy (``make_policy("paper-dqn")``).
+
+When an AMR asks for a task, the dispatching-agent env
+(:class:`~warehouse_marl.envs.dispatch.DispatchEnv`) is built from the live
+request and the DQN drives the dispatching agent greedily until it reaches a
+candidate pickup: that task is the choice, and the path it took becomes the
+waypoints the AMR follows (the paper's Section 3.1). If the rollout fails (it
+runs onto an active AMR, or 100 steps pass), the policy falls back to STD and
+counts it in :attr:`PaperDQNPolicy.fallbacks`. An AMR already standing on a
+pickup takes that task (no rollout needed; not a fallback).
+
+Models are a weights file (the online net's ``state_dict``, loaded with
+``torch.load(weights_only=True)``; never a pickle) and a ``config.json`` next
+to it, in ``baselines/paper_dqn/<map name>/``, shipped inside the wheel. Needs
+torch, stable-baselines3 and sb3-contrib (``pip install "warehouse-marl[rl]"``).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from warehouse_marl.core import Decision, DispatchRequest
+
+
+def models_dir() -> Path:
+    """The folder of the shipped models (inside the installed package, or the checkout's ``baselines/paper_dqn``)."""
+    packaged = Path(__file__).resolve().parent.parent / "baselines" / "paper_dqn"
+    if packaged.is_dir():
+        return packaged
+    return Path(__file__).resolve().parent.parent.parent / "baselines" / "paper_dqn"
+
+
+class GreedyDQN:
+    """A trained network and the env settings it was trained with, acting greedily.
+
+    Args:
+        policy: A loaded :class:`~warehouse_marl.rl.networks.DuelingQRDQNPolicy` (eval mode).
+        env_kwargs: :class:`DispatchEnv` keyword arguments it was trained with (``view``, ...).
+    """
+
+    def __init__(self, policy, env_kwargs: dict):
+        import torch as th
+
+        # Batch-1 inference is fastest on one thread, and evaluation fans out over processes: more threads
+        # per process only make them spin against each other on a small machine.
+        th.set_num_threads(1)
+        self._th = th
+        self.policy = policy
+        self.env_kwargs = dict(env_kwargs)
+        self._envs: dict[str, object] = {}
+
+    @classmethod
+    def load(cls, model_dir: str | Path) -> GreedyDQN:
+        """Load ``model.pt`` and ``config.json`` from a folder written by ``warehouse-marl train``."""
+        from gymnasium import spaces
+
+        from warehouse_marl.rl import DQNConfig, build_policy, load_weights
+
+        model_dir = Path(model_dir)
+        try:
+            config = json.loads((model_dir / "config.json").read_text())
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"{model_dir / 'config.json'}: cannot read the model's config ({exc})") from None
+        dqn = DQNConfig.from_dict(config["dqn"])
+        height, width = config["frame_shape"]
+        obs_space = spaces.Box(0, 255, (config["num_frames"], height, width), np.uint8)
+        policy = build_policy(obs_space, spaces.Discrete(4), dqn)
+        load_weights(policy, model_dir / "model.pt")
+        env_kwargs = {"view": config["view"], "num_frames": config["num_frames"], "max_steps": config["max_steps"]}
+        return cls(policy, env_kwargs)
+
+    def act(self, observation: np.ndarray) -> int:
+        """The greedy action: argmax over actions of the mean quantile."""
+        th = self._th
+        with th.no_grad():
+            obs = th.as_tensor(observation[None], device=self.policy.device)
+            quantiles = self.policy.quantile_net(obs)  # (1, N, A)
+            return int(quantiles.mean(dim=1).argmax(dim=1)[0])
+
+    def env_for(self, request: DispatchRequest):
+        """A dispatching-agent env for the request's map and fleet (one per map, reused)."""
+        key = request.map.sha256 + f":{len(request.cells)}"
+        env = self._envs.get(key)
+        if env is None:
+            from warehouse_marl.envs.dispatch import DispatchEnv
+
+            env = self._envs[key] = DispatchEnv.from_request(request, **self.env_kwargs)
+        return env
+
+    def rollout(self, request: DispatchRequest) -> dict:
+        """Drive the dispatching agent from the live request; the episode's final ``info``."""
+        env = self.env_for(request)
+        obs, _ = env.reset(options={"request": request})
+        while True:
+            obs, _, terminated, truncated, info = env.step(self.act(obs))
+            if terminated or truncated:
+                return info
+
+
+def _task_at_agent(request: DispatchRequest) -> int | None:
+    here = int(request.cells[request.amr])
+    hits = np.flatnonzero(request.tasks.pickup_cells == here)
+    return int(request.tasks.ids[hits[0]]) if len(hits) else None
+
+
+class PaperDQNPolicy:
+    """The ``paper-dqn`` dispatcher: a greedy DQN rollout per request, STD on failure.
+
+    Args:
+        models: ``{map name: folder}``; default: the shipped models in :func:`models_dir`.
+
+    Attributes:
+        fallbacks: Requests answered by STD because the rollout failed, this replication.
+        decisions: Requests answered, this replication.
+    """
+
+    name = "paper-dqn"
+
+    def __init__(self, models: dict[str, str | Path] | None = None):
+        self._model_dirs = {k: Path(v) for k, v in (models or {}).items()}
+        self._models: dict[str, GreedyDQN] = {}
+        self.fallbacks = 0
+        self.decisions = 0
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Start a replication: the counters go back to zero (the policy is deterministic)."""
+        self.fallbacks = self.decisions = 0
+
+    def model_for(self, request: DispatchRequest) -> GreedyDQN:
+        """The model trained for the request's map, loaded on first use."""
+        name = request.map.name
+        if name not in self._models:
+            folder = self._model_dirs.get(name, models_dir() / name)
+            if not (folder / "model.pt").is_file():
+                raise FileNotFoundError(
+                    f"paper-dqn has no model for map {name!r} (looked in {folder}); train one with "
+                    f"'warehouse-marl train --scenario ... --out {folder}'"
+                )
+            self._models[name] = GreedyDQN.load(folder)
+        return self._models[name]
+
+    def __call__(self, request: DispatchRequest) -> int | Decision:
+        self.decisions += 1
+        task = _task_at_agent(request)
+        if task is not None:
+            return task
+        info = self.model_for(request).rollout(request)
+        if info["outcome"] == "success":
+            return Decision(task=int(info["task"]), waypoints=[tuple(map(int, p)) for p in info["path"][1:]])
+        self.fallbacks += 1
+        return int(request.tasks.ids[np.argmin(request.distances_to_pickups())])
