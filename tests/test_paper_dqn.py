@@ -81,6 +81,12 @@ def test_resume_extends_a_finished_run(tmp_path):
         train(tiny_config(), tmp_path / "empty", resume=True, progress=False)
 
 
+def test_training_with_shaping_runs(tmp_path):
+    result = train(tiny_config(timesteps=150, shaping=0.05), tmp_path / "shaped", progress=False)
+    meta = json.loads((tmp_path / "shaped" / "config.json").read_text())
+    assert any("potential-based shaping" in aid for aid in meta["aids"]) and result["requests"] > 0
+
+
 def test_train_config_validation_and_recipes():
     paper = TrainConfig.for_recipe("paper", timesteps=2_000_000)
     assert (paper.view, paper.mode, paper.demo_transitions, paper.dqn.arch) == ("global", "paper", 0, "paper")

@@ -318,7 +318,8 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, progres
 
     env = _make_env(config)
     env.reset(seed=config.seed + done_steps)
-    scenario_id = env.scenario_id
+    inner = env.unwrapped  # the DispatchEnv under any training wrapper
+    scenario_id = inner.scenario_id
     model = make_model(env, config.dqn, seed=config.seed)
     if resume:
         load_weights(model, checkpoint)
@@ -335,12 +336,12 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, progres
         "train": config.to_dict(),
         "dqn": config.dqn.to_dict(),
         "scenario": scenario_id,
-        "map": env.map.name,
-        "map_sha256": env.map.sha256,
+        "map": inner.map.name,
+        "map_sha256": inner.map.sha256,
         "view": config.view,
-        "num_frames": env.num_frames,
-        "frame_shape": list(env.frame_shape),
-        "max_steps": env.max_steps,
+        "num_frames": inner.num_frames,
+        "frame_shape": list(inner.frame_shape),
+        "max_steps": inner.max_steps,
         "package_version": __version__,
         "commands": commands + [command or ""],
         "demonstrations": demo_counts,
