@@ -37,8 +37,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
+import gymnasium as gym
 import numpy as np
 
+from warehouse_marl.envs.dispatch_state import nearest_pickup_field
 from warehouse_marl.rl.qrdqn import DQNConfig
 
 EPISODE_FIELDS = ("episode", "timesteps", "outcome", "steps", "obstacle_hits", "traffic")
@@ -138,43 +140,36 @@ def _make_env(config: TrainConfig, render_mode=None):
     return PotentialShaping(env, config.shaping, config.dqn.gamma) if config.shaping else env
 
 
-def _shaping_wrapper():
-    import gymnasium as gym
+class PotentialShaping(gym.Wrapper):
+    """Potential-based shaping (see ``TrainConfig.shaping``) for the dispatching-agent env.
 
-    from warehouse_marl.envs.dispatch_state import nearest_pickup_field
+    Adds ``gamma * phi(s') - phi(s)`` to each reward, with ``phi = -scale *
+    grid steps to the nearest candidate pickup`` and ``phi = 0`` once the
+    episode ends. A training aid only: the env itself keeps the paper's rewards.
+    """
 
-    class _PotentialShaping(gym.Wrapper):
-        """Adds ``gamma * phi(s') - phi(s)``, ``phi = -scale * steps to the nearest pickup`` (0 at the end)."""
+    def __init__(self, env, scale: float, gamma: float):
+        super().__init__(env)
+        self.scale, self.gamma = float(scale), float(gamma)
+        self._field, self._phi = None, 0.0
 
-        def __init__(self, env, scale: float, gamma: float):
-            super().__init__(env)
-            self.scale, self.gamma = float(scale), float(gamma)
-            self._field, self._phi = None, 0.0
+    def _potential(self) -> float:
+        steps = self._field[self.env.unwrapped.agent_cell]
+        return -self.scale * float(max(steps, 0))
 
-        def _potential(self) -> float:
-            steps = self._field[self.env.unwrapped.agent_cell]
-            return -self.scale * float(max(steps, 0))
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        inner = self.env.unwrapped
+        self._field = nearest_pickup_field(inner.map, inner.state.pickups)
+        self._phi = self._potential()
+        return obs, info
 
-        def reset(self, **kwargs):
-            obs, info = self.env.reset(**kwargs)
-            inner = self.env.unwrapped
-            self._field = nearest_pickup_field(inner.map, inner.state.pickups)
-            self._phi = self._potential()
-            return obs, info
-
-        def step(self, action):
-            obs, reward, terminated, truncated, info = self.env.step(action)
-            phi = 0.0 if terminated or truncated else self._potential()
-            reward = float(reward) + self.gamma * phi - self._phi
-            self._phi = phi
-            return obs, reward, terminated, truncated, info
-
-    return _PotentialShaping
-
-
-def PotentialShaping(env, scale: float, gamma: float):  # noqa: N802 - a class factory (gymnasium is imported lazily)
-    """Wrap a dispatching-agent env with potential-based shaping (see ``TrainConfig.shaping``)."""
-    return _shaping_wrapper()(env, scale, gamma)
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        phi = 0.0 if terminated or truncated else self._potential()
+        reward = float(reward) + self.gamma * phi - self._phi
+        self._phi = phi
+        return obs, reward, terminated, truncated, info
 
 
 def _expert(config: TrainConfig):
