@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from warehouse_marl.core import MapError, SimConfig, Simulation
+from warehouse_marl.core import MapError, SimConfig
 from warehouse_marl.policies import make_policy, policy_names
 from warehouse_marl.scenarios import Scenario, custom_scenario, get_scenario, scenario_ids
 
