@@ -213,7 +213,8 @@ def paper_dqn_decision_times(replications: int) -> dict:
 
     from warehouse_marl.evaluation.seeds import seeds_for
     from warehouse_marl.policies import make_policy
-    from warehouse_marl.policies.paper_dqn import _task_at_agent, models_dir
+    from warehouse_marl.policies.paper_dqn import models_dir
+    from warehouse_marl.policies.rollout import task_at_agent
     from warehouse_marl.scenarios import get_scenario
 
     out = {}
@@ -228,7 +229,7 @@ def paper_dqn_decision_times(replications: int) -> dict:
             sim = scenario.simulation(seed)
             while sim.request is not None:
                 request = sim.request
-                if _task_at_agent(request) is None:
+                if task_at_agent(request) is None:
                     start = time.perf_counter()
                     info = policy.model_for(request).rollout(request)
                     spent += time.perf_counter() - start

@@ -30,6 +30,7 @@ from warehouse_marl.envs.dispatch_state import (
     DispatchState,
     expert_action,
     nearest_pickup_field,
+    plan_episode,
     sample_paper_state,
     state_from_request,
 )
@@ -565,6 +566,27 @@ class DispatchEnv(gym.Env):
                 best, best_dist = action, field[target]
         return plain if best is None else best
 
+    def planner_action(self, near_cost: float = 0.0) -> int:
+        """The planner expert (ours, for demonstrations and labels): the best conflict-free move now.
+
+        The env knows where every active AMR will be at every step, so
+        :func:`~warehouse_marl.envs.dispatch_state.plan_episode` finds, by
+        backward induction over (step, cell), the path to a pickup with the
+        best paper return that meets no active AMR and fits in the steps left
+        (plus ``near_cost`` per step ending within 4 ft of an active AMR). The
+        plan is computed once per episode and ``near_cost``. When no such path
+        is left, the safe expert's move.
+        """
+        if self.state is None:
+            raise RuntimeError("DispatchEnv.planner_action: call reset() first")
+        key = float(near_cost)
+        plan = self._plans.get(key)
+        if plan is None:
+            plan = self._plans[key] = plan_episode(self.map, np.array(self._traj, dtype=np.int64).reshape(
+                len(self._traj), self.state.num_active), self.state.pickups, near_cost=key, near_radius=TRAFFIC_RADIUS_FT)
+        action = plan.action(self._t, self._agent)
+        return self.safe_expert_action() if action is None else action
+
     def expert_action(self) -> int:
         """The shortest-path expert's action now (see :func:`~warehouse_marl.envs.dispatch_state.expert_action`).
 
@@ -604,6 +626,7 @@ class DispatchEnv(gym.Env):
         self._traffic = 0
         self._path = [state.agent]
         self._field = None
+        self._plans = {}
         self._pickup_index = {cell: i for i, cell in enumerate(state.pickups.tolist())}
         tables = self._tables
         rows, cols = tables.rows, tables.cols

@@ -13,7 +13,8 @@ locations. Three sources:
   replications under a dispatching policy, on training seeds.
 
 Also here: the shortest-path expert (:func:`nearest_pickup_field`,
-:func:`expert_action`), which demonstrations for the DQN use.
+:func:`expert_action`) and the space-time planner (:func:`plan_episode`),
+which demonstrations for the DQN use.
 
 Numpy and ``warehouse_marl.core`` only: no gymnasium.
 """
@@ -21,7 +22,7 @@ Numpy and ``warehouse_marl.core`` only: no gymnasium.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
@@ -406,7 +407,108 @@ def expert_action(wmap: WarehouseMap, cell: int, field: np.ndarray) -> int:
     raise AssertionError("a BFS distance field always has a closer neighbour")  # pragma: no cover
 
 
+PLAN_MOVE_COST = 1.0
+"""Planner cost of a move onto a free cell (the paper's -0.05, in units of 0.05)."""
+PLAN_BUMP_COST = 10.0
+"""Planner cost of a move into an obstacle, staying put (the paper's -0.5, in units of 0.05)."""
+PLAN_UNREACHABLE = np.float32(np.inf)
+"""Cost-to-go of a (step, cell) from which no pickup can be reached without a conflict in time."""
+
+
+class Plan(NamedTuple):
+    """The best conflict-free moves of a dispatching episode (:func:`plan_episode`).
+
+    Attributes:
+        costs: ``(T + 1, num_cells) float32`` cost to reach a pickup from each
+            cell at each step (:data:`PLAN_UNREACHABLE` where impossible; row
+            ``T``, the last step, is all unreachable).
+        actions: ``(T, num_cells) int8`` the best move from each cell at each
+            step (ties to the first of N, S, W, E); -1 where unreachable.
+    """
+
+    costs: np.ndarray
+    actions: np.ndarray
+
+    def action(self, step: int, cell: int) -> int | None:
+        """The planned move at ``step`` from ``cell``, or ``None`` when no conflict-free path is left."""
+        if not 0 <= step < len(self.actions):
+            return None
+        action = int(self.actions[step, cell])
+        return None if action < 0 else action
+
+
+def plan_episode(
+    wmap: WarehouseMap,
+    trajectories: np.ndarray,
+    pickups: np.ndarray,
+    near_cost: float = 0.0,
+    near_radius: float = 4.0,
+) -> Plan:
+    """The planner expert (ours): best paths to a pickup by backward induction in space-time.
+
+    The active AMRs' cells at every step are known in advance
+    (``trajectories``), so the best conflict-free path to a pickup is a
+    shortest path in the (step, cell) graph: from step ``t`` at cell ``c``,
+    action ``a`` leads to ``n = neighbours[c, a]`` (``c`` itself when that is
+    an obstacle or off the map) at step ``t + 1``, and is forbidden when an
+    active AMR is on ``n`` at ``t + 1`` or moves from ``n`` to ``c`` (the
+    env's conflict rules). Reaching a pickup ends the path. A move costs
+    :data:`PLAN_MOVE_COST`, a bump :data:`PLAN_BUMP_COST` (the paper's
+    rewards, scaled), plus ``near_cost`` when the step ends closer than
+    ``near_radius`` (feet, cell centres) to an active AMR (a stand-in for
+    traffic). No path is longer than ``T = len(trajectories) - 1`` steps.
+    With ``near_cost = 0`` the plan maximises the paper's return among the
+    paths that succeed. About 100 vectorised steps: a few milliseconds.
+
+    Args:
+        wmap: The map.
+        trajectories: ``(T + 1, K) int`` flat cell of each active AMR at steps 0..T.
+        pickups: Flat cells of the candidate pickups.
+        near_cost: Extra cost per step ending near an active AMR (>= 0).
+        near_radius: What "near" means, in feet.
+    """
+    traj = np.asarray(trajectories, dtype=np.int64)
+    if traj.ndim != 2 or len(traj) < 1:
+        raise ValueError(f"plan_episode: trajectories must be (T + 1, K), got shape {traj.shape}")
+    if not near_cost >= 0:
+        raise ValueError(f"plan_episode: near_cost must be >= 0, got {near_cost}")
+    steps, num_cells = len(traj) - 1, wmap.num_cells
+    height, width = wmap.shape
+    targets = np.where(wmap.neighbours >= 0, wmap.neighbours, np.arange(num_cells)[:, None])  # (num_cells, 4)
+    base = np.where(wmap.neighbours >= 0, PLAN_MOVE_COST, PLAN_BUMP_COST).astype(np.float32)  # (num_cells, 4)
+    is_pickup = np.zeros(num_cells, dtype=bool)
+    is_pickup[np.asarray(pickups, dtype=np.int64)] = True
+    reach = int(np.ceil(near_radius))
+    dr, dc = np.mgrid[-reach : reach + 1, -reach : reach + 1]
+    close = dr**2 + dc**2 < near_radius**2
+    offsets = np.stack([dr[close], dc[close]], axis=1)  # (M, 2) cells nearer than near_radius
+    costs = np.full((steps + 1, num_cells), PLAN_UNREACHABLE, dtype=np.float32)
+    actions = np.full((steps, num_cells), -1, dtype=np.int8)
+    for t in range(steps - 1, -1, -1):
+        after = np.where(is_pickup, np.float32(0.0), costs[t + 1])  # (num_cells,) cost-to-go once there at t + 1
+        if near_cost > 0 and traj.shape[1]:
+            rows, cols = np.divmod(traj[t + 1], width)
+            r = (rows[:, None] + offsets[None, :, 0]).ravel()
+            c = (cols[:, None] + offsets[None, :, 1]).ravel()
+            ok = (r >= 0) & (r < height) & (c >= 0) & (c < width)
+            near = np.zeros(num_cells, dtype=bool)
+            near[r[ok] * width + c[ok]] = True
+            after = after + np.float32(near_cost) * near
+        step_cost = base + after[targets]  # (num_cells, 4)
+        occupied = np.zeros(num_cells, dtype=bool)
+        occupied[traj[t + 1]] = True
+        step_cost[occupied[targets]] = PLAN_UNREACHABLE
+        for before, now in zip(traj[t].tolist(), traj[t + 1].tolist()):
+            if before != now:  # from `now`, a move onto `before` would swap cells with that AMR
+                step_cost[now, targets[now] == before] = PLAN_UNREACHABLE
+        best = step_cost.argmin(axis=1)
+        costs[t] = step_cost[np.arange(num_cells), best]
+        actions[t] = np.where(np.isfinite(costs[t]), best, -1)
+    return Plan(costs, actions)
+
+
 __all__ = [
-    "DesRequestStream", "DispatchState", "expert_action", "nearest_pickup_field", "pickup_weights",
-    "sample_paper_state", "state_from_request",
+    "DesRequestStream", "DispatchState", "PLAN_BUMP_COST", "PLAN_MOVE_COST", "PLAN_UNREACHABLE", "Plan", "expert_action",
+    "nearest_pickup_field", "pickup_weights", "plan_episode", "sample_paper_state",
+    "state_from_request",
 ]

@@ -10,6 +10,16 @@ from typing import Callable
 from warehouse_marl.policies.base import Policy
 from warehouse_marl.policies.rules import RandomDispatch, ShortestTravelDistance
 
+
+def _planner(near_cost: float, name: str) -> Callable[[], Policy]:
+    def factory() -> Policy:
+        from warehouse_marl.policies.planner import PlannerDispatch  # lazy: needs gymnasium
+
+        return PlannerDispatch(near_cost, name)
+
+    return factory
+
+
 def _paper_dqn() -> Policy:
     from warehouse_marl.policies.paper_dqn import PaperDQNPolicy  # lazy: needs torch
 
@@ -20,6 +30,8 @@ _REGISTRY: dict[str, Callable[[], Policy]] = {
     "std": ShortestTravelDistance,
     "random": RandomDispatch,
     "paper-dqn": _paper_dqn,
+    "planner": _planner(0.0, "planner"),
+    "planner-traffic": _planner(3.0, "planner-traffic"),
 }
 
 

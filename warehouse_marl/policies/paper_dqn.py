@@ -22,7 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from warehouse_marl.core import Decision, DispatchRequest
+from warehouse_marl.core import DispatchRequest
+from warehouse_marl.policies.rollout import EnvCache, RolloutDispatch
 
 
 def models_dir() -> Path:
@@ -50,7 +51,7 @@ class GreedyDQN:
         self._th = th
         self.policy = policy
         self.env_kwargs = dict(env_kwargs)
-        self._envs: dict[str, object] = {}
+        self.env_for = EnvCache(**self.env_kwargs)
 
     @classmethod
     def load(cls, model_dir: str | Path) -> GreedyDQN:
@@ -80,16 +81,6 @@ class GreedyDQN:
             quantiles = self.policy.quantile_net(obs)  # (1, N, A)
             return int(quantiles.mean(dim=1).argmax(dim=1)[0])
 
-    def env_for(self, request: DispatchRequest):
-        """A dispatching-agent env for the request's map and fleet (one per map, reused)."""
-        key = request.map.sha256 + f":{len(request.cells)}"
-        env = self._envs.get(key)
-        if env is None:
-            from warehouse_marl.envs.dispatch import DispatchEnv
-
-            env = self._envs[key] = DispatchEnv.from_request(request, **self.env_kwargs)
-        return env
-
     def rollout(self, request: DispatchRequest) -> dict:
         """Drive the dispatching agent from the live request; the episode's final ``info``."""
         env = self.env_for(request)
@@ -100,13 +91,7 @@ class GreedyDQN:
                 return info
 
 
-def _task_at_agent(request: DispatchRequest) -> int | None:
-    here = int(request.cells[request.amr])
-    hits = np.flatnonzero(request.tasks.pickup_cells == here)
-    return int(request.tasks.ids[hits[0]]) if len(hits) else None
-
-
-class PaperDQNPolicy:
+class PaperDQNPolicy(RolloutDispatch):
     """The ``paper-dqn`` dispatcher: a greedy DQN rollout per request, STD on failure.
 
     Args:
@@ -120,14 +105,9 @@ class PaperDQNPolicy:
     name = "paper-dqn"
 
     def __init__(self, models: dict[str, str | Path] | None = None):
+        super().__init__()
         self._model_dirs = {k: Path(v) for k, v in (models or {}).items()}
         self._models: dict[str, GreedyDQN] = {}
-        self.fallbacks = 0
-        self.decisions = 0
-
-    def reset(self, rng: np.random.Generator) -> None:
-        """Start a replication: the counters go back to zero (the policy is deterministic)."""
-        self.fallbacks = self.decisions = 0
 
     def model_for(self, request: DispatchRequest) -> GreedyDQN:
         """The model trained for the request's map, loaded on first use."""
@@ -142,13 +122,5 @@ class PaperDQNPolicy:
             self._models[name] = GreedyDQN.load(folder)
         return self._models[name]
 
-    def __call__(self, request: DispatchRequest) -> int | Decision:
-        self.decisions += 1
-        task = _task_at_agent(request)
-        if task is not None:
-            return task
-        info = self.model_for(request).rollout(request)
-        if info["outcome"] == "success":
-            return Decision(task=int(info["task"]), waypoints=[tuple(map(int, p)) for p in info["path"][1:]])
-        self.fallbacks += 1
-        return int(request.tasks.ids[np.argmin(request.distances_to_pickups())])
+    def drive(self, request: DispatchRequest) -> dict:
+        return self.model_for(request).rollout(request)

@@ -186,7 +186,7 @@ def evaluate_on_requests(greedy, scenario_id: str, seeds) -> dict:
     rollout and are not counted.
     """
     from warehouse_marl.policies import make_policy
-    from warehouse_marl.policies.paper_dqn import _task_at_agent
+    from warehouse_marl.policies.rollout import task_at_agent
     from warehouse_marl.scenarios import get_scenario
 
     scenario = get_scenario(scenario_id)
@@ -197,7 +197,7 @@ def evaluate_on_requests(greedy, scenario_id: str, seeds) -> dict:
         sim = scenario.simulation(seed)
         while sim.request is not None:
             request = sim.request
-            if _task_at_agent(request) is None:
+            if task_at_agent(request) is None:
                 info = greedy.rollout(request)
                 counts[info["outcome"]] += 1
                 steps += info["steps"]

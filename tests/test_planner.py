@@ -1,0 +1,139 @@
+"""The space-time planner expert (``plan_episode``, ``DispatchEnv.planner_action``) .
+
+The planner's cost-to-go must equal the best paper return found by trying
+every action sequence in the env itself (small scenes, short episodes), and
+following its moves must reach a pickup at exactly that cost.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from test_dispatch_env import OPEN, env_on, grid, scenes
+
+from warehouse_marl.envs.dispatch import REWARD_OBSTACLE, DispatchEnv
+from warehouse_marl.envs.dispatch_state import PLAN_BUMP_COST, PLAN_MOVE_COST, plan_episode
+
+N, S, W, E = 0, 1, 2, 3
+
+
+def rollout(env, state, actions):
+    """Play ``actions`` from ``state``; (outcome or None, cost in planner units) when it ends, else None."""
+    env.reset(options={"state": state})
+    cost = 0.0
+    for action in actions:
+        _, reward, terminated, truncated, info = env.step(action)
+        cost += PLAN_BUMP_COST if reward == REWARD_OBSTACLE else PLAN_MOVE_COST
+        if terminated or truncated:
+            return info["outcome"], cost
+    return None
+
+
+def best_by_search(env, state, max_steps):
+    """The least cost over every action sequence that ends in success (inf if none), by brute force."""
+    best = np.inf
+    for length in range(1, max_steps + 1):
+        for actions in itertools.product(range(4), repeat=length):
+            result = rollout(env, state, actions)
+            if result is not None and result[0] == "success":
+                best = min(best, result[1])
+    return best
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@given(scenes())
+def test_plan_cost_equals_brute_force_search_and_following_it_achieves_it(scene):
+    if scene is None:
+        return
+    state = scene[0]
+    max_steps = min(scene[4], 5)
+    env = DispatchEnv(wmap=state.map, num_amrs=state.num_active + 1, max_steps=max_steps)
+    env.reset(options={"state": state})
+    plan = plan_episode(state.map, np.array(env._traj).reshape(max_steps + 1, state.num_active), state.pickups)
+    expected = best_by_search(env, state, max_steps)
+    assert plan.costs[0, state.agent] == expected
+    env.reset(options={"state": state})
+    if np.isfinite(expected):
+        cost, info = 0.0, {}
+        while not info:
+            _, reward, _, _, info = env.step(env.planner_action())
+            cost += PLAN_BUMP_COST if reward == REWARD_OBSTACLE else PLAN_MOVE_COST
+        assert info["outcome"] == "success" and cost == expected
+    else:
+        assert plan.action(0, state.agent) is None
+
+
+def test_planner_steps_aside_for_an_amr_that_the_plain_expert_runs_into():
+    # The agent at (1,0) wants (1,2); an AMR comes down column 1 and is on (1,1) at step 1.
+    amr = [[(0, 1), (1, 1), (2, 1)]]
+    env, _, _ = env_on(OPEN, (1, 0), [(1, 2)], amrs=amr)
+    info = {}
+    while not info:
+        _, _, _, _, info = env.step(env.expert_action())
+    assert info["outcome"] == "conflict"
+    env, _, _ = env_on(OPEN, (1, 0), [(1, 2)], amrs=amr)
+    info, moves = {}, []
+    while not info:
+        moves.append(env.planner_action())
+        _, _, _, _, info = env.step(moves[-1])
+    assert info["outcome"] == "success" and info["obstacle_hits"] == 0
+    assert len(moves) == 4 and moves[0] == N  # around the AMR: 2 extra moves beat waiting (a bump costs 10)
+
+
+def test_planner_prefers_moves_to_bumps_and_ties_go_north_first():
+    env, _, _ = env_on(OPEN, (1, 1), [(0, 0)])  # two shortest paths: N then W, or W then N
+    assert env.planner_action() == N
+    plan = plan_episode(OPEN, np.zeros((env.max_steps + 1, 0), np.int64), env.state.pickups)
+    assert plan.costs[0, OPEN.cell(1, 1)] == 2 * PLAN_MOVE_COST
+    assert plan.costs[0, OPEN.cell(0, 0)] > 0  # a pickup is reached by moving onto it, not by standing there
+
+
+def test_near_cost_steers_clear_of_active_amrs():
+    wmap = grid(*(["S" + "." * 10] + ["." * 11] * 7 + ["." * 10 + "D"]))  # 9 x 11 open floor
+    # An AMR parked at (4,5), half-way along the agent's row to the pickup (4,10).
+    env, _, _ = env_on(wmap, (4, 0), [(4, 10)], amrs=[[(4, 5)]], max_steps=40)
+    traj = np.array(env._traj).reshape(-1, 1)
+    plain = plan_episode(wmap, traj, env.state.pickups)
+    near = plan_episode(wmap, traj, env.state.pickups, near_cost=5.0)
+    assert plain.costs[0, env.state.agent] == 12 * PLAN_MOVE_COST  # round the AMR: 2 moves more
+    assert near.costs[0, env.state.agent] == 18 * PLAN_MOVE_COST  # along the top or bottom edge, 4 ft away
+    info = {}
+    while not info:
+        _, _, _, _, info = env.step(env.planner_action(near_cost=5.0))
+    assert info["outcome"] == "success" and info["traffic"] == 0
+
+
+def test_plan_errors():
+    with pytest.raises(ValueError, match="trajectories must be"):
+        plan_episode(OPEN, np.zeros(3, np.int64), np.array([0]))
+    with pytest.raises(ValueError, match="near_cost must be"):
+        plan_episode(OPEN, np.zeros((3, 0), np.int64), np.array([0]), near_cost=-1.0)
+    with pytest.raises(RuntimeError, match="call reset"):
+        DispatchEnv(wmap=OPEN, num_amrs=1).planner_action()
+
+
+def test_planner_policies_dispatch_whole_replications_and_count_fallbacks():
+    from warehouse_marl.core import Decision
+    from warehouse_marl.evaluation import evaluate
+    from warehouse_marl.policies import make_policy
+    from warehouse_marl.scenarios import get_scenario
+
+    results = evaluate(["S2A4"], ["std", "planner", "planner-traffic"], replications=2, seed_set="dev",
+                       progress=False)
+    for name in ("planner", "planner-traffic"):
+        stats = results[0]["policies"][name]
+        assert all(r["decisions"] >= 20 for r in stats["per_replication"])
+        assert 0 <= stats["fallback_rate"] < 0.2  # a conflict-free path within 100 steps almost always exists
+    policy = make_policy("planner")
+    sim = get_scenario("S1A2").simulation(7)
+    policy.reset(np.random.default_rng(0))
+    decisions = []
+    while sim.request is not None:
+        decisions.append(policy(sim.request))
+        sim.dispatch(decisions[-1])
+    assert sim.metrics().delivered == 20
+    assert any(isinstance(d, Decision) and d.waypoints for d in decisions)
+    assert policy.decisions == len(decisions) and policy.fallbacks <= len(decisions)
