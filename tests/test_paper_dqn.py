@@ -166,3 +166,38 @@ def test_potential_shaping_telescopes():
         assert (t1, u1) == (t2, u2)
     # With gamma = 1 the shaping terms telescope to phi(end) - phi(start) = 0 - (-0.05 * start).
     assert total_shaped == pytest.approx(total_plain + 0.05 * start)
+
+
+def test_expert_labels_are_the_experts_action_in_the_state_before_the_step():
+    from warehouse_marl.envs.dispatch import DispatchEnv
+    from warehouse_marl.rl.train import ExpertLabels
+
+    twin = DispatchEnv(scenario="S2A4", mode="des")
+    labelled = ExpertLabels(DispatchEnv(scenario="S2A4", mode="des"), lambda env: env.unwrapped.planner_action())
+    twin.reset(seed=2)
+    labelled.reset(seed=2)
+    rng = np.random.default_rng(0)
+    checked = 0
+    for _ in range(200):
+        expected = twin.planner_action()
+        action = int(rng.integers(4))  # the agent's own action: a label is needed exactly when it differs
+        _, _, t1, u1, _ = twin.step(action)
+        _, _, t2, u2, info = labelled.step(action)
+        assert info["expert_action"] == expected and (t1, u1) == (t2, u2)
+        checked += 1
+        if t1 or u1:
+            twin.reset()
+            labelled.reset()
+    assert checked == 200
+
+
+def test_training_with_labels_uses_them_in_the_margin_loss(tmp_path):
+    config = tiny_config(timesteps=150, demo_transitions=0)
+    assert config.expert == "planner" and config.label_transitions  # the cpu recipe
+    train(config, tmp_path / "labelled", progress=False)
+    meta = json.loads((tmp_path / "labelled" / "config.json").read_text())
+    assert any("labels on every agent transition" in aid for aid in meta["aids"])
+    with pytest.raises(ValueError, match="TrainConfig.expert"):
+        TrainConfig(expert="oracle")
+    with pytest.raises(ValueError, match="TrainConfig.near_cost"):
+        TrainConfig(near_cost=-1.0)

@@ -438,6 +438,32 @@ def test_demonstrations_are_kept_flagged_and_prioritised():
         buffer.add_demonstration_episode(np.stack([code(0), code(1)]), np.array([0]), np.array([0.0]), True, False)
 
 
+def test_expert_labels_are_stored_with_transitions():
+    buffer = code_buffer(20, prioritized=False, seed=0)
+    buffer.add_demonstration_episode(np.stack([code(500 + i) for i in range(3)]), np.array([2, 1]),
+                                     np.array([0.0, 2.5]), terminated=True, truncated=False)
+    for step, label in enumerate([3, None, 0]):
+        info = {} if label is None else {"expert_action": label}
+        buffer.add(code(step)[None], code(step + 1)[None], np.array([1]), np.array([0.0]), np.array([step == 2]),
+                   [info])
+    batch = buffer._get_samples(np.arange(5))
+    assert batch.expert_actions.tolist() == [2, 1, 3, -1, 0]  # demos: their own actions; -1: no label
+
+
+def test_margin_loss_applies_to_labelled_agent_transitions_only():
+    class Labelled(GoalGridEnv):
+        def step(self, action):
+            label = goal_grid_expert(self, None, {})
+            obs, reward, terminated, truncated, info = super().step(action)
+            return obs, reward, terminated, truncated, {**info, "expert_action": label}
+
+    for env, labelled in ((Labelled(), True), (GoalGridEnv(), False)):
+        model = make_model(env, arch="compact", n_quantiles=4, margin_loss_weight=1.0, seed=0, **SMALL)
+        model.learn(200)
+        margin = model.logger.name_to_value["train/margin_loss"]
+        assert (margin > 0) if labelled else (margin == 0)
+
+
 def test_estimated_bytes_match_the_allocated_buffer():
     for size, envs in [(10, 1), (37, 2), (1000, 1)]:
         buffer = PrioritizedReplayBuffer(size, IMAGE_SPACE, ACTIONS, device="cpu", n_envs=envs)

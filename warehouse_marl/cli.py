@@ -173,9 +173,19 @@ def _add_train_parser(sub) -> None:
     tr.add_argument("--demos", type=int, default=None, help="expert demonstration transitions (default: the recipe's)")
     tr.add_argument("--exploration-fraction", type=float, default=None,
                     help="fraction of training over which epsilon falls linearly from 1 to 0 (default: the recipe's)")
+    tr.add_argument("--buffer-size", type=_positive_int, default=None,
+                    help="replay buffer observation slots, about 48 KB each (default: the recipe's)")
     tr.add_argument("--shaping", type=float, default=None,
                     help="potential-based shaping per grid step to the nearest pickup (ours; 0 = off; "
                     "default: the recipe's)")
+    tr.add_argument("--expert", choices=("planner", "safe", "shortest"), default=None,
+                    help="demonstrator: planner (best conflict-free path in space-time), safe (shortest path "
+                    "avoiding conflicts one step ahead) or shortest (default: the recipe's)")
+    tr.add_argument("--label-transitions", action=argparse.BooleanOptionalAction, default=None,
+                    help="label every agent transition with the expert's action for the margin loss "
+                    "(DAgger-style; ours; default: the recipe's)")
+    tr.add_argument("--near-cost", type=float, default=None,
+                    help="planner: extra cost per step within 4 ft of an active AMR (ours; default: the recipe's)")
     tr.add_argument("--eval-every", type=int, default=10_000, help="env steps between held-out evaluations (default: 10000)")
     tr.add_argument("--eval-seeds", type=_positive_int, default=10, help="dev seeds per evaluation (default: 10)")
     tr.add_argument("--checkpoint-every", type=_positive_int, default=10_000, help="env steps between checkpoints")
@@ -663,12 +673,15 @@ def _cmd_train(args: argparse.Namespace) -> int:
                "eval_seeds": args.eval_seeds, "checkpoint_every": args.checkpoint_every, "seed": args.seed,
                "threads": args.threads}
     for name, value in (("view", args.view), ("mode", args.mode), ("demo_transitions", args.demos),
-                        ("shaping", args.shaping)):
+                        ("shaping", args.shaping), ("expert", args.expert),
+                        ("label_transitions", args.label_transitions), ("near_cost", args.near_cost)):
         if value is not None:
             changes[name] = value
     dqn = {}
     if args.arch is not None:
         dqn["arch"] = args.arch
+    if args.buffer_size is not None:
+        dqn["buffer_size"] = args.buffer_size
     if args.exploration_fraction is not None:
         if not 0 < args.exploration_fraction <= 1:
             raise UsageError(f"--exploration-fraction must be in (0, 1], got {args.exploration_fraction}")

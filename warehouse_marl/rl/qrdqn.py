@@ -11,10 +11,14 @@
   mean) is weighted by the importance weights, and becomes each sample's new
   priority. Beta is annealed to 1 with training progress.
 - **n-step returns**: the buffer's ``discounts`` (``gamma ** k``) replace ``gamma``.
-- **Large-margin loss** on demonstration samples (DQfD, Hester et al. 2018;
-  ours, off by default: ``margin_loss_weight=0``):
+- **Large-margin loss** on samples with an expert label (DQfD, Hester et al.
+  2018; ours, off by default: ``margin_loss_weight=0``):
   ``max_a [Q(s, a) + margin * (a != a_E)] - Q(s, a_E)`` with Q the mean of the
-  quantiles, averaged over the batch (zero for agent samples).
+  quantiles, averaged over the batch (zero for unlabelled samples). The label
+  ``a_E`` is the action of a demonstration, or the expert's action in the
+  state of an agent transition when the env reports it as
+  ``info["expert_action"]`` (DAgger-style labels; ours, see
+  ``warehouse_marl.rl.train.ExpertLabels``).
 
 :func:`make_model` is the entry point for a trainer::
 
@@ -151,8 +155,8 @@ class PaperQRDQN(QRDQN):
             :class:`~warehouse_marl.rl.networks.DuelingQRDQNPolicy`).
         env: The environment.
         double_q: Select the next action with the online net (True) or the target net.
-        margin_loss_weight: Weight of the large-margin loss on demonstration
-            samples (0 turns it off; DQfD used 1.0).
+        margin_loss_weight: Weight of the large-margin loss on samples with an
+            expert label (0 turns it off; DQfD used 1.0).
         margin: The margin for non-expert actions (DQfD used 0.8).
         **kwargs: Passed to ``QRDQN``.
     """
@@ -232,9 +236,11 @@ class PaperQRDQN(QRDQN):
             if weights is None:
                 weights = th.ones_like(per_sample)
             loss = (weights * per_sample).mean()
-            if self.margin_loss_weight > 0 and hasattr(replay_data, "is_demo"):
-                margins = large_margin_loss(all_quantiles.mean(dim=1), replay_data.actions.view(-1), self.margin)
-                margin_loss = (weights * replay_data.is_demo * margins).mean()
+            if self.margin_loss_weight > 0 and hasattr(replay_data, "expert_actions"):
+                labels = replay_data.expert_actions
+                labelled = (labels >= 0).to(per_sample.dtype)
+                margins = large_margin_loss(all_quantiles.mean(dim=1), labels.clamp(min=0), self.margin)
+                margin_loss = (weights * labelled * margins).mean()
                 loss = loss + self.margin_loss_weight * margin_loss
                 margin_losses.append(margin_loss.item())
             losses.append(loss.item())

@@ -167,6 +167,9 @@ class PrioritizedReplayBufferSamples(NamedTuple):
         weights: ``(B,)`` importance-sampling weights (max 1); ones when uniform.
         indices: ``(B,)`` int64 numpy leaf indices for ``update_priorities``.
         is_demo: ``(B,)`` 1.0 for demonstration transitions.
+        expert_actions: ``(B,)`` int64 the expert's action in the observed
+            state: the action itself for demonstrations, the env's
+            ``info["expert_action"]`` for agent transitions, -1 where unknown.
     """
 
     observations: th.Tensor
@@ -178,6 +181,7 @@ class PrioritizedReplayBufferSamples(NamedTuple):
     weights: th.Tensor
     indices: np.ndarray
     is_demo: th.Tensor
+    expert_actions: th.Tensor
 
 
 class PrioritizedReplayBuffer(ReplayBuffer):
@@ -273,6 +277,7 @@ class PrioritizedReplayBuffer(ReplayBuffer):
         self.timeouts = np.zeros((rows, envs), dtype=np.float32)  # (rows, envs) truncated, not terminated
         self.is_stream_end = np.zeros((rows, envs), dtype=bool)  # (rows, envs) n-step chains stop here
         self.is_demo = np.zeros((rows, envs), dtype=bool)  # (rows, envs)
+        self.expert_actions = np.full((rows, envs), -1, dtype=np.int8)  # (rows, envs) -1 = no label
         self.reset()
 
     # ------------------------------------------------------------------ bookkeeping
@@ -295,6 +300,7 @@ class PrioritizedReplayBuffer(ReplayBuffer):
         self.next_slots.fill(-1)
         self.obs_ages.fill(-1)
         self.is_demo.fill(False)
+        self.expert_actions.fill(-1)
         self.is_stream_end.fill(False)
         self.tree = SumTree(self.buffer_size * self.n_envs)
         self.pos = 0
@@ -380,7 +386,8 @@ class PrioritizedReplayBuffer(ReplayBuffer):
             action: ``(n_envs,)`` or ``(n_envs, action_dim)`` actions.
             reward: ``(n_envs,)`` rewards.
             done: ``(n_envs,)`` terminated or truncated.
-            infos: Per env info dicts; ``"TimeLimit.truncated"`` marks a time limit.
+            infos: Per env info dicts; ``"TimeLimit.truncated"`` marks a time limit,
+                ``"expert_action"`` (optional) is the expert's action in ``obs``.
         """
         envs = self.n_envs
         obs = np.asarray(obs).reshape(envs, *self.obs_shape)
@@ -412,6 +419,7 @@ class PrioritizedReplayBuffer(ReplayBuffer):
         self.timeouts[row] = timeout
         self.is_stream_end[row] = done > 0
         self.is_demo[row] = False
+        self.expert_actions[row] = [int(info.get("expert_action", -1)) for info in infos]
         self._rows_written += 1
 
         # Transitions whose observation slot was overwritten leave the sampling tree.
@@ -502,6 +510,7 @@ class PrioritizedReplayBuffer(ReplayBuffer):
         self.is_stream_end[rows, env] = False
         self.is_stream_end[rows[-1], env] = True
         self.is_demo[rows, env] = True
+        self.expert_actions[rows, env] = actions[:, 0] if self.action_dim == 1 else -1
         self._demo_rows_per_env[env] = first_row + length
         self._demo_slots_per_env[env] = first_slot + length + 1
         self.num_demo_rows, self.num_demo_slots = rows_needed, slots_needed
@@ -573,6 +582,7 @@ class PrioritizedReplayBuffer(ReplayBuffer):
             weights=self.to_torch(weights.astype(np.float32)),
             indices=leaves,
             is_demo=self.to_torch(self.is_demo[rows, cols].astype(np.float32)),
+            expert_actions=th.as_tensor(self.expert_actions[rows, cols].astype(np.int64), device=self.device),
         )
 
     def update_priorities(self, indices: np.ndarray, losses: np.ndarray) -> None:

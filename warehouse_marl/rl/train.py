@@ -9,9 +9,11 @@ Two recipes:
 - ``cpu`` (ours, the shipped models): the compact network, the egocentric view
   (the same 110 x 110 input re-centred on the dispatching AMR), ``des``
   episodes (real dispatch requests of the simulator under STD), demonstrations
-  of a conflict-avoiding shortest-path expert kept in the replay buffer with
-  a DQfD large-margin loss, 3-step returns, and epsilon from 1 to 0 over the
-  first 20% of training. Every aid is a field of the saved config.
+  of the space-time planner (the best conflict-free path, which knows the
+  active AMRs' routes) kept in the replay buffer, the planner's action as a
+  label on every agent transition too (DAgger-style), a DQfD large-margin loss
+  on the labels, 3-step returns, and epsilon from 1 to 0 over the first 20% of
+  training. Every aid is a field of the saved config.
 
 A run writes into its folder: ``config.json`` (everything needed to rebuild
 and reproduce the model, the command, budget and wall time), ``model.pt`` (the
@@ -58,7 +60,15 @@ class TrainConfig:
         view: ``"global"`` or ``"egocentric"``.
         mode: Episode generator, ``"paper"`` or ``"des"``.
         demo_transitions: Expert transitions stored as demonstrations before training (0: none).
-        expert: ``"safe"`` (shortest path that never steps into a conflict) or ``"shortest"``.
+        expert: The demonstrator: ``"planner"`` (the best conflict-free path
+            in space-time, :meth:`DispatchEnv.planner_action`), ``"safe"``
+            (shortest path that never steps into a conflict) or ``"shortest"``.
+        label_transitions: Label every agent transition with the expert's
+            action in its state (``info["expert_action"]``, DAgger-style;
+            ours), so the large-margin loss also applies to the states the
+            agent itself visits, not only to the demonstrations'.
+        near_cost: The planner's extra cost per step ending within 4 ft of an
+            active AMR (ours; 0 = the paper's return only).
         eval_every: Env steps between held-out evaluations (0: only at the end).
         eval_seeds: Dev seeds whose live requests each evaluation answers.
         checkpoint_every: Env steps between checkpoints.
@@ -77,7 +87,9 @@ class TrainConfig:
     view: Literal["global", "egocentric"] = "egocentric"
     mode: Literal["paper", "des"] = "des"
     demo_transitions: int = 20_000
-    expert: Literal["safe", "shortest"] = "safe"
+    expert: Literal["planner", "safe", "shortest"] = "safe"
+    label_transitions: bool = False
+    near_cost: float = 0.0
     eval_every: int = 10_000
     eval_seeds: int = 10
     checkpoint_every: int = 10_000
@@ -93,8 +105,12 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.view must be 'global' or 'egocentric', got {self.view!r}")
         if self.mode not in ("paper", "des"):
             raise ValueError(f"TrainConfig.mode must be 'paper' or 'des', got {self.mode!r}")
-        if self.expert not in ("safe", "shortest"):
-            raise ValueError(f"TrainConfig.expert must be 'safe' or 'shortest', got {self.expert!r}")
+        if self.expert not in ("planner", "safe", "shortest"):
+            raise ValueError(f"TrainConfig.expert must be 'planner', 'safe' or 'shortest', got {self.expert!r}")
+        if not isinstance(self.label_transitions, bool):
+            raise ValueError(f"TrainConfig.label_transitions must be a bool, got {self.label_transitions!r}")
+        if not 0 <= self.near_cost <= 100:
+            raise ValueError(f"TrainConfig.near_cost must be in [0, 100], got {self.near_cost!r}")
         for name, lo in (("timesteps", 1), ("demo_transitions", 0), ("eval_every", 0), ("eval_seeds", 1),
                          ("checkpoint_every", 1), ("threads", 1)):
             value = getattr(self, name)
@@ -112,7 +128,8 @@ class TrainConfig:
             base = dict(view="global", mode="paper", demo_transitions=0)
             dqn = DQNConfig(arch="paper", exploration_fraction=min(1.0, 1_000_000 / timesteps))
         elif recipe == "cpu":
-            base = dict(view="egocentric", mode="des", demo_transitions=20_000)
+            base = dict(view="egocentric", mode="des", demo_transitions=20_000, expert="planner",
+                        label_transitions=True)
             dqn = DQNConfig(arch="compact", n_step=3, margin_loss_weight=1.0, demo_priority_bonus=1.0,
                             exploration_fraction=0.2, buffer_size=min(200_000, timesteps + 50_000))
         else:
@@ -133,11 +150,43 @@ class TrainConfig:
         return cls(**data)
 
 
-def _make_env(config: TrainConfig, render_mode=None):
+def _make_env(config: TrainConfig, render_mode=None, labels: bool = False):
     from warehouse_marl.envs.dispatch import DispatchEnv
 
     env = DispatchEnv(scenario=config.scenario, view=config.view, mode=config.mode, render_mode=render_mode)
-    return PotentialShaping(env, config.shaping, config.dqn.gamma) if config.shaping else env
+    if config.shaping:
+        env = PotentialShaping(env, config.shaping, config.dqn.gamma)
+    return ExpertLabels(env, _expert(config)) if labels else env
+
+
+class ExpertLabels(gym.Wrapper):
+    """Puts the expert's action in the state before each step into ``info["expert_action"]`` (ours).
+
+    The replay buffer stores it with the transition and the large-margin loss
+    pulls the greedy action towards it in the states the agent visits
+    (DAgger-style labelling; the expert sees the active AMRs' routes, the
+    network only the frames). Rewards and observations are unchanged.
+
+    Args:
+        env: The dispatching-agent env (possibly wrapped).
+        expert: ``expert(env) -> action`` for the current state.
+    """
+
+    def __init__(self, env, expert):
+        super().__init__(env)
+        self.expert = expert
+        self._label = -1
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self._label = self.expert(self.env)
+        return obs, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info = {**info, "expert_action": self._label}
+        self._label = -1 if terminated or truncated else self.expert(self.env)
+        return obs, reward, terminated, truncated, info
 
 
 class PotentialShaping(gym.Wrapper):
@@ -173,9 +222,12 @@ class PotentialShaping(gym.Wrapper):
 
 
 def _expert(config: TrainConfig):
+    """``expert(env) -> action`` for the config's demonstrator."""
+    if config.expert == "planner":
+        return lambda env: env.unwrapped.planner_action(config.near_cost)
     if config.expert == "safe":
-        return lambda env, obs, info: env.unwrapped.safe_expert_action()
-    return lambda env, obs, info: env.unwrapped.expert_action()
+        return lambda env: env.unwrapped.safe_expert_action()
+    return lambda env: env.unwrapped.expert_action()
 
 
 def evaluate_on_requests(greedy, scenario_id: str, seeds) -> dict:
@@ -311,7 +363,7 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, progres
         for name in ("episodes.csv", "eval.csv", "state.json", "checkpoint.pt"):
             (out / name).unlink(missing_ok=True)
 
-    env = _make_env(config)
+    env = _make_env(config, labels=config.label_transitions)
     env.reset(seed=config.seed + done_steps)
     inner = env.unwrapped  # the DispatchEnv under any training wrapper
     scenario_id = inner.scenario_id
@@ -321,7 +373,8 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, progres
         model.num_timesteps = done_steps
     if config.demo_transitions:
         demo_env = _make_env(config)
-        demo_counts = prefill_demonstrations(model.replay_buffer, demo_env, _expert(config),
+        expert = _expert(config)
+        demo_counts = prefill_demonstrations(model.replay_buffer, demo_env, lambda env, obs, info: expert(env),
                                              config.demo_transitions, seed=config.seed + 10_000)
     else:
         demo_counts = {}
@@ -416,6 +469,10 @@ def _aids(config: TrainConfig) -> list[str]:
         aids.append(f"{config.mode} episodes")
     if config.demo_transitions:
         aids.append(f"{config.demo_transitions} {config.expert}-expert demonstrations")
+    if config.label_transitions:
+        aids.append(f"{config.expert}-expert labels on every agent transition (DAgger-style)")
+    if config.expert == "planner" and config.near_cost and (config.demo_transitions or config.label_transitions):
+        aids.append(f"planner cost {config.near_cost} per step within 4 ft of an active AMR")
     if config.dqn.margin_loss_weight:
         aids.append(f"DQfD margin loss (weight {config.dqn.margin_loss_weight})")
     if config.dqn.n_step > 1:
