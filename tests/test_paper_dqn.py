@@ -199,5 +199,5 @@ def test_training_with_labels_uses_them_in_the_margin_loss(tmp_path):
     assert any("labels on every agent transition" in aid for aid in meta["aids"])
     with pytest.raises(ValueError, match="TrainConfig.expert"):
         TrainConfig(expert="oracle")
-    with pytest.raises(ValueError, match="TrainConfig.near_cost"):
-        TrainConfig(near_cost=-1.0)
+    with pytest.raises(ValueError, match="TrainConfig.traffic_penalty"):
+        TrainConfig(traffic_penalty=-1.0)

@@ -12,24 +12,30 @@ import itertools
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from test_dispatch_env import OPEN, env_on, grid, scenes
 
-from warehouse_marl.envs.dispatch import REWARD_OBSTACLE, DispatchEnv
-from warehouse_marl.envs.dispatch_state import PLAN_BUMP_COST, PLAN_MOVE_COST, plan_episode
+from warehouse_marl.envs.dispatch import REWARD_MOVE, REWARD_PICKUP, DispatchEnv
+from warehouse_marl.envs.dispatch_state import PLAN_MOVE_COST, plan_episode
 
 N, S, W, E = 0, 1, 2, 3
 
 
 def rollout(env, state, actions):
-    """Play ``actions`` from ``state``; (outcome or None, cost in planner units) when it ends, else None."""
+    """Play ``actions`` from ``state``; (outcome, return) when the episode ends, else None."""
     env.reset(options={"state": state})
-    cost = 0.0
+    total = 0.0
     for action in actions:
         _, reward, terminated, truncated, info = env.step(action)
-        cost += PLAN_BUMP_COST if reward == REWARD_OBSTACLE else PLAN_MOVE_COST
+        total += reward
         if terminated or truncated:
-            return info["outcome"], cost
+            return info["outcome"], total
     return None
+
+
+def as_cost(total_return: float) -> float:
+    """A successful path's return in planner units: each move -0.05 but the last (+2.5), so 2.55 - 0.05 x cost."""
+    return (REWARD_PICKUP - REWARD_MOVE - total_return) / -REWARD_MOVE
 
 
 def best_by_search(env, state, max_steps):
@@ -39,29 +45,31 @@ def best_by_search(env, state, max_steps):
         for actions in itertools.product(range(4), repeat=length):
             result = rollout(env, state, actions)
             if result is not None and result[0] == "success":
-                best = min(best, result[1])
+                best = min(best, as_cost(result[1]))
     return best
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
-@given(scenes())
-def test_plan_cost_equals_brute_force_search_and_following_it_achieves_it(scene):
+@given(scenes(), st.sampled_from([0.0, 0.15]))
+def test_plan_cost_equals_brute_force_search_and_following_it_achieves_it(scene, near_penalty):
     if scene is None:
         return
     state = scene[0]
     max_steps = min(scene[4], 5)
-    env = DispatchEnv(wmap=state.map, num_amrs=state.num_active + 1, max_steps=max_steps)
+    near_cost = near_penalty / -REWARD_MOVE  # the penalised return, in planner units
+    env = DispatchEnv(wmap=state.map, num_amrs=state.num_active + 1, max_steps=max_steps, near_penalty=near_penalty)
     env.reset(options={"state": state})
-    plan = plan_episode(state.map, np.array(env._traj).reshape(max_steps + 1, state.num_active), state.pickups)
+    plan = plan_episode(state.map, np.array(env._traj).reshape(max_steps + 1, state.num_active), state.pickups,
+                        near_cost=near_cost)
     expected = best_by_search(env, state, max_steps)
-    assert plan.costs[0, state.agent] == expected
+    assert plan.costs[0, state.agent] == pytest.approx(expected, rel=1e-5)
     env.reset(options={"state": state})
     if np.isfinite(expected):
-        cost, info = 0.0, {}
+        total, info = 0.0, {}
         while not info:
-            _, reward, _, _, info = env.step(env.planner_action())
-            cost += PLAN_BUMP_COST if reward == REWARD_OBSTACLE else PLAN_MOVE_COST
-        assert info["outcome"] == "success" and cost == expected
+            _, reward, _, _, info = env.step(env.planner_action(near_cost))
+            total += reward
+        assert info["outcome"] == "success" and as_cost(total) == pytest.approx(expected, rel=1e-5)
     else:
         assert plan.action(0, state.agent) is None
 
@@ -137,3 +145,12 @@ def test_planner_policies_dispatch_whole_replications_and_count_fallbacks():
     assert sim.metrics().delivered == 20
     assert any(isinstance(d, Decision) and d.waypoints for d in decisions)
     assert policy.decisions == len(decisions) and policy.fallbacks <= len(decisions)
+
+
+def test_near_penalty_is_charged_for_every_step_ending_within_4_ft():
+    wmap = grid(*(["S" + "." * 10] + ["." * 11] * 7 + ["." * 10 + "D"]))
+    env, _, _ = env_on(wmap, (4, 0), [(4, 10)], amrs=[[(4, 5)]], near_penalty=0.15)
+    rewards = [env.step(E)[1] for _ in range(3)]  # to (4,1) 4 ft away: not near; (4,2) and (4,3): near
+    assert rewards == pytest.approx([REWARD_MOVE, REWARD_MOVE - 0.15, REWARD_MOVE - 0.15])
+    with pytest.raises(ValueError, match="near_penalty must be a number >= 0"):
+        DispatchEnv(wmap=wmap, num_amrs=1, near_penalty=-0.1)

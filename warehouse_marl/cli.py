@@ -184,8 +184,9 @@ def _add_train_parser(sub) -> None:
     tr.add_argument("--label-transitions", action=argparse.BooleanOptionalAction, default=None,
                     help="label every agent transition with the expert's action for the margin loss "
                     "(DAgger-style; ours; default: the recipe's)")
-    tr.add_argument("--near-cost", type=float, default=None,
-                    help="planner: extra cost per step within 4 ft of an active AMR (ours; default: the recipe's)")
+    tr.add_argument("--traffic-penalty", type=float, default=None,
+                    help="reward subtracted per step ending within 4 ft of an active AMR (ours; the planner "
+                    "optimises it too; default: the recipe's)")
     tr.add_argument("--eval-every", type=int, default=10_000, help="env steps between held-out evaluations (default: 10000)")
     tr.add_argument("--eval-seeds", type=_positive_int, default=10, help="dev seeds per evaluation (default: 10)")
     tr.add_argument("--checkpoint-every", type=_positive_int, default=10_000, help="env steps between checkpoints")
@@ -674,7 +675,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                "threads": args.threads}
     for name, value in (("view", args.view), ("mode", args.mode), ("demo_transitions", args.demos),
                         ("shaping", args.shaping), ("expert", args.expert),
-                        ("label_transitions", args.label_transitions), ("near_cost", args.near_cost)):
+                        ("label_transitions", args.label_transitions), ("traffic_penalty", args.traffic_penalty)):
         if value is not None:
             changes[name] = value
     dqn = {}

@@ -191,6 +191,9 @@ class DispatchEnv(gym.Env):
     * -0.05 (``REWARD_MOVE``): any other move (onto empty space, including a
       shelf or dock location that is not a candidate). Following an active AMR
       into the cell it just left is not a conflict.
+    * ``-near_penalty`` (ours; 0 by default, the paper's rewards), added to any
+      of the above when the step ends closer than 4 ft to an active AMR: a
+      traffic penalty for training (the paper penalises only conflicts).
 
     ## Starting State
 
@@ -279,6 +282,8 @@ class DispatchEnv(gym.Env):
             status line: step, passes, obstacle hits); ``"human"``: the same
             in a pygame window at ``metadata["render_fps"]``.
         render_scale: Pixels per cell of rendered frames.
+        near_penalty: Subtracted from a step's reward when it ends within 4 ft
+            of an active AMR (ours; >= 0; 0 keeps the paper's rewards).
 
     ## Version History
 
@@ -303,6 +308,7 @@ class DispatchEnv(gym.Env):
         frame_shape: tuple[int, int] | None = None,
         render_mode: str | None = None,
         render_scale: int = 4,
+        near_penalty: float = 0.0,
     ):
         if (scenario is None) == (wmap is None):
             raise ValueError(
@@ -344,6 +350,9 @@ class DispatchEnv(gym.Env):
         self.render_scale = _check_int("render_scale", render_scale, 1, 32)
         self._canvas = self._viewer = None
         self.max_steps = _check_int("max_steps", max_steps, 1, 100_000)
+        if isinstance(near_penalty, bool) or not isinstance(near_penalty, (int, float)) or not near_penalty >= 0:
+            raise ValueError(f"DispatchEnv near_penalty must be a number >= 0, got {near_penalty!r}")
+        self.near_penalty = float(near_penalty)
         self.max_pickups = _check_int("max_pickups", max_pickups, 1, 100_000)
         self.num_frames = _check_int("num_frames", num_frames, 1, 64)
         height, width = self.map.shape
@@ -464,17 +473,21 @@ class DispatchEnv(gym.Env):
         rows, cols = self._tables.rows, self._tables.cols
         ar, ac = rows[new], cols[new]
         contact = self._contact
+        near = False
         for i, c in enumerate(amrs):
             dr, dc = rows[c] - ar, cols[c] - ac
             close = dr * dr + dc * dc < _RADIUS2
             if close and not contact[i]:
                 self._traffic += 1
             contact[i] = close
+            near = near or close
         terminated = False
         if conflict:
             reward, terminated, outcome = REWARD_CONFLICT, True, "conflict"
         elif new in self._pickup_index:
             reward, terminated, outcome = REWARD_PICKUP, True, "success"
+        if near and self.near_penalty:
+            reward -= self.near_penalty
         truncated = not terminated and t >= self.max_steps
         self._draw()
         if terminated or truncated:

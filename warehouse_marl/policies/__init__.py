@@ -31,7 +31,7 @@ _REGISTRY: dict[str, Callable[[], Policy]] = {
     "random": RandomDispatch,
     "paper-dqn": _paper_dqn,
     "planner": _planner(0.0, "planner"),
-    "planner-traffic": _planner(3.0, "planner-traffic"),
+    "planner-traffic": _planner(3.0, "planner-traffic"),  # the cpu recipe's traffic penalty 0.15 = 3 moves
 }
 
 

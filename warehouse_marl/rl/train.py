@@ -12,8 +12,9 @@ Two recipes:
   of the space-time planner (the best conflict-free path, which knows the
   active AMRs' routes) kept in the replay buffer, the planner's action as a
   label on every agent transition too (DAgger-style), a DQfD large-margin loss
-  on the labels, 3-step returns, and epsilon from 1 to 0 over the first 20% of
-  training. Every aid is a field of the saved config.
+  on the labels, a traffic penalty of 0.15 per step within 4 ft of an active
+  AMR (which the planner optimises too), 3-step returns, and epsilon from 1 to
+  0 over the first 20% of training. Every aid is a field of the saved config.
 
 A run writes into its folder: ``config.json`` (everything needed to rebuild
 and reproduce the model, the command, budget and wall time), ``model.pt`` (the
@@ -42,6 +43,7 @@ from typing import Literal
 import gymnasium as gym
 import numpy as np
 
+from warehouse_marl.envs.dispatch import REWARD_MOVE
 from warehouse_marl.envs.dispatch_state import nearest_pickup_field
 from warehouse_marl.rl.qrdqn import DQNConfig
 
@@ -67,8 +69,9 @@ class TrainConfig:
             action in its state (``info["expert_action"]``, DAgger-style;
             ours), so the large-margin loss also applies to the states the
             agent itself visits, not only to the demonstrations'.
-        near_cost: The planner's extra cost per step ending within 4 ft of an
-            active AMR (ours; 0 = the paper's return only).
+        traffic_penalty: Reward subtracted for each step that ends within 4 ft
+            of an active AMR (ours; 0 = the paper's rewards; the env's
+            ``near_penalty``). The planner expert optimises the same return.
         eval_every: Env steps between held-out evaluations (0: only at the end).
         eval_seeds: Dev seeds whose live requests each evaluation answers.
         checkpoint_every: Env steps between checkpoints.
@@ -89,7 +92,7 @@ class TrainConfig:
     demo_transitions: int = 20_000
     expert: Literal["planner", "safe", "shortest"] = "safe"
     label_transitions: bool = False
-    near_cost: float = 0.0
+    traffic_penalty: float = 0.0
     eval_every: int = 10_000
     eval_seeds: int = 10
     checkpoint_every: int = 10_000
@@ -109,8 +112,8 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.expert must be 'planner', 'safe' or 'shortest', got {self.expert!r}")
         if not isinstance(self.label_transitions, bool):
             raise ValueError(f"TrainConfig.label_transitions must be a bool, got {self.label_transitions!r}")
-        if not 0 <= self.near_cost <= 100:
-            raise ValueError(f"TrainConfig.near_cost must be in [0, 100], got {self.near_cost!r}")
+        if not 0 <= self.traffic_penalty <= 10:
+            raise ValueError(f"TrainConfig.traffic_penalty must be in [0, 10], got {self.traffic_penalty!r}")
         for name, lo in (("timesteps", 1), ("demo_transitions", 0), ("eval_every", 0), ("eval_seeds", 1),
                          ("checkpoint_every", 1), ("threads", 1)):
             value = getattr(self, name)
@@ -129,7 +132,7 @@ class TrainConfig:
             dqn = DQNConfig(arch="paper", exploration_fraction=min(1.0, 1_000_000 / timesteps))
         elif recipe == "cpu":
             base = dict(view="egocentric", mode="des", demo_transitions=20_000, expert="planner",
-                        label_transitions=True)
+                        label_transitions=True, traffic_penalty=0.15)
             dqn = DQNConfig(arch="compact", n_step=3, margin_loss_weight=1.0, demo_priority_bonus=1.0,
                             exploration_fraction=0.2, buffer_size=min(200_000, timesteps + 50_000))
         else:
@@ -153,7 +156,8 @@ class TrainConfig:
 def _make_env(config: TrainConfig, render_mode=None, labels: bool = False):
     from warehouse_marl.envs.dispatch import DispatchEnv
 
-    env = DispatchEnv(scenario=config.scenario, view=config.view, mode=config.mode, render_mode=render_mode)
+    env = DispatchEnv(scenario=config.scenario, view=config.view, mode=config.mode, render_mode=render_mode,
+                      near_penalty=config.traffic_penalty)
     if config.shaping:
         env = PotentialShaping(env, config.shaping, config.dqn.gamma)
     return ExpertLabels(env, _expert(config)) if labels else env
@@ -224,7 +228,8 @@ class PotentialShaping(gym.Wrapper):
 def _expert(config: TrainConfig):
     """``expert(env) -> action`` for the config's demonstrator."""
     if config.expert == "planner":
-        return lambda env: env.unwrapped.planner_action(config.near_cost)
+        near_cost = config.traffic_penalty / abs(REWARD_MOVE)  # the planner counts in moves
+        return lambda env: env.unwrapped.planner_action(near_cost)
     if config.expert == "safe":
         return lambda env: env.unwrapped.safe_expert_action()
     return lambda env: env.unwrapped.expert_action()
@@ -471,8 +476,8 @@ def _aids(config: TrainConfig) -> list[str]:
         aids.append(f"{config.demo_transitions} {config.expert}-expert demonstrations")
     if config.label_transitions:
         aids.append(f"{config.expert}-expert labels on every agent transition (DAgger-style)")
-    if config.expert == "planner" and config.near_cost and (config.demo_transitions or config.label_transitions):
-        aids.append(f"planner cost {config.near_cost} per step within 4 ft of an active AMR")
+    if config.traffic_penalty:
+        aids.append(f"traffic penalty {config.traffic_penalty} per step within 4 ft of an active AMR")
     if config.dqn.margin_loss_weight:
         aids.append(f"DQfD margin loss (weight {config.dqn.margin_loss_weight})")
     if config.dqn.n_step > 1:
