@@ -1,0 +1,91 @@
+"""How often each driver of the dispatching agent reaches a pickup on held-out live requests.
+
+The same episodes as the trainer's held-out evaluation
+(``warehouse_marl.rl.train.evaluate_on_requests``): every dispatch request of
+STD replications on the first ``--seeds`` dev seeds of each scenario (requests
+whose AMR already stands on a pickup need no rollout and are not counted),
+each rolled out in the dispatching-agent env by:
+
+- ``shortest``: the shortest-path expert, blind to other AMRs;
+- ``safe``: the shortest-path expert that never steps into a conflict one step ahead;
+- ``planner``: the space-time planner (best conflict-free path, paper's return);
+- ``planner-traffic``: the planner with the cpu recipe's traffic penalty (0.15 per step within 4 ft);
+- ``paper-dqn`` (with ``--dqn``; needs torch): the shipped model of the map, greedy.
+
+The planner's rate is the ceiling for a DQN that learns from it: what is left
+are requests with no conflict-free path to a pickup within 100 steps.
+
+Usage::
+
+    python benchmarks/expert_success.py              # 10 dev seeds per scenario, like training
+    python benchmarks/expert_success.py --seeds 30 --dqn
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from warehouse_marl.envs.dispatch import REWARD_MOVE
+from warehouse_marl.evaluation.seeds import seeds_for
+from warehouse_marl.policies.rollout import EnvCache
+from warehouse_marl.rl.train import evaluate_on_requests
+from warehouse_marl.scenarios import get_scenario, scenario_ids
+
+DRIVERS = {
+    "shortest": lambda env: env.expert_action(),
+    "safe": lambda env: env.safe_expert_action(),
+    "planner": lambda env: env.planner_action(),
+    "planner-traffic": lambda env: env.planner_action(0.15 / abs(REWARD_MOVE)),
+}
+
+
+class Driver:
+    """Rolls a hand-made driver out from a live request (the interface ``evaluate_on_requests`` expects)."""
+
+    def __init__(self, act):
+        self.act = act
+        self.env_for = EnvCache(view="egocentric")
+
+    def rollout(self, request) -> dict:
+        env = self.env_for(request)
+        env.reset(options={"request": request})
+        while True:
+            _, _, terminated, truncated, info = env.step(self.act(env))
+            if terminated or truncated:
+                return info
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=10, help="dev seeds per scenario (default: 10)")
+    parser.add_argument("--dqn", action="store_true", help="also the shipped paper-dqn models (needs torch)")
+    args = parser.parse_args()
+    drivers = dict(DRIVERS)
+    if args.dqn:
+        from warehouse_marl.policies.paper_dqn import GreedyDQN, models_dir
+
+        models = {}
+
+        def paper_dqn(scenario):
+            name = get_scenario(scenario).load_map().name
+            if name not in models:
+                models[name] = GreedyDQN.load(models_dir() / name)
+            return models[name]
+
+        drivers["paper-dqn"] = paper_dqn
+    print(f"Live requests of STD replications, first {args.seeds} dev seeds per scenario")
+    header = f"{'scenario':<9} {'driver':<16} {'requests':>8} {'success':>8} {'conflict':>8} {'timeout':>8} " \
+             f"{'steps':>6} {'passes':>6}"
+    print(header)
+    print("-" * len(header))
+    for scenario in scenario_ids():
+        seeds = seeds_for(scenario, "dev", args.seeds)
+        for name, act in drivers.items():
+            driver = act(scenario) if name == "paper-dqn" else Driver(act)
+            r = evaluate_on_requests(driver, scenario, seeds)
+            print(f"{scenario:<9} {name:<16} {r['requests']:>8} {r['success']:>8.1%} {r['conflict']:>8.1%} "
+                  f"{r['timeout']:>8.1%} {r['mean_steps']:>6.1f} {r['passes']:>6.2f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
