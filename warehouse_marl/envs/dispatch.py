@@ -595,8 +595,9 @@ class DispatchEnv(gym.Env):
         key = float(near_cost)
         plan = self._plans.get(key)
         if plan is None:
-            plan = self._plans[key] = plan_episode(self.map, np.array(self._traj, dtype=np.int64).reshape(
-                len(self._traj), self.state.num_active), self.state.pickups, near_cost=key, near_radius=TRAFFIC_RADIUS_FT)
+            traj = np.array(self._traj, dtype=np.int64).reshape(len(self._traj), self.state.num_active)
+            plan = plan_episode(self.map, traj, self.state.pickups, near_cost=key, near_radius=TRAFFIC_RADIUS_FT)
+            self._plans[key] = plan
         action = plan.action(self._t, self._agent)
         return self.safe_expert_action() if action is None else action
 

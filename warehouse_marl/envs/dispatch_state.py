@@ -508,7 +508,7 @@ def plan_episode(
 
 
 __all__ = [
-    "DesRequestStream", "DispatchState", "PLAN_BUMP_COST", "PLAN_MOVE_COST", "PLAN_UNREACHABLE", "Plan", "expert_action",
-    "nearest_pickup_field", "pickup_weights", "plan_episode", "sample_paper_state",
+    "DesRequestStream", "DispatchState", "PLAN_BUMP_COST", "PLAN_MOVE_COST", "PLAN_UNREACHABLE", "Plan",
+    "expert_action", "nearest_pickup_field", "pickup_weights", "plan_episode", "sample_paper_state",
     "state_from_request",
 ]
