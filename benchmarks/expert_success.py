@@ -15,10 +15,15 @@ each rolled out in the dispatching-agent env by:
 The planner's rate is the ceiling for a DQN that learns from it: what is left
 are requests with no conflict-free path to a pickup within 100 steps.
 
+``--skip 10`` leaves out the first 10 dev seeds, the ones training evaluates
+on: a model kept as the best of those evaluations (``train --keep-best``) is
+then judged on requests its selection never saw.
+
 Usage::
 
     python benchmarks/expert_success.py              # 10 dev seeds per scenario, like training
     python benchmarks/expert_success.py --seeds 30 --dqn
+    python benchmarks/expert_success.py --seeds 20 --skip 10 --dqn   # dev seeds 11-30 only
 """
 
 from __future__ import annotations
@@ -58,8 +63,12 @@ class Driver:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=10, help="dev seeds per scenario (default: 10)")
+    parser.add_argument("--skip", type=int, default=0,
+                        help="leave out the first SKIP dev seeds (training's held-out ones are the first 10)")
     parser.add_argument("--dqn", action="store_true", help="also the shipped paper-dqn models (needs torch)")
     args = parser.parse_args()
+    if args.seeds < 1 or args.skip < 0:
+        parser.error(f"--seeds must be >= 1 and --skip >= 0, got {args.seeds} and {args.skip}")
     drivers = dict(DRIVERS)
     if args.dqn:
         from warehouse_marl.policies.paper_dqn import GreedyDQN, models_dir
@@ -73,13 +82,13 @@ def main() -> None:
             return models[name]
 
         drivers["paper-dqn"] = paper_dqn
-    print(f"Live requests of STD replications, first {args.seeds} dev seeds per scenario")
+    print(f"Live requests of STD replications, dev seeds {args.skip + 1}-{args.skip + args.seeds} per scenario")
     header = f"{'scenario':<9} {'driver':<16} {'requests':>8} {'success':>8} {'conflict':>8} {'timeout':>8} " \
              f"{'steps':>6} {'passes':>6}"
     print(header)
     print("-" * len(header))
     for scenario in scenario_ids():
-        seeds = seeds_for(scenario, "dev", args.seeds)
+        seeds = seeds_for(scenario, "dev", args.skip + args.seeds)[args.skip:]
         for name, act in drivers.items():
             driver = act(scenario) if name == "paper-dqn" else Driver(act)
             r = evaluate_on_requests(driver, scenario, seeds)

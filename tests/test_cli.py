@@ -289,3 +289,21 @@ def test_submit_timeout_defaults_are_the_sandbox_defaults():
     args = build_parser().parse_args(["submit", "x.py"])
     assert (args.decision_timeout, args.setup_timeout, args.time_limit) == (
         Limits().decision_s, Limits().setup_s, Limits().total_s)
+
+
+@pytest.mark.parametrize(
+    ("argv", "mentions"),
+    [
+        (["--init-from", "/nowhere"], ["--init-from /nowhere", "no model.pt"]),
+        (["--exploration-initial-eps", "1.5"], ["--exploration-initial-eps", "1.5"]),
+        (["--route-horizon", "40"], ["route_horizon", "31"]),
+    ],
+)
+def test_train_bad_arguments_exit_2_with_one_line(capsys, tmp_path, argv, mentions):
+    pytest.importorskip("torch")
+    code, out, err = run_cli(capsys, "train", "--out", str(tmp_path / "run"), *argv, "--no-progress")
+    assert code == 2 and out == ""
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    for text in mentions:
+        assert text in err
+    assert not (tmp_path / "run").exists()  # nothing half-written

@@ -286,6 +286,27 @@ def test_egocentric_view_centres_the_agent_and_pads_as_obstacle():
     assert obs[-1, 3, 4] == PIXEL_AGENT and obs[-1, 3, 6] == PIXEL_ACTIVE_AMR
 
 
+def test_route_channel_shows_the_active_amrs_next_cells():
+    # One AMR walks west from (1, 12) along the corridor, then stops at (1, 9); the agent stands at (1, 3).
+    route = [(1, 11), (1, 10), (1, 9)]
+    env, obs, _ = env_on(LONG, (1, 3), [(1, 20)], amrs=[[(1, 12)] + route], route_horizon=5)
+    plain, plain_obs, _ = env_on(LONG, (1, 3), [(1, 20)], amrs=[[(1, 12)] + route])
+    assert env.observation_space.shape == obs.shape == (5, 3, 22)
+    assert (obs[:4] == plain_obs).all()  # the frames are the paper's
+    routes = obs[4]
+    assert routes[1, 11] == 248 and routes[1, 10] == 240  # one and two steps ahead
+    assert routes[1, 9] == 232  # three steps ahead, and parked there after: the soonest wins
+    assert np.count_nonzero(routes) == 3 and routes[1, 12] == 0  # the cell it stands on now is in the frames
+    obs, *_ = env.step(E)  # t = 1: the AMR is on (1, 11)
+    assert obs[4, 1, 10] == 248 and obs[4, 1, 9] == 240 and np.count_nonzero(obs[4]) == 2
+    env, obs, _ = env_on(LONG, (1, 3), [(1, 20)], amrs=[[(1, 12)] + route], route_horizon=2,
+                         view="egocentric", frame_shape=(3, 9))
+    assert (obs[4] == 0).all()  # (1, 11) is 8 cells east of the agent: outside the 9-wide window
+    env, obs, _ = env_on(LONG, (1, 8), [(1, 20)], amrs=[[(1, 12)] + route], route_horizon=2,
+                         view="egocentric", frame_shape=(3, 9))
+    assert obs[4, 1, 4 + 3] == 248 and obs[4, 1, 4 + 2] == 240  # (1, 11) and (1, 10), centred on (1, 8)
+
+
 def test_registered_ids_observation_space():
     for env_id in DISPATCH_ENV_IDS:
         for view in ("global", "egocentric"):
@@ -549,8 +570,9 @@ def test_expert_matches_the_simulator_route_to_a_single_pickup():
 class ReferenceDispatch:
     """The env's rules re-implemented plainly from its docstring, for checking the fast env."""
 
-    def __init__(self, state, view, frame_shape, num_frames, max_steps):
+    def __init__(self, state, view, frame_shape, num_frames, max_steps, route_horizon=0):
         wmap = state.map
+        self.route_horizon = route_horizon
         self.kinds = wmap.kinds
         self.height, self.width = wmap.shape
         self.view, self.frame_shape, self.max_steps = view, frame_shape, max_steps
@@ -594,6 +616,22 @@ class ReferenceDispatch:
         put(self.agent, PIXEL_AGENT)
         return frame
 
+    def route_frame(self):
+        """Each active AMR's cell k = 1..L steps ahead (at most the last step) at 256 - 8k, the brightest kept."""
+        fh, fw = self.frame_shape
+        oy, ox = (0, 0) if self.view == "global" else (fh // 2 - self.agent[0], fw // 2 - self.agent[1])
+        frame = np.zeros((fh, fw), dtype=np.uint8)
+        for k in range(1, self.route_horizon + 1):
+            for i in range(len(self.tracks)):
+                r, c = self.amr(i, min(self.t + k, self.max_steps))
+                if 0 <= r + oy < fh and 0 <= c + ox < fw:
+                    frame[r + oy, c + ox] = max(frame[r + oy, c + ox], 256 - 8 * k)
+        return frame
+
+    def observation(self):
+        frames = self.frames + ([self.route_frame()] if self.route_horizon else [])
+        return np.stack(frames)
+
     def step(self, action):
         self.t += 1
         old = self.agent
@@ -621,14 +659,14 @@ class ReferenceDispatch:
         elif self.t >= self.max_steps:
             outcome = "timeout"
         self.frames = self.frames[1:] + [self.render()]
-        return np.stack(self.frames), reward, outcome in ("conflict", "success"), outcome == "timeout", outcome
+        return self.observation(), reward, outcome in ("conflict", "success"), outcome == "timeout", outcome
 
 
 def compare(env, state, actions_rng, expert_share=0.6, max_episode=200):
     """Run env and reference side by side from ``state``; assert identical results every step."""
     obs, _ = env.reset(options={"state": state})
-    ref = ReferenceDispatch(state, env.view, env.frame_shape, env.num_frames, env.max_steps)
-    assert np.array_equal(obs, np.stack(ref.frames))
+    ref = ReferenceDispatch(state, env.view, env.frame_shape, env.num_frames, env.max_steps, env.route_horizon)
+    assert np.array_equal(obs, ref.observation())
     for _ in range(max_episode):
         action = int(actions_rng.integers(4))
         if actions_rng.random() < expert_share:
@@ -648,9 +686,11 @@ def compare(env, state, actions_rng, expert_share=0.6, max_episode=200):
     raise AssertionError("the episode did not end")
 
 
-@pytest.mark.parametrize("view, frame_shape", [("global", None), ("egocentric", None), ("egocentric", (31, 40))])
-def test_fast_env_matches_reference_on_s2(view, frame_shape):
-    env = DispatchEnv("S2A4", view=view, frame_shape=frame_shape, max_steps=60)
+@pytest.mark.parametrize("view, frame_shape, route_horizon",
+                         [("global", None, 0), ("egocentric", None, 0), ("egocentric", (31, 40), 0),
+                          ("global", None, 31), ("egocentric", None, 30)])
+def test_fast_env_matches_reference_on_s2(view, frame_shape, route_horizon):
+    env = DispatchEnv("S2A4", view=view, frame_shape=frame_shape, max_steps=60, route_horizon=route_horizon)
     env.reset(seed=21)
     rng = np.random.default_rng(21)
     outcomes = collections.Counter()
@@ -695,7 +735,9 @@ def scenes(draw):
     frame_shape = None if draw(st.booleans()) else (draw(st.integers(1, 12)), draw(st.integers(1, 12)))
     if view == "global" and frame_shape is not None:
         frame_shape = (height + frame_shape[0] - 1, width + frame_shape[1] - 1)
-    return state, view, frame_shape, draw(st.integers(1, 4)), draw(st.integers(1, 30)), int(rng.integers(2**31))
+    route_horizon = draw(st.sampled_from([0, 0, 1, 3, 12, 31]))
+    return (state, view, frame_shape, draw(st.integers(1, 4)), draw(st.integers(1, 30)), route_horizon,
+            int(rng.integers(2**31)))
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
@@ -703,9 +745,9 @@ def scenes(draw):
 def test_fast_env_matches_reference_on_random_scenes(scene):
     if scene is None:
         return
-    state, view, frame_shape, num_frames, max_steps, seed = scene
+    state, view, frame_shape, num_frames, max_steps, route_horizon, seed = scene
     env = DispatchEnv(wmap=state.map, num_amrs=state.num_active + 1, view=view, frame_shape=frame_shape,
-                      num_frames=num_frames, max_steps=max_steps)
+                      num_frames=num_frames, max_steps=max_steps, route_horizon=route_horizon)
     compare(env, state, np.random.default_rng(seed), expert_share=0.3)
 
 
@@ -722,6 +764,8 @@ def test_fast_env_matches_reference_on_random_scenes(scene):
     ({}, "exactly one of scenario"),
     ({"scenario": "S9A9"}, "scenario: unknown scenario 'S9A9'; registered: S1A2-v0"),
     ({"wmap": CORRIDOR}, "needs num_amrs"),
+    ({"scenario": "S2A3", "route_horizon": 32}, "route_horizon must be an integer in \\[0, 31\\]"),
+    ({"scenario": "S2A3", "route_horizon": -1}, "route_horizon must be an integer"),
 ])
 def test_bad_arguments(kwargs, message):
     with pytest.raises(ValueError, match=message):

@@ -81,6 +81,31 @@ def test_resume_extends_a_finished_run(tmp_path):
         train(tiny_config(), tmp_path / "empty", resume=True, progress=False)
 
 
+def test_warm_start_with_the_route_channel_and_keep_best(tiny_run, tmp_path):
+    source, _ = tiny_run
+    out = tmp_path / "routes"
+    config = tiny_config(timesteps=250, route_horizon=12, eval_every=100, dqn={
+        "learning_starts": 50, "buffer_size": 1000, "exploration_initial_eps": 0.1})
+    result = train(config, out, init_from=source, keep_best=True, progress=False, command="warm")
+    meta = json.loads((out / "config.json").read_text())
+    assert meta["route_horizon"] == 12 and meta["model"] == "best"
+    assert any("route channel" in aid for aid in meta["aids"])
+    assert meta["init_from"]["folder"] == str(source) and meta["init_from"]["timesteps"] == 300
+    rows = list(csv.DictReader((out / "eval.csv").open()))
+    best = max(rows, key=lambda r: float(r["success"]))  # max keeps the earliest of ties
+    assert meta["best_eval"]["timesteps"] == int(best["timesteps"]) == result["timesteps"]
+    assert meta["model_eval"] == meta["best_eval"]
+    shipped, kept = torch.load(out / "model.pt", weights_only=True), torch.load(out / "best.pt", weights_only=True)
+    assert all(torch.equal(shipped[k], kept[k]) for k in shipped)
+    model = GreedyDQN.load(out)
+    assert model.env_kwargs["route_horizon"] == 12 and model.rollout(
+        get_scenario("S1A2").simulation(3).request)["outcome"] in ("success", "conflict", "timeout")
+    with pytest.raises(ValueError, match="cannot be combined with --resume"):
+        train(config, out, resume=True, init_from=source, progress=False)
+    with pytest.raises(ValueError, match="cannot read config.json"):
+        train(config, tmp_path / "other", init_from=tmp_path / "nowhere", progress=False)
+
+
 def test_training_with_shaping_runs(tmp_path):
     result = train(tiny_config(timesteps=150, shaping=0.05), tmp_path / "shaped", progress=False)
     meta = json.loads((tmp_path / "shaped" / "config.json").read_text())
@@ -94,6 +119,8 @@ def test_train_config_validation_and_recipes():
     assert paper.dqn.dueling and paper.dqn.double_q and paper.dqn.prioritized and paper.dqn.n_step == 1
     with pytest.raises(ValueError, match="TrainConfig.view"):
         TrainConfig(view="top")
+    with pytest.raises(ValueError, match="route_horizon must be at most 31"):
+        TrainConfig(route_horizon=40)
     with pytest.raises(ValueError, match="recipe must be"):
         TrainConfig.for_recipe("fast")
 

@@ -38,6 +38,7 @@ from warehouse_marl.rl import (
     quantile_huber_loss_per_sample,
     quantile_td_targets,
     save_weights,
+    warm_start_weights,
 )
 
 @pytest.fixture(autouse=True, scope="module")
@@ -555,6 +556,38 @@ def test_weights_only_save_and_load_give_identical_greedy_actions(tmp_path):
     with th.no_grad():
         assert th.equal(model.policy.quantile_net(th.as_tensor(obs)), policy.quantile_net(th.as_tensor(obs)))
         assert th.equal(policy.quantile_net_target(th.as_tensor(obs)), policy.quantile_net(th.as_tensor(obs)))
+
+
+@pytest.mark.parametrize("arch", ["compact", "paper"])
+def test_warm_start_with_an_added_input_channel_computes_the_same(tmp_path, arch):
+    config = DQNConfig(arch=arch, n_quantiles=5, **SMALL)
+    th.manual_seed(3)
+    old = build_policy(IMAGE_SPACE, ACTIONS, config)
+    path = save_weights(old, tmp_path / "old.pt")
+    wider = spaces.Box(0, 255, (5, 110, 110), np.uint8)
+    th.manual_seed(4)
+    new = warm_start_weights(build_policy(wider, ACTIONS, config), path)
+    first = new.quantile_net.features_extractor.cnn[0].weight
+    assert first.shape[1] == 5 and th.count_nonzero(first[:, 4]) == 0
+    frames = observations_batch(5, 8)
+    extra = np.random.default_rng(6).integers(0, 256, size=(8, 1, 110, 110), dtype=np.uint8)
+    with th.no_grad():
+        before = old.quantile_net(th.as_tensor(frames))
+        after = new.quantile_net(th.as_tensor(np.concatenate([frames, extra], axis=1)))
+        target = new.quantile_net_target(th.as_tensor(np.concatenate([frames, extra], axis=1)))
+    assert th.allclose(before, after, atol=1e-5) and th.equal(after, target)
+
+
+def test_warm_start_refuses_other_shapes(tmp_path):
+    config = DQNConfig(arch="compact", n_quantiles=5, **SMALL)
+    path = save_weights(build_policy(IMAGE_SPACE, ACTIONS, config), tmp_path / "old.pt")
+    with pytest.raises(ValueError, match="only a convolution's input channels may grow"):
+        warm_start_weights(build_policy(IMAGE_SPACE, ACTIONS, config.replace(n_quantiles=7)), path)
+    with pytest.raises(ValueError, match="do not match this network's"):
+        warm_start_weights(build_policy(IMAGE_SPACE, ACTIONS, config.replace(dueling=False)), path)
+    narrower = spaces.Box(0, 255, (3, 110, 110), np.uint8)
+    with pytest.raises(ValueError, match="only a convolution's input channels may grow"):
+        warm_start_weights(build_policy(narrower, ACTIONS, config), path)
 
 
 def test_training_smoke_every_extension_on():

@@ -31,6 +31,7 @@ import json
 import math
 import sys
 import warnings
+from pathlib import Path
 from typing import Sequence
 
 PROG = "warehouse-marl"
@@ -187,6 +188,16 @@ def _add_train_parser(sub) -> None:
     tr.add_argument("--traffic-penalty", type=float, default=None,
                     help="reward subtracted per step ending within 4 ft of an active AMR (ours; the planner "
                     "optimises it too; default: the recipe's)")
+    tr.add_argument("--route-horizon", type=int, default=None,
+                    help="steps of the active AMRs' routes drawn in an extra input channel (ours; 0 = the paper's "
+                    "frames only; at most 31; default: the recipe's)")
+    tr.add_argument("--exploration-initial-eps", type=float, default=None,
+                    help="epsilon at the start of the run, in [0, 1] (default: 1; lower it for --init-from)")
+    tr.add_argument("--init-from", default=None, metavar="DIR",
+                    help="start from the weights of a trained model's folder (a warm start; an input channel "
+                    "this run adds starts at zero weight)")
+    tr.add_argument("--keep-best", action="store_true",
+                    help="ship the weights of the best held-out evaluation as model.pt, not the last ones")
     tr.add_argument("--eval-every", type=int, default=10_000, help="env steps between held-out evaluations (default: 10000)")
     tr.add_argument("--eval-seeds", type=_positive_int, default=10, help="dev seeds per evaluation (default: 10)")
     tr.add_argument("--checkpoint-every", type=_positive_int, default=10_000, help="env steps between checkpoints")
@@ -675,7 +686,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
                "threads": args.threads}
     for name, value in (("view", args.view), ("mode", args.mode), ("demo_transitions", args.demos),
                         ("shaping", args.shaping), ("expert", args.expert),
-                        ("label_transitions", args.label_transitions), ("traffic_penalty", args.traffic_penalty)):
+                        ("label_transitions", args.label_transitions), ("traffic_penalty", args.traffic_penalty),
+                        ("route_horizon", args.route_horizon)):
         if value is not None:
             changes[name] = value
     dqn = {}
@@ -687,13 +699,24 @@ def _cmd_train(args: argparse.Namespace) -> int:
         if not 0 < args.exploration_fraction <= 1:
             raise UsageError(f"--exploration-fraction must be in (0, 1], got {args.exploration_fraction}")
         dqn["exploration_fraction"] = args.exploration_fraction
+    if args.exploration_initial_eps is not None:
+        if not 0 <= args.exploration_initial_eps <= 1:
+            raise UsageError(f"--exploration-initial-eps must be in [0, 1], got {args.exploration_initial_eps}")
+        dqn["exploration_initial_eps"] = args.exploration_initial_eps
+    if args.init_from is not None and not (Path(args.init_from) / "model.pt").is_file():
+        raise UsageError(f"--init-from {args.init_from}: no model.pt there")
     try:
         config = TrainConfig.for_recipe(args.recipe, dqn=dqn, **changes)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     command = "warehouse-marl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    result = train(config, args.out, resume=args.resume, progress=not args.no_progress, command=command)
-    print(f"Trained {config.timesteps} steps on {scenario}; held-out success {result['success']:.1%}, "
+    try:
+        result = train(config, args.out, resume=args.resume, init_from=args.init_from, keep_best=args.keep_best,
+                       progress=not args.no_progress, command=command)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    which = f"the best model (at {result['timesteps']} steps)" if args.keep_best else "the last model"
+    print(f"Trained {config.timesteps} steps on {scenario}; {which}: held-out success {result['success']:.1%}, "
           f"conflict {result['conflict']:.1%}, timeout {result['timeout']:.1%} over {result['requests']} "
           f"live requests of {config.eval_seeds} dev seeds. Wrote {args.out}/model.pt, config.json, figure3.png.")
     return EXIT_OK

@@ -60,6 +60,11 @@ REWARD_CONFLICT = -2.5
 REWARD_OBSTACLE = -0.5
 """A move into an obstacle or off the map; the AMR stays put (paper)."""
 
+ROUTE_PIXEL_STEP = 8
+"""Route channel (``route_horizon > 0``, ours): an active AMR's cell ``k`` steps ahead is ``256 - 8 * k``."""
+MAX_ROUTE_HORIZON = 31
+"""The longest ``route_horizon``: 31 steps ahead is the dimmest route pixel, 8."""
+
 TRAFFIC_RADIUS_FT = 4.0
 """A pass: the dispatching AMR closer than this to an active AMR (paper: 4 ft; Euclidean, cell centres)."""
 
@@ -162,6 +167,14 @@ class DispatchEnv(gym.Env):
 
     Where they overlap the later row of the table wins (an active AMR on a
     pickup shows as the AMR; the dispatching AMR shows on top of everything).
+
+    ``route_horizon=L > 0`` (ours, not the paper's input; 0 by default) adds
+    one channel after the frames, ``Box(0, 255, (num_frames + 1, H, W))``:
+    the active AMRs' cells for the next ``L`` steps, drawn in the current
+    frame's coordinates, cell ``k`` steps ahead at ``256 - 8 * k`` (248 one
+    step ahead down to 8 at 31 steps), the soonest where they overlap, 0
+    elsewhere. An AMR whose route has ended shows on its last cell. It is what
+    the planner expert knows and the frames do not: where the others will be.
 
     * ``view="global"`` (the paper's): the whole floor, cell ``(row, col)`` at
       pixel ``(row, col)``. The frame is the map's shape unless ``frame_shape``
@@ -284,6 +297,8 @@ class DispatchEnv(gym.Env):
         render_scale: Pixels per cell of rendered frames.
         near_penalty: Subtracted from a step's reward when it ends within 4 ft
             of an active AMR (ours; >= 0; 0 keeps the paper's rewards).
+        route_horizon: Steps of the active AMRs' routes in an extra
+            observation channel (ours; 0 to 31; 0 = the paper's frames only).
 
     ## Version History
 
@@ -309,6 +324,7 @@ class DispatchEnv(gym.Env):
         render_mode: str | None = None,
         render_scale: int = 4,
         near_penalty: float = 0.0,
+        route_horizon: int = 0,
     ):
         if (scenario is None) == (wmap is None):
             raise ValueError(
@@ -353,6 +369,7 @@ class DispatchEnv(gym.Env):
         if isinstance(near_penalty, bool) or not isinstance(near_penalty, (int, float)) or not near_penalty >= 0:
             raise ValueError(f"DispatchEnv near_penalty must be a number >= 0, got {near_penalty!r}")
         self.near_penalty = float(near_penalty)
+        self.route_horizon = _check_int("route_horizon", route_horizon, 0, MAX_ROUTE_HORIZON)
         self.max_pickups = _check_int("max_pickups", max_pickups, 1, 100_000)
         self.num_frames = _check_int("num_frames", num_frames, 1, 64)
         height, width = self.map.shape
@@ -370,7 +387,8 @@ class DispatchEnv(gym.Env):
                 "shows the whole map (use view='egocentric' for a smaller window)"
             )
         self.frame_shape = (fh, fw)
-        self.observation_space = spaces.Box(0, 255, (self.num_frames, fh, fw), dtype=np.uint8)
+        channels = self.num_frames + (1 if self.route_horizon else 0)
+        self.observation_space = spaces.Box(0, 255, (channels, fh, fw), dtype=np.uint8)
         self.action_space = spaces.Discrete(len(ACTIONS))
         self._stream = DesRequestStream(self.map, config, policy) if mode == "des" else None
 
@@ -633,6 +651,10 @@ class DispatchEnv(gym.Env):
             traj[1 : 1 + len(route), i] = route
             traj[1 + len(route) :, i] = route[-1] if len(route) else state.amr_cells[i]
         self._traj = [tuple(row) for row in traj.tolist()]
+        if self.route_horizon:  # the trajectory padded with its last row, so every step sees L steps ahead
+            self._route_traj = np.concatenate([traj, np.repeat(traj[-1:], self.route_horizon, axis=0)])
+            ahead = 256 - ROUTE_PIXEL_STEP * np.arange(1, self.route_horizon + 1)
+            self._route_values = np.repeat(ahead, num_active).astype(np.uint8)  # row-major over (k, amr)
         self.state = state
         self._agent = state.agent
         self._t = 0
@@ -686,8 +708,28 @@ class DispatchEnv(gym.Env):
             frame[self._centre] = PIXEL_AGENT
 
     def _observation(self) -> np.ndarray:
-        """The stack, oldest frame first, as a fresh array."""
-        return self._ring.take(self._orders[self._head], axis=0)
+        """The stack, oldest frame first (then the route channel, if any), as a fresh array."""
+        if not self.route_horizon:
+            return self._ring.take(self._orders[self._head], axis=0)
+        k = self.num_frames
+        obs = np.empty(self.observation_space.shape, dtype=np.uint8)
+        self._ring.take(self._orders[self._head], axis=0, out=obs[:k])
+        obs[k] = self._route_frame()
+        return obs
+
+    def _route_frame(self) -> np.ndarray:
+        """The route channel now: each active AMR's next ``route_horizon`` cells, the soonest brightest."""
+        fh, fw = self.frame_shape
+        cells = self._route_traj[self._t + 1 : self._t + 1 + self.route_horizon].reshape(-1)
+        ys, xs, values = self.map.rows[cells], self.map.cols[cells], self._route_values
+        if not self._global:
+            ys = ys + (fh // 2 - self.map.rows[self._agent])
+            xs = xs + (fw // 2 - self.map.cols[self._agent])
+            inside = (ys >= 0) & (ys < fh) & (xs >= 0) & (xs < fw)
+            ys, xs, values = ys[inside], xs[inside], values[inside]
+        frame = np.zeros(fh * fw, dtype=np.uint8)
+        np.maximum.at(frame, ys * fw + xs, values)
+        return frame.reshape(fh, fw)
 
     def _final_info(self, outcome: str) -> dict[str, Any]:
         rows, cols = self._tables.rows, self._tables.cols
@@ -731,10 +773,11 @@ def register_dispatch_envs() -> list[str]:
 
 
 __all__ = [
-    "ACTIONS", "DISPATCH_ENV_IDS", "MODES", "OUTCOMES", "PIXEL_ACTIVE_AMR", "PIXEL_AGENT", "PIXEL_EMPTY",
-    "PIXEL_OBSTACLE", "PIXEL_PICKUP", "REWARD_CONFLICT", "REWARD_MOVE", "REWARD_OBSTACLE", "REWARD_PICKUP",
-    "TRAFFIC_RADIUS_FT", "VIEWS", "DesRequestStream", "DispatchEnv", "DispatchState", "expert_action",
-    "nearest_pickup_field", "register_dispatch_envs", "sample_paper_state", "state_from_request",
+    "ACTIONS", "DISPATCH_ENV_IDS", "MAX_ROUTE_HORIZON", "MODES", "OUTCOMES", "PIXEL_ACTIVE_AMR", "PIXEL_AGENT",
+    "PIXEL_EMPTY", "PIXEL_OBSTACLE", "PIXEL_PICKUP", "REWARD_CONFLICT", "REWARD_MOVE", "REWARD_OBSTACLE",
+    "REWARD_PICKUP", "ROUTE_PIXEL_STEP", "TRAFFIC_RADIUS_FT", "VIEWS", "DesRequestStream", "DispatchEnv",
+    "DispatchState", "expert_action", "nearest_pickup_field", "register_dispatch_envs", "sample_paper_state",
+    "state_from_request",
 ]
 
 register_dispatch_envs()

@@ -50,6 +50,7 @@ from warehouse_marl.rl.qrdqn import (
     quantile_huber_loss_per_sample,
     quantile_td_targets,
     save_weights,
+    warm_start_weights,
 )
 from warehouse_marl.rl.replay import PrioritizedReplayBuffer, PrioritizedReplayBufferSamples, SumTree
 from warehouse_marl.rl.toy import GoalGridEnv, goal_grid_expert
@@ -77,4 +78,5 @@ __all__ = [
     "quantile_huber_loss_per_sample",
     "quantile_td_targets",
     "save_weights",
+    "warm_start_weights",
 ]

@@ -65,6 +65,7 @@ __all__ = [
     "quantile_huber_loss_per_sample",
     "quantile_td_targets",
     "save_weights",
+    "warm_start_weights",
 ]
 
 
@@ -521,6 +522,50 @@ def load_weights(
     state = th.load(Path(path), map_location=policy.device, weights_only=True)
     policy.quantile_net.load_state_dict(state)
     policy.quantile_net_target.load_state_dict(state)
+    return policy
+
+
+def warm_start_weights(
+    model_or_policy: PaperQRDQN | QRDQN | DuelingQRDQNPolicy, path: str | os.PathLike
+) -> DuelingQRDQNPolicy:
+    """Start the online and target nets from another model's weights (``weights_only=True``).
+
+    Every tensor must have the same shape, except that a convolution's weight
+    may gain input channels (``(out, in_old, k, k)`` into ``(out, in_new, k,
+    k)``, ``in_new > in_old``, as when a run adds the route channel after the
+    frames): the old weights fill the first ``in_old`` channels and the new
+    ones start at zero, so the network computes exactly what the old one did.
+
+    Args:
+        model_or_policy: The new model or its policy.
+        path: A ``.pt`` file written by :func:`save_weights`.
+
+    Returns:
+        The policy, loaded.
+
+    Raises:
+        ValueError: A tensor is missing, extra, or of a shape that cannot grow into the new one.
+    """
+    policy = _policy_of(model_or_policy)
+    old = th.load(Path(path), map_location=policy.device, weights_only=True)
+    new = policy.quantile_net.state_dict()
+    if set(old) != set(new):
+        raise ValueError(f"{path}: its tensors {sorted(set(old) ^ set(new))} do not match this network's")
+    merged = {}
+    for name, target in new.items():
+        source = old[name]
+        if source.shape == target.shape:
+            merged[name] = source
+        elif (source.dim() == 4 and target.dim() == 4 and source.shape[0] == target.shape[0]
+              and source.shape[2:] == target.shape[2:] and source.shape[1] < target.shape[1]):
+            grown = th.zeros_like(target)
+            grown[:, : source.shape[1]] = source
+            merged[name] = grown
+        else:
+            raise ValueError(f"{path}: tensor {name!r} has shape {tuple(source.shape)}, this network needs "
+                             f"{tuple(target.shape)} (only a convolution's input channels may grow)")
+    policy.quantile_net.load_state_dict(merged)
+    policy.quantile_net_target.load_state_dict(merged)
     return policy
 
 

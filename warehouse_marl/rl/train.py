@@ -34,6 +34,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import shutil
 import sys
 import time
 from dataclasses import dataclass, field
@@ -72,6 +73,9 @@ class TrainConfig:
         traffic_penalty: Reward subtracted for each step that ends within 4 ft
             of an active AMR (ours; 0 = the paper's rewards; the env's
             ``near_penalty``). The planner expert optimises the same return.
+        route_horizon: Steps of the active AMRs' routes shown in an extra
+            observation channel (ours; 0 = the paper's frames only; the env's
+            ``route_horizon``).
         eval_every: Env steps between held-out evaluations (0: only at the end).
         eval_seeds: Dev seeds whose live requests each evaluation answers.
         checkpoint_every: Env steps between checkpoints.
@@ -93,6 +97,7 @@ class TrainConfig:
     expert: Literal["planner", "safe", "shortest"] = "safe"
     label_transitions: bool = False
     traffic_penalty: float = 0.0
+    route_horizon: int = 0
     eval_every: int = 10_000
     eval_seeds: int = 10
     checkpoint_every: int = 10_000
@@ -114,11 +119,13 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.label_transitions must be a bool, got {self.label_transitions!r}")
         if not 0 <= self.traffic_penalty <= 10:
             raise ValueError(f"TrainConfig.traffic_penalty must be in [0, 10], got {self.traffic_penalty!r}")
-        for name, lo in (("timesteps", 1), ("demo_transitions", 0), ("eval_every", 0), ("eval_seeds", 1),
-                         ("checkpoint_every", 1), ("threads", 1)):
+        for name, lo in (("timesteps", 1), ("demo_transitions", 0), ("route_horizon", 0), ("eval_every", 0),
+                         ("eval_seeds", 1), ("checkpoint_every", 1), ("threads", 1)):
             value = getattr(self, name)
             if not isinstance(value, int) or value < lo:
                 raise ValueError(f"TrainConfig.{name} must be an integer >= {lo}, got {value!r}")
+        if self.route_horizon > 31:
+            raise ValueError(f"TrainConfig.route_horizon must be at most 31, got {self.route_horizon!r}")
         if not 0 <= self.shaping <= 10:
             raise ValueError(f"TrainConfig.shaping must be in [0, 10], got {self.shaping!r}")
 
@@ -149,6 +156,7 @@ class TrainConfig:
     @classmethod
     def from_dict(cls, data: dict) -> TrainConfig:
         data = dict(data)
+        data.setdefault("route_horizon", 0)  # runs from before the route channel
         data["dqn"] = DQNConfig.from_dict(data["dqn"])
         return cls(**data)
 
@@ -157,7 +165,7 @@ def _make_env(config: TrainConfig, render_mode=None, labels: bool = False):
     from warehouse_marl.envs.dispatch import DispatchEnv
 
     env = DispatchEnv(scenario=config.scenario, view=config.view, mode=config.mode, render_mode=render_mode,
-                      near_penalty=config.traffic_penalty)
+                      near_penalty=config.traffic_penalty, route_horizon=config.route_horizon)
     if config.shaping:
         env = PotentialShaping(env, config.shaping, config.dqn.gamma)
     return ExpertLabels(env, _expert(config)) if labels else env
@@ -317,8 +325,8 @@ def _append_csv(path: Path, fields, rows) -> None:
         writer.writerows(rows)
 
 
-def train(config: TrainConfig, out: str | Path, *, resume: bool = False, progress: bool = True,
-          command: str | None = None) -> dict:
+def train(config: TrainConfig, out: str | Path, *, resume: bool = False, init_from: str | Path | None = None,
+          keep_best: bool = False, progress: bool = True, command: str | None = None) -> dict:
     """Train a model as ``config`` says, writing everything into ``out`` (module docstring).
 
     Args:
@@ -330,6 +338,18 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, progres
             recipe it has long reached 0). The replay buffer and optimizer
             state are not saved: a resumed run refills the demonstrations
             and starts with a fresh optimizer.
+        init_from: A trained model's folder (``model.pt`` + ``config.json``)
+            whose weights start this run (a warm start; see
+            :func:`~warehouse_marl.rl.qrdqn.warm_start_weights`: an input
+            channel this run adds, such as the route channel, starts with zero
+            weights, so the first greedy actions are the old model's). Recorded
+            in ``config.json``; not with ``resume``.
+        keep_best: Ship the weights of the best held-out evaluation (highest
+            success, the earliest on ties) as ``model.pt`` instead of the last
+            ones. The best is kept in ``best.pt`` either way, and
+            ``config.json`` says which was shipped. The choice is made on the
+            evaluation's dev seeds, so their success rate flatters it; judge it
+            on other seeds (``benchmarks/expert_success.py --skip``).
         progress: A progress bar on stderr.
         command: The command line to record in ``config.json``.
 
@@ -343,13 +363,21 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, progres
     from warehouse_marl import __version__
     from warehouse_marl.evaluation.seeds import seeds_for
     from warehouse_marl.policies.paper_dqn import GreedyDQN
-    from warehouse_marl.rl.qrdqn import load_weights, make_model, prefill_demonstrations, save_weights
+    from warehouse_marl.rl.qrdqn import (
+        load_weights,
+        make_model,
+        prefill_demonstrations,
+        save_weights,
+        warm_start_weights,
+    )
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     th.set_num_threads(config.threads)
-    state_path, checkpoint = out / "state.json", out / "checkpoint.pt"
-    done_steps, episodes, wall_before = 0, 0, 0.0
+    state_path, checkpoint, best_path = out / "state.json", out / "checkpoint.pt", out / "best.pt"
+    done_steps, episodes, wall_before, best = 0, 0, 0.0, None
+    if resume and init_from is not None:
+        raise ValueError("--init-from starts a new run; it cannot be combined with --resume")
     if resume:
         if not checkpoint.is_file():
             raise FileNotFoundError(f"--resume: no checkpoint in {out}")
@@ -360,12 +388,24 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, progres
                              "only --timesteps may grow")
         state = json.loads(state_path.read_text())
         done_steps, episodes, wall_before = state["timesteps"], state["episodes"], state["wall_s"]
+        best = state.get("best")
+        init_record = saved.get("init_from")
         if config.timesteps < done_steps:
             raise ValueError(f"--resume: --timesteps {config.timesteps} is below the {done_steps} steps already done")
         commands = list(saved.get("commands") or ([saved["command"]] if saved.get("command") else []))
     else:
-        commands = []
-        for name in ("episodes.csv", "eval.csv", "state.json", "checkpoint.pt"):
+        commands, init_record = [], None
+        if init_from is not None:
+            init_from = Path(init_from)
+            try:
+                init_config = json.loads((init_from / "config.json").read_text())
+            except (OSError, ValueError) as exc:
+                raise ValueError(f"--init-from {init_from}: cannot read config.json ({exc})") from None
+            init_record = {"folder": str(init_from), "scenario": init_config.get("scenario"),
+                           "timesteps": init_config.get("timesteps"), "episodes": init_config.get("episodes"),
+                           "wall_s": init_config.get("wall_s"), "aids": init_config.get("aids"),
+                           "commands": init_config.get("commands")}
+        for name in ("episodes.csv", "eval.csv", "state.json", "checkpoint.pt", "best.pt"):
             (out / name).unlink(missing_ok=True)
 
     env = _make_env(config, labels=config.label_transitions)
@@ -376,6 +416,8 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, progres
     if resume:
         load_weights(model, checkpoint)
         model.num_timesteps = done_steps
+    elif init_from is not None:
+        warm_start_weights(model, init_from / "model.pt")
     if config.demo_transitions:
         demo_env = _make_env(config)
         expert = _expert(config)
@@ -384,7 +426,7 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, progres
     else:
         demo_counts = {}
     eval_seeds = seeds_for(scenario_id, "dev", config.eval_seeds)
-    greedy = GreedyDQN(model.policy, {"view": config.view})
+    greedy = GreedyDQN(model.policy, {"view": config.view, "route_horizon": config.route_horizon})
     meta = {
         "train": config.to_dict(),
         "dqn": config.dqn.to_dict(),
@@ -392,6 +434,7 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, progres
         "map": inner.map.name,
         "map_sha256": inner.map.sha256,
         "view": config.view,
+        "route_horizon": config.route_horizon,
         "num_frames": inner.num_frames,
         "frame_shape": list(inner.frame_shape),
         "max_steps": inner.max_steps,
@@ -399,6 +442,7 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, progres
         "commands": commands + [command or ""],
         "demonstrations": demo_counts,
         "aids": _aids(config),
+        "init_from": init_record,
     }
     (out / "config.json").write_text(json.dumps(meta, indent=2) + "\n")
     started = time.perf_counter()
@@ -413,6 +457,7 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, progres
                             disable=not progress, file=sys.stderr)
             self.last_eval = self.last_ckpt = done_steps
             self.last_result = None
+            self.best = best  # {"timesteps", "success"} of the best evaluation so far
 
         def _on_step(self) -> bool:
             self.bar.update(1)
@@ -437,6 +482,10 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, progres
                           **{k: round(v, 4) if isinstance(v, float) else v for k, v in result.items()}}])
             self.bar.set_postfix(success=f"{result['success']:.2f}", conflict=f"{result['conflict']:.2f}")
             self.last_eval, self.last_result = model.num_timesteps, result
+            if self.best is None or result["success"] > self.best["success"]:
+                self.best = {"timesteps": int(model.num_timesteps),
+                             **{k: round(v, 4) if isinstance(v, float) else v for k, v in result.items()}}
+                save_weights(model, best_path)
             return result
 
         def save(self) -> None:
@@ -444,7 +493,8 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, progres
             self.rows = []
             save_weights(model, checkpoint)
             state_path.write_text(json.dumps({"timesteps": model.num_timesteps, "episodes": self.episodes,
-                                              "wall_s": wall_before + time.perf_counter() - started}) + "\n")
+                                              "wall_s": wall_before + time.perf_counter() - started,
+                                              "best": self.best}) + "\n")
 
     monitor = Monitor()
     remaining = config.timesteps - done_steps
@@ -452,15 +502,24 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, progres
         model.learn(remaining, callback=monitor, reset_num_timesteps=not resume)
     monitor.bar.close()
     monitor.save()
-    final = monitor.last_result if monitor.last_eval == model.num_timesteps and monitor.last_result else monitor.evaluate()
-    save_weights(model, out / "model.pt")
+    last_done = monitor.last_eval == model.num_timesteps and monitor.last_result
+    final = monitor.last_result if last_done else monitor.evaluate()
+    monitor.save()  # records the final evaluation as a best candidate too
+    if keep_best:
+        shutil.copyfile(best_path, out / "model.pt")
+        shipped = monitor.best
+    else:
+        save_weights(model, out / "model.pt")
+        shipped = {"timesteps": int(model.num_timesteps),
+                   **{k: round(v, 4) if isinstance(v, float) else v for k, v in final.items()}}
     wall = wall_before + time.perf_counter() - started
     meta.update(wall_s=round(wall, 1), timesteps=int(model.num_timesteps), episodes=monitor.episodes,
-                final_eval={k: round(v, 4) if isinstance(v, float) else v for k, v in final.items()})
+                final_eval={k: round(v, 4) if isinstance(v, float) else v for k, v in final.items()},
+                best_eval=monitor.best, model="best" if keep_best else "last", model_eval=shipped)
     (out / "config.json").write_text(json.dumps(meta, indent=2) + "\n")
     figure3(out / "episodes.csv", out / "figure3.png",
             f"DQN training, {scenario_id} ({config.recipe} recipe, {config.view} view)")
-    return final
+    return shipped
 
 
 def _aids(config: TrainConfig) -> list[str]:
@@ -476,6 +535,8 @@ def _aids(config: TrainConfig) -> list[str]:
         aids.append(f"{config.demo_transitions} {config.expert}-expert demonstrations")
     if config.label_transitions:
         aids.append(f"{config.expert}-expert labels on every agent transition (DAgger-style)")
+    if config.route_horizon:
+        aids.append(f"route channel: the active AMRs' next {config.route_horizon} cells as an extra input")
     if config.traffic_penalty:
         aids.append(f"traffic penalty {config.traffic_penalty} per step within 4 ft of an active AMR")
     if config.dqn.margin_loss_weight:
