@@ -307,6 +307,17 @@ def test_route_channel_shows_the_active_amrs_next_cells():
     assert obs[4, 1, 4 + 3] == 248 and obs[4, 1, 4 + 2] == 240  # (1, 11) and (1, 10), centred on (1, 8)
 
 
+def test_distance_channel_shows_grid_steps_to_the_nearest_pickup():
+    env, obs, _ = env_on(CORRIDOR, (1, 3), [(1, 1), (1, 7)], route_horizon=3, distance_channel=True)
+    assert obs.shape == (6, 3, 9) and (obs[4] == 0).all()  # no active AMR: an empty route channel
+    assert obs[5, 1].tolist() == [0, 255, 254, 253, 252, 253, 254, 255, 0]
+    assert (obs[5, 0] == 0).all() and (obs[5, 2] == 0).all()  # walls
+    env, obs, _ = env_on(LONG, (1, 2), [(1, 20)], distance_channel=True, view="egocentric", frame_shape=(3, 5))
+    assert obs.shape == (5, 3, 5) and obs[4, 1].tolist() == [0, 236, 237, 238, 239]  # (1, 0) is a wall
+    obs, *_ = env.step(E)
+    assert obs[4, 1].tolist() == [236, 237, 238, 239, 240]
+
+
 def test_registered_ids_observation_space():
     for env_id in DISPATCH_ENV_IDS:
         for view in ("global", "egocentric"):
@@ -570,9 +581,9 @@ def test_expert_matches_the_simulator_route_to_a_single_pickup():
 class ReferenceDispatch:
     """The env's rules re-implemented plainly from its docstring, for checking the fast env."""
 
-    def __init__(self, state, view, frame_shape, num_frames, max_steps, route_horizon=0):
+    def __init__(self, state, view, frame_shape, num_frames, max_steps, route_horizon=0, distance_channel=False):
         wmap = state.map
-        self.route_horizon = route_horizon
+        self.route_horizon, self.distance_channel = route_horizon, distance_channel
         self.kinds = wmap.kinds
         self.height, self.width = wmap.shape
         self.view, self.frame_shape, self.max_steps = view, frame_shape, max_steps
@@ -580,6 +591,7 @@ class ReferenceDispatch:
         self.agent = to_rc(state.agent)
         self.tracks = [[to_rc(c)] + [to_rc(x) for x in route] for c, route in zip(state.amr_cells, state.amr_routes)]
         self.pickups = [to_rc(p) for p in state.pickups]
+        self.dist = bfs(wmap, self.pickups)
         self.t = self.hits = self.passes = 0
         self.path = [self.agent]
         self.contact = [self.close(self.amr(i)) for i in range(len(self.tracks))]
@@ -628,9 +640,19 @@ class ReferenceDispatch:
                     frame[r + oy, c + ox] = max(frame[r + oy, c + ox], 256 - 8 * k)
         return frame
 
+    def distance_frame(self):
+        """255 - grid steps to the nearest pickup (at least 1) on cells that reach one, else 0."""
+        fh, fw = self.frame_shape
+        oy, ox = (0, 0) if self.view == "global" else (fh // 2 - self.agent[0], fw // 2 - self.agent[1])
+        frame = np.zeros((fh, fw), dtype=np.uint8)
+        for (r, c), d in self.dist.items():
+            if 0 <= r + oy < fh and 0 <= c + ox < fw:
+                frame[r + oy, c + ox] = max(255 - d, 1)
+        return frame
+
     def observation(self):
         frames = self.frames + ([self.route_frame()] if self.route_horizon else [])
-        return np.stack(frames)
+        return np.stack(frames + ([self.distance_frame()] if self.distance_channel else []))
 
     def step(self, action):
         self.t += 1
@@ -665,7 +687,8 @@ class ReferenceDispatch:
 def compare(env, state, actions_rng, expert_share=0.6, max_episode=200):
     """Run env and reference side by side from ``state``; assert identical results every step."""
     obs, _ = env.reset(options={"state": state})
-    ref = ReferenceDispatch(state, env.view, env.frame_shape, env.num_frames, env.max_steps, env.route_horizon)
+    ref = ReferenceDispatch(state, env.view, env.frame_shape, env.num_frames, env.max_steps, env.route_horizon,
+                            env.distance_channel)
     assert np.array_equal(obs, ref.observation())
     for _ in range(max_episode):
         action = int(actions_rng.integers(4))
@@ -686,11 +709,12 @@ def compare(env, state, actions_rng, expert_share=0.6, max_episode=200):
     raise AssertionError("the episode did not end")
 
 
-@pytest.mark.parametrize("view, frame_shape, route_horizon",
-                         [("global", None, 0), ("egocentric", None, 0), ("egocentric", (31, 40), 0),
-                          ("global", None, 31), ("egocentric", None, 30)])
-def test_fast_env_matches_reference_on_s2(view, frame_shape, route_horizon):
-    env = DispatchEnv("S2A4", view=view, frame_shape=frame_shape, max_steps=60, route_horizon=route_horizon)
+@pytest.mark.parametrize("view, frame_shape, route_horizon, distance",
+                         [("global", None, 0, False), ("egocentric", None, 0, False), ("egocentric", (31, 40), 0, False),
+                          ("global", None, 31, True), ("egocentric", None, 30, True), ("egocentric", None, 0, True)])
+def test_fast_env_matches_reference_on_s2(view, frame_shape, route_horizon, distance):
+    env = DispatchEnv("S2A4", view=view, frame_shape=frame_shape, max_steps=60, route_horizon=route_horizon,
+                      distance_channel=distance)
     env.reset(seed=21)
     rng = np.random.default_rng(21)
     outcomes = collections.Counter()
@@ -737,7 +761,7 @@ def scenes(draw):
         frame_shape = (height + frame_shape[0] - 1, width + frame_shape[1] - 1)
     route_horizon = draw(st.sampled_from([0, 0, 1, 3, 12, 31]))
     return (state, view, frame_shape, draw(st.integers(1, 4)), draw(st.integers(1, 30)), route_horizon,
-            int(rng.integers(2**31)))
+            draw(st.booleans()), int(rng.integers(2**31)))
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
@@ -745,9 +769,10 @@ def scenes(draw):
 def test_fast_env_matches_reference_on_random_scenes(scene):
     if scene is None:
         return
-    state, view, frame_shape, num_frames, max_steps, route_horizon, seed = scene
+    state, view, frame_shape, num_frames, max_steps, route_horizon, distance, seed = scene
     env = DispatchEnv(wmap=state.map, num_amrs=state.num_active + 1, view=view, frame_shape=frame_shape,
-                      num_frames=num_frames, max_steps=max_steps, route_horizon=route_horizon)
+                      num_frames=num_frames, max_steps=max_steps, route_horizon=route_horizon,
+                      distance_channel=distance)
     compare(env, state, np.random.default_rng(seed), expert_share=0.3)
 
 
@@ -766,6 +791,7 @@ def test_fast_env_matches_reference_on_random_scenes(scene):
     ({"wmap": CORRIDOR}, "needs num_amrs"),
     ({"scenario": "S2A3", "route_horizon": 32}, "route_horizon must be an integer in \\[0, 31\\]"),
     ({"scenario": "S2A3", "route_horizon": -1}, "route_horizon must be an integer"),
+    ({"scenario": "S2A3", "distance_channel": 1}, "distance_channel must be True or False"),
 ])
 def test_bad_arguments(kwargs, message):
     with pytest.raises(ValueError, match=message):

@@ -81,15 +81,15 @@ def test_resume_extends_a_finished_run(tmp_path):
         train(tiny_config(), tmp_path / "empty", resume=True, progress=False)
 
 
-def test_warm_start_with_the_route_channel_and_keep_best(tiny_run, tmp_path):
+def test_warm_start_with_the_route_and_distance_channels_and_keep_best(tiny_run, tmp_path):
     source, _ = tiny_run
     out = tmp_path / "routes"
-    config = tiny_config(timesteps=250, route_horizon=12, eval_every=100, dqn={
+    config = tiny_config(timesteps=250, route_horizon=12, distance_channel=True, eval_every=100, dqn={
         "learning_starts": 50, "buffer_size": 1000, "exploration_initial_eps": 0.1})
     result = train(config, out, init_from=source, keep_best=True, progress=False, command="warm")
     meta = json.loads((out / "config.json").read_text())
-    assert meta["route_horizon"] == 12 and meta["model"] == "best"
-    assert any("route channel" in aid for aid in meta["aids"])
+    assert meta["route_horizon"] == 12 and meta["distance_channel"] and meta["model"] == "best"
+    assert any("route channel" in aid for aid in meta["aids"]) and any("distance channel" in a for a in meta["aids"])
     assert meta["init_from"]["folder"] == str(source) and meta["init_from"]["timesteps"] == 300
     rows = list(csv.DictReader((out / "eval.csv").open()))
     best = max(rows, key=lambda r: float(r["success"]))  # max keeps the earliest of ties
@@ -98,7 +98,8 @@ def test_warm_start_with_the_route_channel_and_keep_best(tiny_run, tmp_path):
     shipped, kept = torch.load(out / "model.pt", weights_only=True), torch.load(out / "best.pt", weights_only=True)
     assert all(torch.equal(shipped[k], kept[k]) for k in shipped)
     model = GreedyDQN.load(out)
-    assert model.env_kwargs["route_horizon"] == 12 and model.rollout(
+    assert model.env_kwargs["route_horizon"] == 12 and model.env_kwargs["distance_channel"]
+    assert model.policy.observation_space.shape == (6, 110, 110) and model.rollout(
         get_scenario("S1A2").simulation(3).request)["outcome"] in ("success", "conflict", "timeout")
     with pytest.raises(ValueError, match="cannot be combined with --resume"):
         train(config, out, resume=True, init_from=source, progress=False)

@@ -191,6 +191,9 @@ def _add_train_parser(sub) -> None:
     tr.add_argument("--route-horizon", type=int, default=None,
                     help="steps of the active AMRs' routes drawn in an extra input channel (ours; 0 = the paper's "
                     "frames only; at most 31; default: the recipe's)")
+    tr.add_argument("--distance-channel", action=argparse.BooleanOptionalAction, default=None,
+                    help="add an input channel with the grid steps to the nearest pickup (ours; default: the "
+                    "recipe's)")
     tr.add_argument("--exploration-initial-eps", type=float, default=None,
                     help="epsilon at the start of the run, in [0, 1] (default: 1; lower it for --init-from)")
     tr.add_argument("--init-from", default=None, metavar="DIR",
@@ -687,7 +690,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     for name, value in (("view", args.view), ("mode", args.mode), ("demo_transitions", args.demos),
                         ("shaping", args.shaping), ("expert", args.expert),
                         ("label_transitions", args.label_transitions), ("traffic_penalty", args.traffic_penalty),
-                        ("route_horizon", args.route_horizon)):
+                        ("route_horizon", args.route_horizon), ("distance_channel", args.distance_channel)):
         if value is not None:
             changes[name] = value
     dqn = {}

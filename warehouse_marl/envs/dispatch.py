@@ -65,6 +65,9 @@ ROUTE_PIXEL_STEP = 8
 MAX_ROUTE_HORIZON = 31
 """The longest ``route_horizon``: 31 steps ahead is the dimmest route pixel, 8."""
 
+DISTANCE_PIXEL_MAX = 255
+"""Distance channel (``distance_channel=True``, ours): ``d`` grid steps from the nearest pickup is ``max(255 - d, 1)``."""
+
 TRAFFIC_RADIUS_FT = 4.0
 """A pass: the dispatching AMR closer than this to an active AMR (paper: 4 ft; Euclidean, cell centres)."""
 
@@ -173,8 +176,16 @@ class DispatchEnv(gym.Env):
     the active AMRs' cells for the next ``L`` steps, drawn in the current
     frame's coordinates, cell ``k`` steps ahead at ``256 - 8 * k`` (248 one
     step ahead down to 8 at 31 steps), the soonest where they overlap, 0
-    elsewhere. An AMR whose route has ended shows on its last cell. It is what
-    the planner expert knows and the frames do not: where the others will be.
+    elsewhere. An AMR whose route has ended shows on its last cell, and past
+    the episode's last step an AMR stays where it is then. It is what the
+    planner expert knows and the frames do not: where the others will be.
+
+    ``distance_channel=True`` (ours; off by default) adds one more channel,
+    last: the grid steps ``d`` from each cell to the nearest candidate pickup
+    (around obstacles, ignoring AMRs; the shortest-path expert's field) as
+    ``max(255 - d, 1)``, so 255 on a pickup; 0 on obstacles, on cells that
+    reach no pickup and off the map. It shows the way to pickups outside the
+    egocentric window too.
 
     * ``view="global"`` (the paper's): the whole floor, cell ``(row, col)`` at
       pixel ``(row, col)``. The frame is the map's shape unless ``frame_shape``
@@ -299,6 +310,7 @@ class DispatchEnv(gym.Env):
             of an active AMR (ours; >= 0; 0 keeps the paper's rewards).
         route_horizon: Steps of the active AMRs' routes in an extra
             observation channel (ours; 0 to 31; 0 = the paper's frames only).
+        distance_channel: Add the distance-to-the-nearest-pickup channel (ours).
 
     ## Version History
 
@@ -325,6 +337,7 @@ class DispatchEnv(gym.Env):
         render_scale: int = 4,
         near_penalty: float = 0.0,
         route_horizon: int = 0,
+        distance_channel: bool = False,
     ):
         if (scenario is None) == (wmap is None):
             raise ValueError(
@@ -370,6 +383,9 @@ class DispatchEnv(gym.Env):
             raise ValueError(f"DispatchEnv near_penalty must be a number >= 0, got {near_penalty!r}")
         self.near_penalty = float(near_penalty)
         self.route_horizon = _check_int("route_horizon", route_horizon, 0, MAX_ROUTE_HORIZON)
+        if not isinstance(distance_channel, (bool, np.bool_)):
+            raise ValueError(f"DispatchEnv distance_channel must be True or False, got {distance_channel!r}")
+        self.distance_channel = bool(distance_channel)
         self.max_pickups = _check_int("max_pickups", max_pickups, 1, 100_000)
         self.num_frames = _check_int("num_frames", num_frames, 1, 64)
         height, width = self.map.shape
@@ -387,7 +403,7 @@ class DispatchEnv(gym.Env):
                 "shows the whole map (use view='egocentric' for a smaller window)"
             )
         self.frame_shape = (fh, fw)
-        channels = self.num_frames + (1 if self.route_horizon else 0)
+        channels = self.num_frames + (1 if self.route_horizon else 0) + (1 if self.distance_channel else 0)
         self.observation_space = spaces.Box(0, 255, (channels, fh, fw), dtype=np.uint8)
         self.action_space = spaces.Discrete(len(ACTIONS))
         self._stream = DesRequestStream(self.map, config, policy) if mode == "des" else None
@@ -663,6 +679,8 @@ class DispatchEnv(gym.Env):
         self._path = [state.agent]
         self._field = None
         self._plans = {}
+        if self.distance_channel:
+            self._distance_image = self._distance_background(state)
         self._pickup_index = {cell: i for i, cell in enumerate(state.pickups.tolist())}
         tables = self._tables
         rows, cols = tables.rows, tables.cols
@@ -708,14 +726,39 @@ class DispatchEnv(gym.Env):
             frame[self._centre] = PIXEL_AGENT
 
     def _observation(self) -> np.ndarray:
-        """The stack, oldest frame first (then the route channel, if any), as a fresh array."""
-        if not self.route_horizon:
+        """The stack, oldest frame first (then the route and distance channels, if any), as a fresh array."""
+        if not (self.route_horizon or self.distance_channel):
             return self._ring.take(self._orders[self._head], axis=0)
         k = self.num_frames
         obs = np.empty(self.observation_space.shape, dtype=np.uint8)
         self._ring.take(self._orders[self._head], axis=0, out=obs[:k])
-        obs[k] = self._route_frame()
+        if self.route_horizon:
+            obs[k] = self._route_frame()
+            k += 1
+        if self.distance_channel:
+            if self._global:
+                obs[k] = self._distance_image
+            else:
+                fh, fw = self.frame_shape
+                ar, ac = self._tables.rows[self._agent], self._tables.cols[self._agent]
+                obs[k] = self._distance_image[ar : ar + fh, ac : ac + fw]
         return obs
+
+    def _distance_background(self, state: DispatchState) -> np.ndarray:
+        """The episode's distance image: the whole frame (global view) or the padded map (egocentric)."""
+        if self._field is None:
+            self._field = nearest_pickup_field(self.map, state.pickups)
+        field = self._field
+        pixels = np.where(field >= 0, np.maximum(DISTANCE_PIXEL_MAX - field, 1), 0).astype(np.uint8)
+        fh, fw = self.frame_shape
+        height, width = self.map.shape
+        if self._global:
+            image = np.zeros((fh, fw), dtype=np.uint8)
+            image[:height, :width] = pixels.reshape(height, width)
+        else:
+            image = np.zeros((height + fh - 1, width + fw - 1), dtype=np.uint8)
+            image[fh // 2 : fh // 2 + height, fw // 2 : fw // 2 + width] = pixels.reshape(height, width)
+        return image
 
     def _route_frame(self) -> np.ndarray:
         """The route channel now: each active AMR's next ``route_horizon`` cells, the soonest brightest."""
@@ -773,7 +816,7 @@ def register_dispatch_envs() -> list[str]:
 
 
 __all__ = [
-    "ACTIONS", "DISPATCH_ENV_IDS", "MAX_ROUTE_HORIZON", "MODES", "OUTCOMES", "PIXEL_ACTIVE_AMR", "PIXEL_AGENT",
+    "ACTIONS", "DISPATCH_ENV_IDS", "DISTANCE_PIXEL_MAX", "MAX_ROUTE_HORIZON", "MODES", "OUTCOMES", "PIXEL_ACTIVE_AMR", "PIXEL_AGENT",
     "PIXEL_EMPTY", "PIXEL_OBSTACLE", "PIXEL_PICKUP", "REWARD_CONFLICT", "REWARD_MOVE", "REWARD_OBSTACLE",
     "REWARD_PICKUP", "ROUTE_PIXEL_STEP", "TRAFFIC_RADIUS_FT", "VIEWS", "DesRequestStream", "DispatchEnv",
     "DispatchState", "expert_action", "nearest_pickup_field", "register_dispatch_envs", "sample_paper_state",

@@ -67,13 +67,14 @@ class GreedyDQN:
             raise ValueError(f"{model_dir / 'config.json'}: cannot read the model's config ({exc})") from None
         dqn = DQNConfig.from_dict(config["dqn"])
         height, width = config["frame_shape"]
-        route_horizon = int(config.get("route_horizon", 0))  # models from before the route channel have none
-        channels = config["num_frames"] + (1 if route_horizon else 0)
+        route_horizon = int(config.get("route_horizon", 0))  # models from before these channels have neither
+        distance_channel = bool(config.get("distance_channel", False))
+        channels = config["num_frames"] + (1 if route_horizon else 0) + (1 if distance_channel else 0)
         obs_space = spaces.Box(0, 255, (channels, height, width), np.uint8)
         policy = build_policy(obs_space, spaces.Discrete(4), dqn)
         load_weights(policy, model_dir / "model.pt")
         env_kwargs = {"view": config["view"], "num_frames": config["num_frames"], "max_steps": config["max_steps"],
-                      "route_horizon": route_horizon}
+                      "route_horizon": route_horizon, "distance_channel": distance_channel}
         return cls(policy, env_kwargs)
 
     def act(self, observation: np.ndarray) -> int:

@@ -76,6 +76,8 @@ class TrainConfig:
         route_horizon: Steps of the active AMRs' routes shown in an extra
             observation channel (ours; 0 = the paper's frames only; the env's
             ``route_horizon``).
+        distance_channel: Show the grid steps to the nearest candidate pickup
+            in an extra observation channel (ours; the env's ``distance_channel``).
         eval_every: Env steps between held-out evaluations (0: only at the end).
         eval_seeds: Dev seeds whose live requests each evaluation answers.
         checkpoint_every: Env steps between checkpoints.
@@ -98,6 +100,7 @@ class TrainConfig:
     label_transitions: bool = False
     traffic_penalty: float = 0.0
     route_horizon: int = 0
+    distance_channel: bool = False
     eval_every: int = 10_000
     eval_seeds: int = 10
     checkpoint_every: int = 10_000
@@ -115,6 +118,8 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.mode must be 'paper' or 'des', got {self.mode!r}")
         if self.expert not in ("planner", "safe", "shortest"):
             raise ValueError(f"TrainConfig.expert must be 'planner', 'safe' or 'shortest', got {self.expert!r}")
+        if not isinstance(self.distance_channel, bool):
+            raise ValueError(f"TrainConfig.distance_channel must be a bool, got {self.distance_channel!r}")
         if not isinstance(self.label_transitions, bool):
             raise ValueError(f"TrainConfig.label_transitions must be a bool, got {self.label_transitions!r}")
         if not 0 <= self.traffic_penalty <= 10:
@@ -156,7 +161,8 @@ class TrainConfig:
     @classmethod
     def from_dict(cls, data: dict) -> TrainConfig:
         data = dict(data)
-        data.setdefault("route_horizon", 0)  # runs from before the route channel
+        data.setdefault("route_horizon", 0)  # runs from before the route and distance channels
+        data.setdefault("distance_channel", False)
         data["dqn"] = DQNConfig.from_dict(data["dqn"])
         return cls(**data)
 
@@ -165,7 +171,8 @@ def _make_env(config: TrainConfig, render_mode=None, labels: bool = False):
     from warehouse_marl.envs.dispatch import DispatchEnv
 
     env = DispatchEnv(scenario=config.scenario, view=config.view, mode=config.mode, render_mode=render_mode,
-                      near_penalty=config.traffic_penalty, route_horizon=config.route_horizon)
+                      near_penalty=config.traffic_penalty, route_horizon=config.route_horizon,
+                      distance_channel=config.distance_channel)
     if config.shaping:
         env = PotentialShaping(env, config.shaping, config.dqn.gamma)
     return ExpertLabels(env, _expert(config)) if labels else env
@@ -426,7 +433,8 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, init_fr
     else:
         demo_counts = {}
     eval_seeds = seeds_for(scenario_id, "dev", config.eval_seeds)
-    greedy = GreedyDQN(model.policy, {"view": config.view, "route_horizon": config.route_horizon})
+    greedy = GreedyDQN(model.policy, {"view": config.view, "route_horizon": config.route_horizon,
+                                      "distance_channel": config.distance_channel})
     meta = {
         "train": config.to_dict(),
         "dqn": config.dqn.to_dict(),
@@ -435,6 +443,7 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, init_fr
         "map_sha256": inner.map.sha256,
         "view": config.view,
         "route_horizon": config.route_horizon,
+        "distance_channel": config.distance_channel,
         "num_frames": inner.num_frames,
         "frame_shape": list(inner.frame_shape),
         "max_steps": inner.max_steps,
@@ -477,14 +486,13 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, init_fr
 
         def evaluate(self) -> dict:
             result = evaluate_on_requests(greedy, scenario_id, eval_seeds)
+            rounded = {k: round(v, 4) if isinstance(v, float) else v for k, v in result.items()}
             _append_csv(out / "eval.csv", EVAL_FIELDS,
-                        [{"timesteps": model.num_timesteps, "episodes": self.episodes,
-                          **{k: round(v, 4) if isinstance(v, float) else v for k, v in result.items()}}])
+                        [{"timesteps": model.num_timesteps, "episodes": self.episodes, **rounded}])
             self.bar.set_postfix(success=f"{result['success']:.2f}", conflict=f"{result['conflict']:.2f}")
             self.last_eval, self.last_result = model.num_timesteps, result
-            if self.best is None or result["success"] > self.best["success"]:
-                self.best = {"timesteps": int(model.num_timesteps),
-                             **{k: round(v, 4) if isinstance(v, float) else v for k, v in result.items()}}
+            if self.best is None or rounded["success"] > self.best["success"]:  # as eval.csv has it
+                self.best = {"timesteps": int(model.num_timesteps), **rounded}
                 save_weights(model, best_path)
             return result
 
@@ -537,6 +545,8 @@ def _aids(config: TrainConfig) -> list[str]:
         aids.append(f"{config.expert}-expert labels on every agent transition (DAgger-style)")
     if config.route_horizon:
         aids.append(f"route channel: the active AMRs' next {config.route_horizon} cells as an extra input")
+    if config.distance_channel:
+        aids.append("distance channel: grid steps to the nearest pickup as an extra input")
     if config.traffic_penalty:
         aids.append(f"traffic penalty {config.traffic_penalty} per step within 4 ft of an active AMR")
     if config.dqn.margin_loss_weight:
