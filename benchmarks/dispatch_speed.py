@@ -3,8 +3,9 @@
 For each registered id (``warehouse_marl/Dispatch-S1A2-v0``, ``-S2A3-v0``,
 ``-S2A4-v0``) and each view (global, egocentric) in paper mode, and each id in
 des mode (global view), and the training setup (S2A4, egocentric, des) with
-and without the route channel (``route_horizon=30``, one more channel), in one
-process pinned to one CPU core where the OS allows it:
+the frames only, with the route channel (``route_horizon=30``) and with the
+route and distance channels (the shipped models' input), in one process pinned
+to one CPU core where the OS allows it:
 
 1. make the env with ``gymnasium.make`` (Gymnasium's default wrappers, as a user
    gets it) and, separately, the bare ``DispatchEnv``;
@@ -119,20 +120,23 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     rows = []
     ids = DISPATCH_ENV_IDS.items()
-    configs = [(env_id, scenario_id, view, "paper", 0) for env_id, scenario_id in ids for view in VIEWS]
-    configs += [(env_id, scenario_id, "global", "des", 0) for env_id, scenario_id in ids]
-    configs += [("warehouse_marl/Dispatch-S2A4-v0", "S2A4-v0", "egocentric", "des", h) for h in (0, 30)]
-    for env_id, scenario_id, view, mode, horizon in configs:
-        made = gym.make(env_id, view=view, mode=mode, route_horizon=horizon)
-        bare = DispatchEnv(scenario_id, view=view, mode=mode, route_horizon=horizon)
+    configs = [(env_id, scenario_id, view, "paper", 0, False) for env_id, scenario_id in ids for view in VIEWS]
+    configs += [(env_id, scenario_id, "global", "des", 0, False) for env_id, scenario_id in ids]
+    configs += [("warehouse_marl/Dispatch-S2A4-v0", "S2A4-v0", "egocentric", "des", h, d)
+                for h, d in ((0, False), (30, False), (30, True))]
+    for env_id, scenario_id, view, mode, horizon, distance in configs:
+        extra = {"route_horizon": horizon, "distance_channel": distance}
+        made = gym.make(env_id, view=view, mode=mode, **extra)
+        bare = DispatchEnv(scenario_id, view=view, mode=mode, **extra)
         wrapped_sps, episodes = best_of(repeats, lambda: steps_per_second(made, steps))
         bare_sps, _ = best_of(repeats, lambda: steps_per_second(bare, steps))
-        rows.append((env_id.split("/")[1], view, mode, str(horizon), f"{wrapped_sps:,.0f}", f"{bare_sps:,.0f}",
+        channels = "frames" + (f" + routes {horizon}" if horizon else "") + (" + distance" if distance else "")
+        rows.append((env_id.split("/")[1], view, mode, channels, f"{wrapped_sps:,.0f}", f"{bare_sps:,.0f}",
                      f"{1e6 / wrapped_sps:.1f}", str(episodes)))
     print(f"Random actions, 4-frame stack, {steps:,} steps per row (resets included), best of {repeats}; "
           f"one process, {pinned}; Python {sys.version.split()[0]}, numpy {np.__version__}")
-    print_table(("env", "view", "mode", "routes", "steps/s (gym.make)", "steps/s (bare env)", "us/step",
-                 "episodes"), rows, text_columns=3)
+    print_table(("env", "view", "mode", "channels", "steps/s (gym.make)", "steps/s (bare env)", "us/step",
+                 "episodes"), rows, text_columns=4)
 
     calls = 200 if args.quick else 2_000
     parts = []
