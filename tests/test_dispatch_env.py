@@ -710,8 +710,9 @@ def compare(env, state, actions_rng, expert_share=0.6, max_episode=200):
 
 
 @pytest.mark.parametrize("view, frame_shape, route_horizon, distance",
-                         [("global", None, 0, False), ("egocentric", None, 0, False), ("egocentric", (31, 40), 0, False),
-                          ("global", None, 31, True), ("egocentric", None, 30, True), ("egocentric", None, 0, True)])
+                         [("global", None, 0, False), ("egocentric", None, 0, False),
+                          ("egocentric", (31, 40), 0, False), ("global", None, 31, True),
+                          ("egocentric", None, 30, True), ("egocentric", None, 0, True)])
 def test_fast_env_matches_reference_on_s2(view, frame_shape, route_horizon, distance):
     env = DispatchEnv("S2A4", view=view, frame_shape=frame_shape, max_steps=60, route_horizon=route_horizon,
                       distance_channel=distance)

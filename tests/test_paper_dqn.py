@@ -105,6 +105,7 @@ def test_warm_start_with_the_route_and_distance_channels_and_keep_best(tiny_run,
         train(config, out, resume=True, init_from=source, progress=False)
     with pytest.raises(ValueError, match="cannot read config.json"):
         train(config, tmp_path / "other", init_from=tmp_path / "nowhere", progress=False)
+    assert not (tmp_path / "other").exists()  # nothing half-written
 
 
 def test_training_with_shaping_runs(tmp_path):

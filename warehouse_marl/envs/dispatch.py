@@ -66,7 +66,7 @@ MAX_ROUTE_HORIZON = 31
 """The longest ``route_horizon``: 31 steps ahead is the dimmest route pixel, 8."""
 
 DISTANCE_PIXEL_MAX = 255
-"""Distance channel (``distance_channel=True``, ours): ``d`` grid steps from the nearest pickup is ``max(255 - d, 1)``."""
+"""Distance channel (``distance_channel=True``, ours): ``d`` steps from the nearest pickup is ``max(255 - d, 1)``."""
 
 TRAFFIC_RADIUS_FT = 4.0
 """A pass: the dispatching AMR closer than this to an active AMR (paper: 4 ft; Euclidean, cell centres)."""
@@ -816,11 +816,11 @@ def register_dispatch_envs() -> list[str]:
 
 
 __all__ = [
-    "ACTIONS", "DISPATCH_ENV_IDS", "DISTANCE_PIXEL_MAX", "MAX_ROUTE_HORIZON", "MODES", "OUTCOMES", "PIXEL_ACTIVE_AMR", "PIXEL_AGENT",
-    "PIXEL_EMPTY", "PIXEL_OBSTACLE", "PIXEL_PICKUP", "REWARD_CONFLICT", "REWARD_MOVE", "REWARD_OBSTACLE",
-    "REWARD_PICKUP", "ROUTE_PIXEL_STEP", "TRAFFIC_RADIUS_FT", "VIEWS", "DesRequestStream", "DispatchEnv",
-    "DispatchState", "expert_action", "nearest_pickup_field", "register_dispatch_envs", "sample_paper_state",
-    "state_from_request",
+    "ACTIONS", "DISPATCH_ENV_IDS", "DISTANCE_PIXEL_MAX", "MAX_ROUTE_HORIZON", "MODES", "OUTCOMES",
+    "PIXEL_ACTIVE_AMR", "PIXEL_AGENT", "PIXEL_EMPTY", "PIXEL_OBSTACLE", "PIXEL_PICKUP", "REWARD_CONFLICT",
+    "REWARD_MOVE", "REWARD_OBSTACLE", "REWARD_PICKUP", "ROUTE_PIXEL_STEP", "TRAFFIC_RADIUS_FT", "VIEWS",
+    "DesRequestStream", "DispatchEnv", "DispatchState", "expert_action", "nearest_pickup_field",
+    "register_dispatch_envs", "sample_paper_state", "state_from_request",
 ]
 
 register_dispatch_envs()

@@ -20,9 +20,9 @@ A run writes into its folder: ``config.json`` (everything needed to rebuild
 and reproduce the model, the command, budget and wall time), ``model.pt`` (the
 online net's weights, tensors only), ``checkpoint.pt`` + ``state.json`` (for
 ``--resume``), ``episodes.csv`` (every training episode's outcome),
-``eval.csv`` (periodic held-out evaluations) and ``figure3.png`` (success,
-obstacle, conflict and traffic rates per 1000 episodes, like the paper's
-Figure 3).
+``eval.csv`` (periodic held-out evaluations), ``best.pt`` (the weights of the
+best of them) and ``figure3.png`` (success, obstacle, conflict and traffic
+rates per 1000 episodes, like the paper's Figure 3).
 
 Held-out evaluation: the greedy DQN answers the live dispatch requests of STD
 replications on ``dev`` seeds (never official ones); its success rate there is
@@ -379,12 +379,19 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, init_fr
     )
 
     out = Path(out)
+    init_config = None
+    if init_from is not None:  # checked before anything is written
+        if resume:
+            raise ValueError("--init-from starts a new run; it cannot be combined with --resume")
+        init_from = Path(init_from)
+        try:
+            init_config = json.loads((init_from / "config.json").read_text())
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"--init-from {init_from}: cannot read config.json ({exc})") from None
     out.mkdir(parents=True, exist_ok=True)
     th.set_num_threads(config.threads)
     state_path, checkpoint, best_path = out / "state.json", out / "checkpoint.pt", out / "best.pt"
     done_steps, episodes, wall_before, best = 0, 0, 0.0, None
-    if resume and init_from is not None:
-        raise ValueError("--init-from starts a new run; it cannot be combined with --resume")
     if resume:
         if not checkpoint.is_file():
             raise FileNotFoundError(f"--resume: no checkpoint in {out}")
@@ -402,12 +409,7 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, init_fr
         commands = list(saved.get("commands") or ([saved["command"]] if saved.get("command") else []))
     else:
         commands, init_record = [], None
-        if init_from is not None:
-            init_from = Path(init_from)
-            try:
-                init_config = json.loads((init_from / "config.json").read_text())
-            except (OSError, ValueError) as exc:
-                raise ValueError(f"--init-from {init_from}: cannot read config.json ({exc})") from None
+        if init_config is not None:
             init_record = {"folder": str(init_from), "scenario": init_config.get("scenario"),
                            "timesteps": init_config.get("timesteps"), "episodes": init_config.get("episodes"),
                            "wall_s": init_config.get("wall_s"), "aids": init_config.get("aids"),
