@@ -511,10 +511,9 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, init_fr
     if remaining > 0:
         model.learn(remaining, callback=monitor, reset_num_timesteps=not resume)
     monitor.bar.close()
-    monitor.save()
     last_done = monitor.last_eval == model.num_timesteps and monitor.last_result
     final = monitor.last_result if last_done else monitor.evaluate()
-    monitor.save()  # records the final evaluation as a best candidate too
+    monitor.save()  # after the final evaluation, which may be the best
     if keep_best:
         shutil.copyfile(best_path, out / "model.pt")
         shipped = monitor.best
