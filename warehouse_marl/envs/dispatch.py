@@ -82,6 +82,11 @@ ACTIVE_COLOUR = AMR_COLOURS[AmrState.TO_PICKUP]
 AGENT_COLOUR = (210, 0, 160)
 
 
+def observation_channels(num_frames: int, route_horizon: int = 0, distance_channel: bool = False) -> int:
+    """Channels of a :class:`DispatchEnv` observation: the frames, then the route and distance channels if on."""
+    return num_frames + (1 if route_horizon else 0) + (1 if distance_channel else 0)
+
+
 class _MapTables:
     """Per (map, view, frame shape) lookup tables, shared by every env on them.
 
@@ -403,7 +408,7 @@ class DispatchEnv(gym.Env):
                 "shows the whole map (use view='egocentric' for a smaller window)"
             )
         self.frame_shape = (fh, fw)
-        channels = self.num_frames + (1 if self.route_horizon else 0) + (1 if self.distance_channel else 0)
+        channels = observation_channels(self.num_frames, self.route_horizon, self.distance_channel)
         self.observation_space = spaces.Box(0, 255, (channels, fh, fw), dtype=np.uint8)
         self.action_space = spaces.Discrete(len(ACTIONS))
         self._stream = DesRequestStream(self.map, config, policy) if mode == "des" else None
@@ -820,7 +825,7 @@ __all__ = [
     "PIXEL_ACTIVE_AMR", "PIXEL_AGENT", "PIXEL_EMPTY", "PIXEL_OBSTACLE", "PIXEL_PICKUP", "REWARD_CONFLICT",
     "REWARD_MOVE", "REWARD_OBSTACLE", "REWARD_PICKUP", "ROUTE_PIXEL_STEP", "TRAFFIC_RADIUS_FT", "VIEWS",
     "DesRequestStream", "DispatchEnv", "DispatchState", "expert_action", "nearest_pickup_field",
-    "register_dispatch_envs", "sample_paper_state", "state_from_request",
+    "observation_channels", "register_dispatch_envs", "sample_paper_state", "state_from_request",
 ]
 
 register_dispatch_envs()

@@ -58,6 +58,7 @@ class GreedyDQN:
         """Load ``model.pt`` and ``config.json`` from a folder written by ``warehouse-marl train``."""
         from gymnasium import spaces
 
+        from warehouse_marl.envs.dispatch import observation_channels
         from warehouse_marl.rl import DQNConfig, build_policy, load_weights
 
         model_dir = Path(model_dir)
@@ -69,7 +70,7 @@ class GreedyDQN:
         height, width = config["frame_shape"]
         route_horizon = int(config.get("route_horizon", 0))  # models from before these channels have neither
         distance_channel = bool(config.get("distance_channel", False))
-        channels = config["num_frames"] + (1 if route_horizon else 0) + (1 if distance_channel else 0)
+        channels = observation_channels(config["num_frames"], route_horizon, distance_channel)
         obs_space = spaces.Box(0, 255, (channels, height, width), np.uint8)
         policy = build_policy(obs_space, spaces.Discrete(4), dqn)
         load_weights(policy, model_dir / "model.pt")

@@ -488,7 +488,7 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, init_fr
 
         def evaluate(self) -> dict:
             result = evaluate_on_requests(greedy, scenario_id, eval_seeds)
-            rounded = {k: round(v, 4) if isinstance(v, float) else v for k, v in result.items()}
+            rounded = _rounded(result)
             _append_csv(out / "eval.csv", EVAL_FIELDS,
                         [{"timesteps": model.num_timesteps, "episodes": self.episodes, **rounded}])
             self.bar.set_postfix(success=f"{result['success']:.2f}", conflict=f"{result['conflict']:.2f}")
@@ -519,16 +519,20 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, init_fr
         shipped = monitor.best
     else:
         save_weights(model, out / "model.pt")
-        shipped = {"timesteps": int(model.num_timesteps),
-                   **{k: round(v, 4) if isinstance(v, float) else v for k, v in final.items()}}
+        shipped = {"timesteps": int(model.num_timesteps), **_rounded(final)}
     wall = wall_before + time.perf_counter() - started
     meta.update(wall_s=round(wall, 1), timesteps=int(model.num_timesteps), episodes=monitor.episodes,
-                final_eval={k: round(v, 4) if isinstance(v, float) else v for k, v in final.items()},
+                final_eval=_rounded(final),
                 best_eval=monitor.best, model="best" if keep_best else "last", model_eval=shipped)
     (out / "config.json").write_text(json.dumps(meta, indent=2) + "\n")
     figure3(out / "episodes.csv", out / "figure3.png",
             f"DQN training, {scenario_id} ({config.recipe} recipe, {config.view} view)")
     return shipped
+
+
+def _rounded(result: dict) -> dict:
+    """An evaluation's rates rounded to 4 places, as ``eval.csv`` and ``config.json`` hold them."""
+    return {k: round(v, 4) if isinstance(v, float) else v for k, v in result.items()}
 
 
 def _aids(config: TrainConfig) -> list[str]:
