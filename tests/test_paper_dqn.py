@@ -15,7 +15,7 @@ from warehouse_marl.core import Decision  # noqa: E402
 from warehouse_marl.evaluation import evaluate  # noqa: E402
 from warehouse_marl.policies import make_policy  # noqa: E402
 from warehouse_marl.policies.paper_dqn import GreedyDQN, PaperDQNPolicy, models_dir  # noqa: E402
-from warehouse_marl.rl.train import TrainConfig, train  # noqa: E402
+from warehouse_marl.rl.train import TrainConfig, train, warm_start_steps  # noqa: E402
 from warehouse_marl.scenarios import get_scenario  # noqa: E402
 
 
@@ -91,6 +91,7 @@ def test_warm_start_with_the_route_and_distance_channels_and_keep_best(tiny_run,
     assert meta["route_horizon"] == 12 and meta["distance_channel"] and meta["model"] == "best"
     assert any("route channel" in aid for aid in meta["aids"]) and any("distance channel" in a for a in meta["aids"])
     assert meta["init_from"]["folder"] == str(source) and meta["init_from"]["timesteps"] == 300
+    assert meta["init_from"]["init_from"] is None  # the source started from scratch
     rows = list(csv.DictReader((out / "eval.csv").open()))
     best = max(rows, key=lambda r: float(r["success"]))  # max keeps the earliest of ties
     assert meta["best_eval"]["timesteps"] == int(best["timesteps"]) == result["timesteps"]
@@ -230,3 +231,10 @@ def test_training_with_labels_uses_them_in_the_margin_loss(tmp_path):
         TrainConfig(expert="oracle")
     with pytest.raises(ValueError, match="TrainConfig.traffic_penalty"):
         TrainConfig(traffic_penalty=-1.0)
+
+
+def test_warm_start_steps_totals_a_chain_of_warm_starts():
+    assert warm_start_steps(None) == 0
+    assert warm_start_steps({"timesteps": 350}) == 350  # a record from before the nesting
+    chain = {"timesteps": 350, "init_from": {"timesteps": 400, "init_from": None}}
+    assert warm_start_steps(chain) == 750

@@ -316,7 +316,7 @@ def figure3(episodes_csv: Path, out: Path, title: str, window: int | None = None
     ax.set_xlabel("training episodes")
     ax.set_ylabel(f"% of episodes (per {window})")
     ax.set_ylim(0, 100)
-    ax.set_title(title)
+    ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(loc="center right")
     fig.tight_layout()
@@ -350,7 +350,8 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, init_fr
             :func:`~warehouse_marl.rl.qrdqn.warm_start_weights`: an input
             channel this run adds, such as the route channel, starts with zero
             weights, so the first greedy actions are the old model's). Recorded
-            in ``config.json``; not with ``resume``.
+            in ``config.json`` as ``init_from``, with the folder's own
+            ``init_from`` inside it; not with ``resume``.
         keep_best: Ship the weights of the best held-out evaluation (highest
             success, the earliest on ties) as ``model.pt`` instead of the last
             ones. The best is kept in ``best.pt`` either way, and
@@ -413,7 +414,7 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, init_fr
             init_record = {"folder": str(init_from), "scenario": init_config.get("scenario"),
                            "timesteps": init_config.get("timesteps"), "episodes": init_config.get("episodes"),
                            "wall_s": init_config.get("wall_s"), "aids": init_config.get("aids"),
-                           "commands": init_config.get("commands")}
+                           "commands": init_config.get("commands"), "init_from": init_config.get("init_from")}
         for name in ("episodes.csv", "eval.csv", "state.json", "checkpoint.pt", "best.pt"):
             (out / name).unlink(missing_ok=True)
 
@@ -525,9 +526,24 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, init_fr
                 final_eval=_rounded(final),
                 best_eval=monitor.best, model="best" if keep_best else "last", model_eval=shipped)
     (out / "config.json").write_text(json.dumps(meta, indent=2) + "\n")
+    prior = warm_start_steps(init_record)
+    warm = f"; warm start: {prior:,} steps" if prior else ""
     figure3(out / "episodes.csv", out / "figure3.png",
-            f"DQN training, {scenario_id} ({config.recipe} recipe, {config.view} view)")
+            f"DQN training, {scenario_id} ({config.recipe} recipe, {config.view} view{warm})")
     return shipped
+
+
+def warm_start_steps(record: dict | None) -> int:
+    """Env steps behind a run's starting weights: the ``init_from`` record's steps plus those of its own warm start.
+
+    ``config.json`` nests the records when a warm-started run starts another; a record from before the nesting
+    counts its own steps only.
+    """
+    total = 0
+    while record:
+        total += int(record.get("timesteps") or 0)
+        record = record.get("init_from")
+    return total
 
 
 def _rounded(result: dict) -> dict:
