@@ -296,6 +296,7 @@ def test_submit_timeout_defaults_are_the_sandbox_defaults():
     [
         (["--init-from", "/nowhere"], ["--init-from /nowhere", "no model.pt"]),
         (["--exploration-initial-eps", "1.5"], ["--exploration-initial-eps", "1.5"]),
+        (["--learning-rate", "0"], ["--learning-rate", "> 0"]),
         (["--route-horizon", "40"], ["route_horizon", "31"]),
     ],
 )
@@ -307,3 +308,21 @@ def test_train_bad_arguments_exit_2_with_one_line(capsys, tmp_path, argv, mentio
     for text in mentions:
         assert text in err
     assert not (tmp_path / "run").exists()  # nothing half-written
+
+
+def test_train_flags_reach_the_config(capsys, monkeypatch, tmp_path):
+    pytest.importorskip("torch")
+    import warehouse_marl.rl.train as train_module
+
+    seen = {}
+
+    def fake_train(config, out, **kwargs):
+        seen.update(config=config, out=out, **kwargs)
+        return {"timesteps": 7, "success": 1.0, "conflict": 0.0, "timeout": 0.0, "requests": 1}
+
+    monkeypatch.setattr(train_module, "train", fake_train)
+    code, out, err = run_cli(capsys, "train", "--out", str(tmp_path / "run"), "--learning-rate", "5e-5",
+                             "--exploration-initial-eps", "0.05", "--keep-best", "--no-progress")
+    assert code == 0, err
+    assert seen["config"].dqn.learning_rate == 5e-5 and seen["config"].dqn.exploration_initial_eps == 0.05
+    assert seen["keep_best"] and "the best model (at 7 steps)" in out

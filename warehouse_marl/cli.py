@@ -196,6 +196,8 @@ def _add_train_parser(sub) -> None:
                     "recipe's)")
     tr.add_argument("--exploration-initial-eps", type=float, default=None,
                     help="epsilon at the start of the run, in [0, 1] (default: 1; lower it for --init-from)")
+    tr.add_argument("--learning-rate", type=float, default=None,
+                    help="Adam step size, > 0 (default: the recipe's, 0.00025; lower it to fine-tune with --init-from)")
     tr.add_argument("--init-from", default=None, metavar="DIR",
                     help="start from the weights of a trained model's folder (a warm start; an input channel "
                     "this run adds starts at zero weight)")
@@ -706,6 +708,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
         if not 0 <= args.exploration_initial_eps <= 1:
             raise UsageError(f"--exploration-initial-eps must be in [0, 1], got {args.exploration_initial_eps}")
         dqn["exploration_initial_eps"] = args.exploration_initial_eps
+    if args.learning_rate is not None:
+        if not args.learning_rate > 0:
+            raise UsageError(f"--learning-rate must be > 0, got {args.learning_rate}")
+        dqn["learning_rate"] = args.learning_rate
     if args.init_from is not None and not (Path(args.init_from) / "model.pt").is_file():
         raise UsageError(f"--init-from {args.init_from}: no model.pt there")
     try:
