@@ -1,4 +1,4 @@
-"""Training speed of the paper's DQN on CPU: env steps per second while learning, per architecture.
+"""Training speed of the paper's DQN on CPU: env steps per second while learning, per architecture and setup.
 
 For each architecture (``paper``: Table 1, ``compact``: ours), with every
 extension on (dueling, double Q, prioritized replay; n-step 1) and the issue's
@@ -13,7 +13,11 @@ setting train_freq 4, batch 32, 1 gradient step:
 
 The env is the real dispatching-agent env ``warehouse_marl/Dispatch-S2A3-v0``
 (global view) when ``warehouse_marl.envs.dispatch`` imports, else the toy
-``GoalGridEnv`` with the same observation shape; the output says which. It
+``GoalGridEnv`` with the same observation shape; the output says which. A
+third row, ``shipped``, times what trained the shipped models instead: the
+``cpu`` recipe (compact net, egocentric ``des`` episodes on S2A4, the
+planner's label on every step, margin loss, 3-step returns) with the route
+(30 steps) and distance channels, a 6x110x110 observation. It
 also reports the replay memory per transition and the buffer's add and sample
 times. Torch's intra-op threads matter a lot on a shared 2-core machine
 (two threads spin when the other core is busy): ``--threads`` sets them, and
@@ -21,7 +25,7 @@ the load average is printed.
 
 Usage::
 
-    python benchmarks/train_speed.py                 # 2000 timed steps per arch
+    python benchmarks/train_speed.py                 # 2000 timed steps per setup
     python benchmarks/train_speed.py --threads 1
     python benchmarks/train_speed.py --quick         # smoke test: 200 steps
 """
@@ -36,7 +40,7 @@ from typing import Sequence
 
 import numpy as np
 
-ARCHS = ("paper", "compact")
+SETUPS = ("paper", "compact", "shipped")
 
 
 def make_env():
@@ -62,11 +66,26 @@ def timed(function, repeats: int) -> float:
     return (time.perf_counter() - start) / repeats
 
 
-def measure(arch: str, steps: int, warmup: int, repeats: int) -> dict[str, float | int | str]:
-    """Time learning, forward passes and one update for one architecture.
+def make_setup(setup: str):
+    """The env and the model settings of one row; returns ``(env, config, overrides)`` for ``make_model``.
+
+    ``paper`` and ``compact`` are that architecture with every extension on (n-step 1) on :func:`make_env`'s
+    env; ``shipped`` is the cpu recipe with the route and distance channels, as the shipped models were trained.
+    """
+    if setup == "shipped":
+        from warehouse_marl.rl.train import TrainConfig, _make_env
+
+        config = TrainConfig.for_recipe("cpu", scenario="S2A4", route_horizon=30, distance_channel=True)
+        return _make_env(config, labels=True), config.dqn, {}
+    env, _ = make_env()
+    return env, None, {"arch": setup}
+
+
+def measure(setup: str, steps: int, warmup: int, repeats: int) -> dict[str, float | int | str]:
+    """Time learning, forward passes and one update for one setup.
 
     Args:
-        arch: ``"paper"`` or ``"compact"``.
+        setup: ``"paper"``, ``"compact"`` or ``"shipped"`` (see :func:`make_setup`).
         steps: Timed env steps of ``learn``.
         warmup: Random steps that fill the buffer first (not timed).
         repeats: Calls per micro-timing.
@@ -78,9 +97,9 @@ def measure(arch: str, steps: int, warmup: int, repeats: int) -> dict[str, float
 
     from warehouse_marl.rl import make_model
 
-    env, _ = make_env()
-    model = make_model(env, arch=arch, buffer_size=max(4 * (steps + warmup), 10_000), learning_starts=warmup,
-                       train_freq=4, batch_size=32, gradient_steps=1, seed=0)
+    env, config, overrides = make_setup(setup)
+    model = make_model(env, config, buffer_size=max(4 * (steps + warmup), 10_000), learning_starts=warmup,
+                       train_freq=4, batch_size=32, gradient_steps=1, seed=0, **overrides)
     model.learn(warmup)  # random actions, no updates yet
     start = time.perf_counter()
     model.learn(steps, reset_num_timesteps=False)
@@ -94,7 +113,8 @@ def measure(arch: str, steps: int, warmup: int, repeats: int) -> dict[str, float
     act = timed(lambda: model.policy.predict(single, deterministic=True), repeats)
     update = timed(lambda: model.train(gradient_steps=1, batch_size=32), repeats)
     return {
-        "arch": arch,
+        "setup": setup,
+        "obs": "x".join(map(str, env.observation_space.shape)),
         "params": sum(p.numel() for p in net.parameters()),
         "updates": model._n_updates,
         "steps_per_s": steps / learn_s,
@@ -153,11 +173,13 @@ def replay_numbers(repeats: int) -> dict[str, float]:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark and print the tables."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--steps", type=int, default=2000, help="timed env steps of learning per architecture")
+    parser.add_argument("--steps", type=int, default=2000, help="timed env steps of learning per setup")
     parser.add_argument("--warmup", type=int, default=1000, help="random steps that fill the buffer first")
     parser.add_argument("--repeats", type=int, default=20, help="calls per micro-timing")
     parser.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's)")
-    parser.add_argument("--arch", choices=ARCHS, action="append", help="architectures to time (default: both)")
+    parser.add_argument("--setup", choices=SETUPS, action="append",
+                        help="setups to time, repeatable: paper, compact (Table 1's net, ours), shipped (the shipped "
+                        "models' recipe; see above); default: all three")
     parser.add_argument("--quick", action="store_true", help="smoke test: 200 steps, 200 warm-up, 3 repeats")
     args = parser.parse_args(argv)
     if args.quick:
@@ -176,17 +198,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"Env: {env_name}")
     print(f"torch {th.__version__}, {th.get_num_threads()} intra-op threads, {os.cpu_count()} CPUs, "
           f"load average at start {os.getloadavg()[0]:.2f}")
-    print(f"Every extension on (dueling, double Q, prioritized replay, n-step 1); train_freq 4, batch 32, "
-          f"1 gradient step; {args.warmup} random warm-up steps, then {args.steps} timed steps.\n")
+    print(f"paper, compact: every extension on (dueling, double Q, prioritized replay, n-step 1); shipped: the cpu "
+          f"recipe with the route and distance channels (also 3-step returns, expert labels, margin loss); "
+          f"train_freq 4, batch 32, 1 gradient step; {args.warmup} random warm-up steps, then {args.steps} timed "
+          f"steps.\n")
 
-    rows = [measure(arch, args.steps, args.warmup, args.repeats) for arch in (args.arch or ARCHS)]
-    header = f"{'arch':<8} {'params':>10} {'updates':>8} {'env steps/s':>12} {'fwd B=32 ms':>12} " \
+    rows = [measure(setup, args.steps, args.warmup, args.repeats) for setup in (args.setup or SETUPS)]
+    header = f"{'setup':<8} {'obs':>9} {'params':>10} {'updates':>8} {'env steps/s':>12} {'fwd B=32 ms':>12} " \
              f"{'act B=1 ms':>11} {'update ms':>10}"
     print(header)
     print("-" * len(header))
     for row in rows:
-        print(f"{row['arch']:<8} {row['params']:>10,} {row['updates']:>8} {row['steps_per_s']:>12.1f} "
-              f"{row['forward_ms']:>12.2f} {row['act_ms']:>11.2f} {row['update_ms']:>10.1f}")
+        print(f"{row['setup']:<8} {row['obs']:>9} {row['params']:>10,} {row['updates']:>8} "
+              f"{row['steps_per_s']:>12.1f} {row['forward_ms']:>12.2f} {row['act_ms']:>11.2f} {row['update_ms']:>10.1f}")
 
     replay = replay_numbers(args.repeats)
     print(f"\nReplay memory (default DQNConfig: {replay['buffer_size']:,} slots of 4x110x110 uint8, "
