@@ -5,7 +5,7 @@ Two recipes:
 - ``paper``: the paper's setup as far as it is stated: the Table 1 network, the
   global 110 x 110 view, paper-mode episodes, epsilon linear from 1 to 0 over
   1,000,000 steps (or the whole run if shorter), no aids. Out of reach on 2
-  CPU cores (``benchmarks/train_speed.py``: about 20 env steps per second).
+  CPU cores (``benchmarks/train_speed.py``: about 16 env steps per second on one core).
 - ``cpu`` (ours, the shipped models): the compact network, the egocentric view
   (the same 110 x 110 input re-centred on the dispatching AMR), ``des``
   episodes (real dispatch requests of the simulator under STD), demonstrations
