@@ -210,7 +210,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     print("-" * len(header))
     for row in rows:
         print(f"{row['setup']:<8} {row['obs']:>9} {row['params']:>10,} {row['updates']:>8} "
-              f"{row['steps_per_s']:>12.1f} {row['forward_ms']:>12.2f} {row['act_ms']:>11.2f} {row['update_ms']:>10.1f}")
+              f"{row['steps_per_s']:>12.1f} {row['forward_ms']:>12.2f} {row['act_ms']:>11.2f} "
+              f"{row['update_ms']:>10.1f}")
 
     replay = replay_numbers(args.repeats)
     print(f"\nReplay memory (default DQNConfig: {replay['buffer_size']:,} slots of 4x110x110 uint8, "
