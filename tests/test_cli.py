@@ -326,3 +326,23 @@ def test_train_flags_reach_the_config(capsys, monkeypatch, tmp_path):
     assert code == 0, err
     assert seen["config"].dqn.learning_rate == 5e-5 and seen["config"].dqn.exploration_initial_eps == 0.05
     assert seen["keep_best"] and "the best model (at 7 steps)" in out
+
+
+def test_soup_command_averages_and_reports(capsys, monkeypatch, tmp_path):
+    pytest.importorskip("torch")
+    import warehouse_marl.rl.soup as soup_module
+
+    seen = {}
+
+    def fake_soup(sources, out, **kwargs):
+        seen.update(sources=sources, out=out, **kwargs)
+        return {"requests": 4, "success": 0.75, "conflict": 0.25, "timeout": 0.0}
+
+    monkeypatch.setattr(soup_module, "make_soup", fake_soup)
+    code, out, err = run_cli(capsys, "soup", "a", "b/best.pt", "--out", str(tmp_path / "s"), "--eval-seeds", "3")
+    assert code == 0, err
+    assert seen["sources"] == ["a", "b/best.pt"] and seen["eval_seeds"] == 3
+    assert "held-out success 75.0%" in out and "4 live requests of 3 dev seeds" in out
+    monkeypatch.undo()  # the real make_soup: its errors reach the command line as one line
+    code, out, err = run_cli(capsys, "soup", str(tmp_path / "nowhere"), str(tmp_path), "--out", str(tmp_path / "s"))
+    assert code == 2 and out == "" and err.count("\n") == 1 and "no weights file" in err

@@ -238,3 +238,49 @@ def test_warm_start_steps_totals_a_chain_of_warm_starts():
     assert warm_start_steps({"timesteps": 350}) == 350  # a record from before the nesting
     chain = {"timesteps": 350, "init_from": {"timesteps": 400, "init_from": None}}
     assert warm_start_steps(chain) == 750
+
+
+@pytest.fixture(scope="module")
+def second_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run2")
+    train(tiny_config(seed=1), out, progress=False, command="second")
+    return out
+
+
+def test_soup_is_the_mean_of_its_ingredients_and_records_them(tiny_run, second_run, tmp_path):
+    from warehouse_marl.rl.soup import make_soup
+
+    source, _ = tiny_run
+    out = tmp_path / "soup"
+    result = make_soup([source, second_run / "checkpoint.pt"], out, eval_seeds=1, command="soup")
+    a = torch.load(source / "model.pt", weights_only=True)
+    b = torch.load(second_run / "checkpoint.pt", weights_only=True)
+    soup = torch.load(out / "model.pt", weights_only=True)
+    assert soup.keys() == a.keys() and not all(torch.equal(a[k], b[k]) for k in a)
+    assert all(torch.allclose(soup[k], (a[k] + b[k]) / 2, atol=1e-7) for k in a)
+    meta = json.loads((out / "config.json").read_text())
+    assert [r["weights"] for r in meta["soup"]] == [str(source / "model.pt"), str(second_run / "checkpoint.pt")]
+    assert [r["timesteps"] for r in meta["soup"]] == [300, 300] and meta["soup"][1]["commands"] == ["second"]
+    assert meta["model_eval"] == result and meta["commands"] == ["soup"] and "model soup" in meta["aids"][-1]
+    model = GreedyDQN.load(out)  # an ordinary model folder
+    assert model.rollout(get_scenario("S1A2").simulation(3).request)["outcome"] in ("success", "conflict", "timeout")
+
+
+def test_soup_refuses_what_cannot_be_averaged(tiny_run, tmp_path):
+    from warehouse_marl.rl.soup import make_soup
+
+    source, _ = tiny_run
+    other = tmp_path / "routes"
+    train(tiny_config(timesteps=100, route_horizon=12), other, init_from=source, progress=False)
+    out = tmp_path / "soup"
+    with pytest.raises(ValueError, match="route_horizon is 12 where"):
+        make_soup([source, other], out)
+    with pytest.raises(ValueError, match="at least two"):
+        make_soup([source], out)
+    with pytest.raises(ValueError, match="the same weights as"):
+        make_soup([source, source / "model.pt"], out)
+    with pytest.raises(ValueError, match="no weights file"):
+        make_soup([source, tmp_path / "nowhere"], out)
+    assert not out.exists()  # nothing half-written
+    with pytest.raises(ValueError, match="already holds a model.pt"):
+        make_soup([source, other], other)

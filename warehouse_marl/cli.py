@@ -12,6 +12,10 @@ Subcommands:
   ``--check``, a quick validation on dev seeds that writes nothing.
 * ``leaderboard``: print the current leaderboard (``--write`` regenerates its
   README tables and chart from the entries).
+* ``render``: write a video of one replication under a policy.
+* ``train``: train the paper's DQN (:mod:`warehouse_marl.rl.train`).
+* ``soup``: average the weights of fine-tuned runs into one model
+  (:mod:`warehouse_marl.rl.soup`).
 
 Examples::
 
@@ -211,6 +215,19 @@ def _add_train_parser(sub) -> None:
     tr.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     tr.set_defaults(handler=_cmd_train)
+
+    so = sub.add_parser(
+        "soup",
+        help="average the weights of fine-tuned runs into one model",
+        description="Average the weights of runs fine-tuned from the same starting weights into one model folder "
+        "(a 'model soup'; ours), then score it on held-out dev seeds like train does. Needs the rl extra.",
+    )
+    so.add_argument("sources", nargs="+", metavar="SOURCE",
+                    help="a run folder (its model.pt) or a weights file in one (best.pt, checkpoint.pt); two or more")
+    so.add_argument("--out", required=True, help="the soup's folder (model.pt and config.json are written there)")
+    so.add_argument("--eval-seeds", type=_positive_int, default=10,
+                    help="dev seeds of the first source's scenario to score the soup on (default: 10)")
+    so.set_defaults(handler=_cmd_soup)
 
 
 def _add_render_parser(sub) -> None:
@@ -681,8 +698,6 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 # --------------------------------------------------------------------------- train
 def _cmd_train(args: argparse.Namespace) -> int:
-    import shlex
-
     from warehouse_marl.rl.train import TrainConfig, train
 
     (scenario,) = resolve_scenarios(args.scenario)[:1] or [None]
@@ -718,16 +733,35 @@ def _cmd_train(args: argparse.Namespace) -> int:
         config = TrainConfig.for_recipe(args.recipe, dqn=dqn, **changes)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    command = "warehouse-marl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     try:
         result = train(config, args.out, resume=args.resume, init_from=args.init_from, keep_best=args.keep_best,
-                       progress=not args.no_progress, command=command)
+                       progress=not args.no_progress, command=_command_line())
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     which = f"the best model (at {result['timesteps']} steps)" if args.keep_best else "the last model"
     print(f"Trained {config.timesteps} steps on {scenario}; {which}: held-out success {result['success']:.1%}, "
           f"conflict {result['conflict']:.1%}, timeout {result['timeout']:.1%} over {result['requests']} "
           f"live requests of {config.eval_seeds} dev seeds. Wrote {args.out}/model.pt, config.json, figure3.png.")
+    return EXIT_OK
+
+
+def _command_line() -> str:
+    """This process's command line as a shell would take it, to record in a model's config.json."""
+    import shlex
+
+    return "warehouse-marl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
+def _cmd_soup(args: argparse.Namespace) -> int:
+    from warehouse_marl.rl.soup import make_soup
+
+    try:
+        result = make_soup(args.sources, args.out, eval_seeds=args.eval_seeds, command=_command_line())
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    print(f"Averaged {len(args.sources)} runs' weights into {args.out}/model.pt: held-out success "
+          f"{result['success']:.1%}, conflict {result['conflict']:.1%}, timeout {result['timeout']:.1%} over "
+          f"{result['requests']} live requests of {args.eval_seeds} dev seeds.")
     return EXIT_OK
 
 

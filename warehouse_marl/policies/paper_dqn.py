@@ -54,8 +54,13 @@ class GreedyDQN:
         self.env_for = EnvCache(**self.env_kwargs)
 
     @classmethod
-    def load(cls, model_dir: str | Path) -> GreedyDQN:
-        """Load ``model.pt`` and ``config.json`` from a folder written by ``warehouse-marl train``."""
+    def load(cls, model_dir: str | Path, weights: str | Path | None = None) -> GreedyDQN:
+        """Load ``model.pt`` and ``config.json`` from a folder written by ``warehouse-marl train``.
+
+        Args:
+            model_dir: The folder.
+            weights: Another weights file of the same run instead of ``model.pt`` (``best.pt``, ``checkpoint.pt``).
+        """
         from gymnasium import spaces
 
         from warehouse_marl.envs.dispatch import observation_channels
@@ -73,7 +78,7 @@ class GreedyDQN:
         channels = observation_channels(config["num_frames"], route_horizon, distance_channel)
         obs_space = spaces.Box(0, 255, (channels, height, width), np.uint8)
         policy = build_policy(obs_space, spaces.Discrete(4), dqn)
-        load_weights(policy, model_dir / "model.pt")
+        load_weights(policy, model_dir / "model.pt" if weights is None else weights)
         env_kwargs = {"view": config["view"], "num_frames": config["num_frames"], "max_steps": config["max_steps"],
                       "route_horizon": route_horizon, "distance_channel": distance_channel}
         return cls(policy, env_kwargs)

@@ -12,6 +12,8 @@ Needs the ``rl`` extra (torch, stable-baselines3, sb3-contrib). Pieces:
   importance weights, priority updates, DQfD margin loss), :class:`DQNConfig`,
   :func:`make_model`, weights-only :func:`save_weights` / :func:`load_weights`,
   :func:`build_policy`, :func:`prefill_demonstrations`.
+- :mod:`warehouse_marl.rl.train`: ``warehouse-marl train``, the recipes and the held-out evaluation.
+- :mod:`warehouse_marl.rl.soup`: ``warehouse-marl soup``, the uniform weight average of fine-tuned runs.
 - :mod:`warehouse_marl.rl.toy`: :class:`GoalGridEnv`, a tiny env with the
   dispatching-agent env's spaces, for tests and benchmarks.
 
