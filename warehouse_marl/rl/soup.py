@@ -37,8 +37,9 @@ def ingredient_record(source: str | Path) -> dict:
         source: A run folder (its ``model.pt``) or a weights file inside one.
 
     Returns:
-        ``{"weights", "sha256", "timesteps", "scenario", "commands", "wall_s", "init_from"}``; ``timesteps`` is
-        the number of env steps the run had taken when these weights were saved (``None`` if unknown).
+        ``{"weights", "sha256", "timesteps", "scenario", "commands", "run_wall_s", "init_from"}``:
+        ``timesteps`` is the number of env steps the run had taken when these weights were saved (``None`` if
+        unknown), ``run_wall_s`` the run's wall time (up to its last checkpoint if it was stopped).
 
     Raises:
         ValueError: No weights file there, or no readable ``config.json`` beside it.
@@ -51,24 +52,20 @@ def ingredient_record(source: str | Path) -> dict:
         config = json.loads((weights.parent / "config.json").read_text())
     except (OSError, ValueError) as exc:
         raise ValueError(f"{weights.parent / 'config.json'}: cannot read the run's config ({exc})") from None
-    return {"weights": str(weights), "sha256": hashlib.sha256(weights.read_bytes()).hexdigest(),
-            "timesteps": _weights_steps(weights, config), "scenario": config.get("scenario"),
-            "commands": config.get("commands"), "wall_s": config.get("wall_s"), "init_from": config.get("init_from"),
-            "config": config}
-
-
-def _weights_steps(weights: Path, config: dict) -> int | None:
-    """The env steps behind a run's weights file: model.pt as shipped, best.pt at its evaluation, the checkpoint."""
+    try:  # a run stopped before its end has no final fields in config.json, but its state.json is current
+        state = json.loads((weights.parent / "state.json").read_text())
+    except (OSError, ValueError):
+        state = {}
     if weights.name == "model.pt":
-        return (config.get("model_eval") or {}).get("timesteps")
-    if weights.name == "best.pt":
-        return (config.get("best_eval") or {}).get("timesteps")
-    if weights.name == "checkpoint.pt":
-        try:
-            return json.loads((weights.parent / "state.json").read_text())["timesteps"]
-        except (OSError, ValueError, KeyError):
-            return None
-    return None
+        steps = (config.get("model_eval") or {}).get("timesteps")
+    elif weights.name == "best.pt":
+        steps = (config.get("best_eval") or state.get("best") or {}).get("timesteps")
+    else:
+        steps = state.get("timesteps") if weights.name == "checkpoint.pt" else None
+    return {"weights": str(weights), "sha256": hashlib.sha256(weights.read_bytes()).hexdigest(), "timesteps": steps,
+            "scenario": config.get("scenario"), "commands": config.get("commands"),
+            "run_wall_s": config.get("wall_s", state.get("wall_s")), "init_from": config.get("init_from"),
+            "config": config}
 
 
 def average_weights(paths: Sequence[str | Path]) -> dict:
