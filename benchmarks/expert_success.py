@@ -10,7 +10,10 @@ each rolled out in the dispatching-agent env by:
 - ``safe``: the shortest-path expert that never steps into a conflict one step ahead;
 - ``planner``: the space-time planner (best conflict-free path, paper's return);
 - ``planner-traffic``: the planner with the cpu recipe's traffic penalty (0.15 per step within 4 ft);
-- ``paper-dqn`` (with ``--dqn``; needs torch): the shipped model of the map, greedy.
+- ``paper-dqn`` (with ``--dqn``; needs torch): the shipped model of the map, greedy;
+- ``paper-dqn-shield`` (with ``--dqn``): the same model behind the one-step
+  conflict shield (the best action by its Q-values that does not run into an
+  active AMR next step).
 
 The planner's rate is the ceiling for a DQN that learns from it: what is left
 are requests with no conflict-free path to a pickup within 100 steps.
@@ -65,7 +68,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=10, help="dev seeds per scenario (default: 10)")
     parser.add_argument("--skip", type=int, default=0,
                         help="leave out the first SKIP dev seeds (training's held-out ones are the first 10)")
-    parser.add_argument("--dqn", action="store_true", help="also the shipped paper-dqn models (needs torch)")
+    parser.add_argument("--dqn", action="store_true", help="also the shipped paper-dqn models, plain and shielded (needs torch)")
     args = parser.parse_args()
     if args.seeds < 1 or args.skip < 0:
         parser.error(f"--seeds must be >= 1 and --skip >= 0, got {args.seeds} and {args.skip}")
@@ -75,13 +78,14 @@ def main() -> None:
 
         models = {}
 
-        def paper_dqn(scenario):
+        def paper_dqn(scenario, shield=False):
             name = get_scenario(scenario).load_map().name
-            if name not in models:
-                models[name] = GreedyDQN.load(models_dir() / name)
-            return models[name]
+            if (name, shield) not in models:
+                models[name, shield] = GreedyDQN.load(models_dir() / name, shield=shield)
+            return models[name, shield]
 
         drivers["paper-dqn"] = paper_dqn
+        drivers["paper-dqn-shield"] = lambda scenario: paper_dqn(scenario, shield=True)
     print(f"Live requests of STD replications, dev seeds {args.skip + 1}-{args.skip + args.seeds} per scenario")
     header = f"{'scenario':<9} {'driver':<16} {'requests':>8} {'success':>8} {'conflict':>8} {'timeout':>8} " \
              f"{'steps':>6} {'passes':>6}"
@@ -90,7 +94,7 @@ def main() -> None:
     for scenario in scenario_ids():
         seeds = seeds_for(scenario, "dev", args.skip + args.seeds)[args.skip:]
         for name, act in drivers.items():
-            driver = act(scenario) if name == "paper-dqn" else Driver(act)
+            driver = act(scenario) if name.startswith("paper-dqn") else Driver(act)
             r = evaluate_on_requests(driver, scenario, seeds)
             print(f"{scenario:<9} {name:<16} {r['requests']:>8} {r['success']:>8.1%} {r['conflict']:>8.1%} "
                   f"{r['timeout']:>8.1%} {r['mean_steps']:>6.1f} {r['passes']:>6.2f}", flush=True)

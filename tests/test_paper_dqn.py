@@ -284,3 +284,14 @@ def test_soup_refuses_what_cannot_be_averaged(tiny_run, tmp_path):
     assert not out.exists()  # nothing half-written
     with pytest.raises(ValueError, match="already holds a model.pt"):
         make_soup([source, other], other)
+
+
+def test_the_shield_keeps_rollouts_out_of_conflicts(tiny_run):
+    from warehouse_marl.rl.train import evaluate_on_requests
+
+    source, _ = tiny_run
+    seeds = range(6)
+    plain = evaluate_on_requests(GreedyDQN.load(source), "S1A2", seeds)
+    shielded = evaluate_on_requests(GreedyDQN.load(source, shield=True), "S1A2", seeds)
+    assert plain["conflict"] > 0 and shielded["conflict"] == 0 and shielded["requests"] == plain["requests"]
+    assert make_policy("paper-dqn-shield").name == "paper-dqn-shield" and make_policy("paper-dqn-shield").shield

@@ -154,3 +154,25 @@ def test_near_penalty_is_charged_for_every_step_ending_within_4_ft():
     assert rewards == pytest.approx([REWARD_MOVE, REWARD_MOVE - 0.15, REWARD_MOVE - 0.15])
     with pytest.raises(ValueError, match="near_penalty must be a number >= 0"):
         DispatchEnv(wmap=wmap, num_amrs=1, near_penalty=-0.1)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@given(scenes(), st.lists(st.integers(0, 3), max_size=4))
+def test_conflict_free_moves_are_the_moves_that_step_does_not_end_in_conflict(scene, prefix):
+    if scene is None:
+        return
+    state = scene[0]
+    env = DispatchEnv(wmap=state.map, num_amrs=state.num_active + 1, max_steps=scene[4])
+    if rollout(env, state, prefix) is not None:
+        return  # the episode ended during the prefix
+    free = env.conflict_free_moves()  # the env now stands where the prefix led
+    for action in range(4):
+        result = rollout(env, state, [*prefix, action])
+        assert (result is not None and result[0] == "conflict") == (not free[action]), (prefix, action)
+
+
+def test_the_safe_expert_keeps_to_conflict_free_moves():
+    amr = [[(0, 1), (1, 1), (2, 1)]]  # comes down column 1: on (1,1) at step 1
+    env, _, _ = env_on(OPEN, (1, 0), [(1, 2)], amrs=amr)
+    assert list(env.conflict_free_moves()) == [True, True, True, False]  # east runs into it
+    assert env.expert_action() == E and env.safe_expert_action() != E

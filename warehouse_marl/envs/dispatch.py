@@ -596,6 +596,23 @@ class DispatchEnv(gym.Env):
         """Flat cells of the active AMRs at episode step ``step`` (their routes are known in advance)."""
         return self._traj[min(max(int(step), 0), len(self._traj) - 1)]
 
+    def conflict_free_moves(self) -> np.ndarray:
+        """Which of the 4 actions (N, S, W, E) would not end the next step in a conflict, as a bool array.
+
+        A move conflicts when it ends on an active AMR's next cell or swaps
+        cells with one (bumping into an obstacle counts as staying put): the
+        test :meth:`step` applies, one step ahead. The active AMRs' routes are
+        known, so this is exact.
+        """
+        here = self._agent
+        now, nxt = self.active_cells_at(self._t), self.active_cells_at(self._t + 1)
+        free = np.ones(4, dtype=bool)
+        for action in range(4):
+            target = int(self.map.neighbours[here, action])
+            target = here if target < 0 else target
+            free[action] = target not in nxt and not any(a == target and b == here for a, b in zip(now, nxt))
+        return free
+
     def safe_expert_action(self) -> int:
         """The shortest-path expert, but never into a conflict (ours, for demonstrations).
 
@@ -606,13 +623,12 @@ class DispatchEnv(gym.Env):
         """
         plain = self.expert_action()
         field, here = self._field, self._agent
-        now, nxt = self.active_cells_at(self._t), self.active_cells_at(self._t + 1)
+        free = self.conflict_free_moves()
         best, best_dist = None, None
         for action in range(4):
             target = int(self.map.neighbours[here, action])
             target = here if target < 0 else target
-            swap = any(a == target and b == here for a, b in zip(now, nxt))
-            if target in nxt or swap or field[target] < 0:
+            if not free[action] or field[target] < 0:
                 continue
             if best is None or field[target] < best_dist:
                 best, best_dist = action, field[target]

@@ -20,16 +20,20 @@ def _planner(near_cost: float, name: str) -> Callable[[], Policy]:
     return factory
 
 
-def _paper_dqn() -> Policy:
-    from warehouse_marl.policies.paper_dqn import PaperDQNPolicy  # lazy: needs torch
+def _paper_dqn(shield: bool) -> Callable[[], Policy]:
+    def factory() -> Policy:
+        from warehouse_marl.policies.paper_dqn import PaperDQNPolicy  # lazy: needs torch
 
-    return PaperDQNPolicy()
+        return PaperDQNPolicy(shield=shield)
+
+    return factory
 
 
 _REGISTRY: dict[str, Callable[[], Policy]] = {
     "std": ShortestTravelDistance,
     "random": RandomDispatch,
-    "paper-dqn": _paper_dqn,
+    "paper-dqn": _paper_dqn(False),
+    "paper-dqn-shield": _paper_dqn(True),  # ours: the same model behind a one-step conflict shield
     "planner": _planner(0.0, "planner"),
     "planner-traffic": _planner(3.0, "planner-traffic"),  # the cpu recipe's traffic penalty 0.15 = 3 moves
 }

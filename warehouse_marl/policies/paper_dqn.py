@@ -9,6 +9,14 @@ runs onto an active AMR, or 100 steps pass), the policy falls back to STD and
 counts it in :attr:`PaperDQNPolicy.fallbacks`. An AMR already standing on a
 pickup takes that task (no rollout needed; not a fallback).
 
+``paper-dqn-shield`` (ours) is the same model behind a one-step shield: at
+each step of the rollout it takes the best action by the DQN's Q-values among
+those that do not run into an active AMR on the next step
+(:meth:`DispatchEnv.conflict_free_moves`, exact because the active AMRs'
+routes are known), and the greedy one if every action would. It shows how
+much of the DQN's shortfall is conflicts; ``paper-dqn`` stays the paper's
+greedy rollout.
+
 Models are a weights file (the online net's ``state_dict``, loaded with
 ``torch.load(weights_only=True)``; never a pickle) and a ``config.json`` next
 to it, in ``baselines/paper_dqn/<map name>/``, shipped inside the wheel. Needs
@@ -40,9 +48,10 @@ class GreedyDQN:
     Args:
         policy: A loaded :class:`~warehouse_marl.rl.networks.DuelingQRDQNPolicy` (eval mode).
         env_kwargs: :class:`DispatchEnv` keyword arguments it was trained with (``view``, ...).
+        shield: Roll out behind the one-step conflict shield (module docstring).
     """
 
-    def __init__(self, policy, env_kwargs: dict):
+    def __init__(self, policy, env_kwargs: dict, shield: bool = False):
         import torch as th
 
         # Batch-1 inference is fastest on one thread, and evaluation fans out over processes: more threads
@@ -52,14 +61,16 @@ class GreedyDQN:
         self.policy = policy
         self.env_kwargs = dict(env_kwargs)
         self.env_for = EnvCache(**self.env_kwargs)
+        self.shield = shield
 
     @classmethod
-    def load(cls, model_dir: str | Path, weights: str | Path | None = None) -> GreedyDQN:
+    def load(cls, model_dir: str | Path, weights: str | Path | None = None, shield: bool = False) -> GreedyDQN:
         """Load ``model.pt`` and ``config.json`` from a folder written by ``warehouse-marl train``.
 
         Args:
             model_dir: The folder.
             weights: Another weights file of the same run instead of ``model.pt`` (``best.pt``, ``checkpoint.pt``).
+            shield: Roll out behind the one-step conflict shield.
         """
         from gymnasium import spaces
 
@@ -81,22 +92,30 @@ class GreedyDQN:
         load_weights(policy, model_dir / "model.pt" if weights is None else weights)
         env_kwargs = {"view": config["view"], "num_frames": config["num_frames"], "max_steps": config["max_steps"],
                       "route_horizon": route_horizon, "distance_channel": distance_channel}
-        return cls(policy, env_kwargs)
+        return cls(policy, env_kwargs, shield)
 
-    def act(self, observation: np.ndarray) -> int:
-        """The greedy action: argmax over actions of the mean quantile."""
+    def act(self, observation: np.ndarray, allowed: np.ndarray | None = None) -> int:
+        """The greedy action: argmax over actions of the mean quantile.
+
+        Args:
+            observation: One observation.
+            allowed: Optional bool mask of the actions to choose from; ignored when it allows none.
+        """
         th = self._th
         with th.no_grad():
             obs = th.as_tensor(observation[None], device=self.policy.device)
-            quantiles = self.policy.quantile_net(obs)  # (1, N, A)
-            return int(quantiles.mean(dim=1).argmax(dim=1)[0])
+            q_values = self.policy.quantile_net(obs).mean(dim=1)[0]  # (A,): the mean over the quantiles
+        if allowed is not None and allowed.any():
+            q_values = q_values.masked_fill(~th.as_tensor(allowed), -float("inf"))
+        return int(q_values.argmax())
 
     def rollout(self, request: DispatchRequest) -> dict:
         """Drive the dispatching agent from the live request; the episode's final ``info``."""
         env = self.env_for(request)
         obs, _ = env.reset(options={"request": request})
         while True:
-            obs, _, terminated, truncated, info = env.step(self.act(obs))
+            allowed = env.unwrapped.conflict_free_moves() if self.shield else None
+            obs, _, terminated, truncated, info = env.step(self.act(obs, allowed))
             if terminated or truncated:
                 return info
 
@@ -106,6 +125,7 @@ class PaperDQNPolicy(RolloutDispatch):
 
     Args:
         models: ``{map name: folder}``; default: the shipped models in :func:`models_dir`.
+        shield: Roll out behind the one-step conflict shield (``paper-dqn-shield``; module docstring).
 
     Attributes:
         fallbacks: Requests answered by STD because the rollout failed, this replication.
@@ -114,8 +134,11 @@ class PaperDQNPolicy(RolloutDispatch):
 
     name = "paper-dqn"
 
-    def __init__(self, models: dict[str, str | Path] | None = None):
+    def __init__(self, models: dict[str, str | Path] | None = None, shield: bool = False):
         super().__init__()
+        self.shield = shield
+        if shield:
+            self.name = "paper-dqn-shield"
         self._model_dirs = {k: Path(v) for k, v in (models or {}).items()}
         self._models: dict[str, GreedyDQN] = {}
 
@@ -129,7 +152,7 @@ class PaperDQNPolicy(RolloutDispatch):
                     f"paper-dqn has no model for map {name!r} (looked in {folder}); train one with "
                     f"'warehouse-marl train --scenario ... --out {folder}'"
                 )
-            self._models[name] = GreedyDQN.load(folder)
+            self._models[name] = GreedyDQN.load(folder, shield=self.shield)
         return self._models[name]
 
     def drive(self, request: DispatchRequest) -> dict:
