@@ -27,6 +27,7 @@ leaderboard: install  ## score the baseline entries again (after any change to t
 	.venv/bin/warehouse-marl submit leaderboard/baselines/random.py --name random --overwrite --workers 2
 	.venv/bin/warehouse-marl submit leaderboard/baselines/planner_traffic.py --name planner-traffic --overwrite --workers 2
 	.venv/bin/warehouse-marl submit leaderboard/baselines/paper_dqn.py --name paper-dqn --overwrite --workers 2
+	.venv/bin/warehouse-marl submit leaderboard/baselines/paper_dqn_shield.py --name paper-dqn-shield --overwrite --workers 2
 
 maps: install  ## regenerate maps/S1.txt and maps/S2.txt (then scenario versions need a bump)
 	$(PY) tools/make_maps.py
