@@ -68,7 +68,8 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=10, help="dev seeds per scenario (default: 10)")
     parser.add_argument("--skip", type=int, default=0,
                         help="leave out the first SKIP dev seeds (training's held-out ones are the first 10)")
-    parser.add_argument("--dqn", action="store_true", help="also the shipped paper-dqn models, plain and shielded (needs torch)")
+    parser.add_argument("--dqn", action="store_true",
+                        help="also the shipped paper-dqn models, plain and shielded (needs torch)")
     args = parser.parse_args()
     if args.seeds < 1 or args.skip < 0:
         parser.error(f"--seeds must be >= 1 and --skip >= 0, got {args.seeds} and {args.skip}")
