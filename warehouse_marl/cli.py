@@ -759,7 +759,7 @@ def _cmd_soup(args: argparse.Namespace) -> int:
         result = make_soup(args.sources, args.out, eval_seeds=args.eval_seeds, command=_command_line())
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    print(f"Averaged {len(args.sources)} runs' weights into {args.out}/model.pt: held-out success "
+    print(f"Averaged {len(args.sources)} weights files into {args.out}/model.pt: held-out success "
           f"{result['success']:.1%}, conflict {result['conflict']:.1%}, timeout {result['timeout']:.1%} over "
           f"{result['requests']} live requests of {args.eval_seeds} dev seeds.")
     return EXIT_OK

@@ -143,7 +143,8 @@ def make_soup(sources: Sequence[str | Path], out: str | Path, *, eval_seeds: int
     scenario = first["config"]["scenario"]
     result = _rounded(evaluate_on_requests(model, scenario, seeds_for(scenario, "dev", eval_seeds)))
     meta = {name: first["config"][name] for name in KEPT_FIELDS if name in first["config"]}
-    meta["aids"] = [*meta.get("aids", []), f"uniform weight average of {len(records)} runs' weights (a model soup)"]
+    soup_aid = f"uniform weight average of {len(records)} weights files of fine-tuned runs (a model soup)"
+    meta["aids"] = [*meta.get("aids", []), soup_aid]
     meta.update(package_version=__version__, commands=[command or ""],
                 soup=[{k: v for k, v in r.items() if k != "config"} for r in records],
                 eval_seeds=eval_seeds, model_eval=result)
