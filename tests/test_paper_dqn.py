@@ -261,6 +261,7 @@ def test_soup_is_the_mean_of_its_ingredients_and_records_them(tiny_run, second_r
     meta = json.loads((out / "config.json").read_text())
     assert [r["weights"] for r in meta["soup"]] == [str(source / "model.pt"), str(second_run / "checkpoint.pt")]
     assert [r["timesteps"] for r in meta["soup"]] == [300, 300] and meta["soup"][1]["commands"] == ["second"]
+    assert meta["soup"][0]["run_wall_s"] == round(json.loads((source / "config.json").read_text())["wall_s"], 1)
     assert meta["model_eval"] == result and meta["commands"] == ["soup"] and "model soup" in meta["aids"][-1]
     model = GreedyDQN.load(out)  # an ordinary model folder
     assert model.rollout(get_scenario("S1A2").simulation(3).request)["outcome"] in ("success", "conflict", "timeout")

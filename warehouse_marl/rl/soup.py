@@ -62,9 +62,10 @@ def ingredient_record(source: str | Path) -> dict:
         steps = (config.get("best_eval") or state.get("best") or {}).get("timesteps")
     else:
         steps = state.get("timesteps") if weights.name == "checkpoint.pt" else None
+    wall = config.get("wall_s", state.get("wall_s"))
     return {"weights": str(weights), "sha256": hashlib.sha256(weights.read_bytes()).hexdigest(), "timesteps": steps,
             "scenario": config.get("scenario"), "commands": config.get("commands"),
-            "run_wall_s": config.get("wall_s", state.get("wall_s")), "init_from": config.get("init_from"),
+            "run_wall_s": None if wall is None else round(wall, 1), "init_from": config.get("init_from"),
             "config": config}
 
 
