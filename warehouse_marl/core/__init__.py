@@ -16,6 +16,7 @@ from warehouse_marl.core.sim import (
     TaskKind,
     TaskSet,
     draw_starts,
+    fork_count,
     generate_tasks,
     replication_streams,
     route_table,
@@ -25,5 +26,5 @@ __all__ = [
     "DOCK", "FLOOR", "GLYPHS", "OBSTACLE", "SHELF",
     "AmrState", "Decision", "DispatchRequest", "InvalidDecision", "MapError", "Metrics", "RouteTable",
     "SimConfig", "Simulation", "TaskKind", "TaskSet", "TrafficRules", "WarehouseMap",
-    "bfs_fields", "draw_starts", "generate_tasks", "load_map", "parse_map", "replication_streams", "route_table",
+    "bfs_fields", "draw_starts", "fork_count", "generate_tasks", "load_map", "parse_map", "replication_streams", "route_table",
 ]

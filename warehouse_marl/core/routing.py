@@ -63,6 +63,9 @@ def bfs_fields(wmap: WarehouseMap, goals: np.ndarray) -> tuple[np.ndarray, np.nd
 class RouteTable:
     """Distances and shortest routes on one map, cached per goal cell.
 
+    Every array it holds or hands out is read-only: one table serves every
+    simulation on the map in the process.
+
     ``table.distance(src, goal)`` is one array lookup; ``table.route(src, goal)``
     follows the next-hop table. Shelf and dock locations are precomputed in one
     batch at construction; any other goal is computed on first use.
@@ -72,19 +75,26 @@ class RouteTable:
         self.map = wmap
         targets = np.concatenate([wmap.shelf_cells, wmap.dock_cells])
         dist, hop = bfs_fields(wmap, targets)
+        # Read-only before any view is taken, so the per-goal views handed out are read-only too:
+        # the table is shared by every simulation (and fork) in the process.
+        dist.setflags(write=False)
+        hop.setflags(write=False)
         self._dist = {int(g): dist[i] for i, g in enumerate(targets)}
         self._hop = {int(g): hop[i] for i, g in enumerate(targets)}
         # Stacked fields of the task locations, indexed by goal cell, for STD-style lookups.
-        self.target_index = np.full(wmap.num_cells, -1, dtype=np.int32)
-        self.target_index[targets] = np.arange(len(targets), dtype=np.int32)
+        target_index = np.full(wmap.num_cells, -1, dtype=np.int32)
+        target_index[targets] = np.arange(len(targets), dtype=np.int32)
+        target_index.setflags(write=False)
+        self.target_index = target_index
         self.target_dist = dist  # (num_targets, num_cells) int32
-        dist.setflags(write=False)
 
     def field(self, goal: int) -> np.ndarray:
         """``(num_cells,) int32`` grid steps from every cell to ``goal``."""
         goal = int(goal)
         if goal not in self._dist:
             dist, hop = bfs_fields(self.map, np.array([goal]))
+            dist.setflags(write=False)
+            hop.setflags(write=False)
             self._dist[goal], self._hop[goal] = dist[0], hop[0]
         return self._dist[goal]
 

@@ -39,6 +39,18 @@ from warehouse_marl.core.routing import RouteTable
 _ROUTE_TABLES: dict[str, RouteTable] = {}
 
 
+def _frozen(array: np.ndarray) -> np.ndarray:
+    """``array``, made read-only (it must own its data or be a view of a read-only array)."""
+    array.setflags(write=False)
+    return array
+
+
+def _frozen_tasks(tasks: TaskSet) -> TaskSet:
+    """Read-only copies of a task set's arrays."""
+    return TaskSet(*(_frozen(np.array(a)) for a in (tasks.ids, tasks.kinds, tasks.pickup_cells,
+                                                     tasks.dropoff_cells, tasks.pickups, tasks.dropoffs)))
+
+
 def route_table(wmap: WarehouseMap) -> RouteTable:
     """The process-wide cached :class:`RouteTable` of a map (keyed by its sha256)."""
     table = _ROUTE_TABLES.get(wmap.sha256)
@@ -65,6 +77,20 @@ class TaskKind(enum.IntEnum):
 
 _TRAVELLING = (AmrState.TO_PICKUP, AmrState.CARRYING)
 _HANDLING = (AmrState.LOADING, AmrState.UNLOADING)
+
+
+_PENDING = object()  # stands for the request run_std does not build
+
+_forks_made = 0  # this process's forks, for the harness's look-ahead count (fork_count)
+
+
+def fork_count() -> int:
+    """Forks (``Simulation.fork`` and ``DispatchRequest.fork``) made in this process so far.
+
+    The evaluation harness reads it around each ``policy(request)`` call to
+    record how much look-ahead a policy uses (``lookahead``: forks per decision).
+    """
+    return _forks_made
 
 
 class InvalidDecision(ValueError):
@@ -105,6 +131,12 @@ class TaskSet:
 class DispatchRequest:
     """Everything a policy sees when an AMR asks for a task.
 
+    A request from :class:`Simulation` is a complete, read-only snapshot of the
+    replication at that boundary: :meth:`fork` rebuilds from it alone a
+    simulation whose future is identical to the live one's, so a policy can
+    look ahead (even in a process that holds no simulator). Every array is
+    ``writeable=False``; writing into one raises ``ValueError``.
+
     Attributes:
         time: The boundary time of the request.
         amr: Index of the requesting AMR.
@@ -116,6 +148,24 @@ class DispatchRequest:
         tasks: The unassigned tasks (at least one).
         map: The map.
         route_table: Distances and shortest routes on the map.
+        config: The replication's rules and fleet.
+        seed: The replication seed (its policy stream seeds a fork's ``run``).
+        hold_until: ``(num_amrs,) int64`` boundary at which each AMR's traffic
+            hold ends (held while ``hold_until > time``).
+        handling_until: ``(num_amrs,) int64`` boundary at which a loading or
+            unloading AMR finishes (meaningful in those states only).
+        task_of: ``(num_amrs,) int32`` the task each AMR carries out, -1 if none.
+        parked_at: ``(num_amrs,) int64`` boundary at which each AMR parked, -1 if not parked.
+        amr_distance: ``(num_amrs,) int64`` ft moved so far per AMR.
+        amr_hold_steps: ``(num_amrs,) int64`` hold steps so far per AMR.
+        all_tasks: Every task of the replication, by id.
+        assigned: ``(num_tasks,) int32`` the AMR each task went to, -1 if unassigned.
+        delivery_times: ``(num_tasks,) int64`` delivery time per task, -1 if not delivered yet.
+        in_contact: ``(num_pairs,) bool`` pairs in contact now, in the order of
+            ``np.triu_indices(num_amrs, 1)`` (a pair in contact is not counted again until it separates).
+        queue: The AMRs asking at this boundary, in the order they are served (``queue[0] == amr``).
+        traffic: Traffic events so far (in ``TrafficRules.event_unit``).
+        contacts: Pair contacts so far.
     """
 
     time: int
@@ -128,11 +178,39 @@ class DispatchRequest:
     tasks: TaskSet
     map: WarehouseMap
     route_table: RouteTable
+    config: SimConfig | None = None
+    seed: int = 0
+    hold_until: np.ndarray | None = None
+    handling_until: np.ndarray | None = None
+    task_of: np.ndarray | None = None
+    parked_at: np.ndarray | None = None
+    amr_distance: np.ndarray | None = None
+    amr_hold_steps: np.ndarray | None = None
+    all_tasks: TaskSet | None = None
+    assigned: np.ndarray | None = None
+    delivery_times: np.ndarray | None = None
+    in_contact: np.ndarray | None = None
+    queue: tuple[int, ...] = ()
+    traffic: int = 0
+    contacts: int = 0
 
     def distances_to_pickups(self) -> np.ndarray:
         """``(M,) int32`` grid steps from the requesting AMR to each task's pickup."""
         table = self.route_table
         return table.target_dist[table.target_index[self.tasks.pickup_cells], self.cells[self.amr]]
+
+    def fork(self) -> Simulation:
+        """A new simulation positioned at this request, built from the request alone.
+
+        Its future under any deterministic policy equals the live
+        simulation's (the same metrics, and the same events from here on; the
+        fork's :attr:`Simulation.events` starts empty). Dispatch a choice for
+        its pending :attr:`Simulation.request` (this request) to go on.
+
+        Raises:
+            ValueError: The request does not carry the full state (one built by hand).
+        """
+        return Simulation._from_request(self)
 
 
 @dataclass(frozen=True)
@@ -183,9 +261,8 @@ def generate_tasks(wmap: WarehouseMap, config: SimConfig, rng: np.random.Generat
     docks = wmap.dock_cells[rng.integers(len(wmap.dock_cells), size=n)]
     pickups = np.where(kinds == TaskKind.RETRIEVAL, shelves, docks).astype(np.int32)
     dropoffs = np.where(kinds == TaskKind.RETRIEVAL, docks, shelves).astype(np.int32)
-    return TaskSet(
-        np.arange(n, dtype=np.int32), kinds, pickups, dropoffs, wmap.rc(pickups), wmap.rc(dropoffs)
-    )
+    arrays = (np.arange(n, dtype=np.int32), kinds, pickups, dropoffs, wmap.rc(pickups), wmap.rc(dropoffs))
+    return TaskSet(*(_frozen(a) for a in arrays))
 
 
 def draw_starts(wmap: WarehouseMap, num_amrs: int, rng: np.random.Generator) -> np.ndarray:
@@ -236,7 +313,7 @@ class Simulation:
         self.seed = seed
         self.routes = route_table(wmap)
         task_ss, start_ss, self.policy_seed = replication_streams(seed)
-        self.tasks = tasks if tasks is not None else generate_tasks(wmap, config, np.random.default_rng(task_ss))
+        self.tasks = _frozen_tasks(tasks) if tasks is not None else generate_tasks(wmap, config, np.random.default_rng(task_ss))
         n = config.num_amrs
         if starts is None:
             starts = draw_starts(wmap, n, np.random.default_rng(start_ss))
@@ -250,7 +327,7 @@ class Simulation:
         self.pos = starts.copy()  # (n,) int64 flat cells
         self.state = [AmrState.IDLE] * n
         self.task_of = [-1] * n
-        self.route: list[np.ndarray] = [np.empty(0, np.int64)] * n  # remaining-route cells
+        self.route: list[np.ndarray] = [_frozen(np.empty(0, np.int64))] * n  # route cells (read-only)
         self.route_idx = [0] * n  # cells of route already travelled
         self.handling_until = [0] * n
         self.hold_until = [0] * n
@@ -273,7 +350,73 @@ class Simulation:
         self.done = False
         self.truncated = False
         self.request: DispatchRequest | None = None
+        self._build_requests = True  # False inside run_std: requests nobody reads are not built
         self.advance()
+
+    # Mutable state that a fork copies; everything else (map, route table, config, tasks, the
+    # route arrays, the pending request) is read-only and shared.
+    _COPIED_LISTS = ("state", "task_of", "route", "route_idx", "handling_until", "hold_until", "parked_at",
+                     "events", "_queue")
+    _COPIED_ARRAYS = ("amr_distance", "amr_hold", "assigned", "delivery_time")
+
+    def fork(self) -> Simulation:
+        """An independent copy of this simulation, positioned where it is now.
+
+        The map, route table, config, tasks and route arrays are shared (all
+        read-only); every mutable field is copied, so dispatching in the fork
+        leaves this simulation untouched and vice versa. Under the same
+        deterministic policy both have identical futures.
+        """
+        global _forks_made
+        _forks_made += 1
+        twin = object.__new__(Simulation)
+        twin.__dict__.update(self.__dict__)
+        for name in self._COPIED_LISTS:
+            setattr(twin, name, list(getattr(self, name)))
+        for name in self._COPIED_ARRAYS:
+            setattr(twin, name, getattr(self, name).copy())
+        return twin
+
+    @classmethod
+    def _from_request(cls, request: DispatchRequest) -> Simulation:
+        """The simulation a complete :class:`DispatchRequest` describes (:meth:`DispatchRequest.fork`)."""
+        if request.config is None or request.all_tasks is None or request.in_contact is None:
+            raise ValueError("this DispatchRequest does not carry the simulation state (not made by Simulation)")
+        global _forks_made
+        _forks_made += 1
+        sim = object.__new__(cls)
+        wmap, config, n = request.map, request.config, len(request.cells)
+        sim.map, sim.config, sim.seed = wmap, config, request.seed
+        sim.routes = request.route_table
+        sim.policy_seed = replication_streams(request.seed)[2]
+        sim.tasks = request.all_tasks
+        sim._speed = config.speed_cells
+        sim._radius2 = config.traffic.radius_ft**2
+        sim._pairs_i, sim._pairs_j = (a.astype(np.intp) for a in np.triu_indices(n, 1))
+        sim.pos = request.cells.astype(np.int64)
+        sim.state = [AmrState(int(s)) for s in request.states]
+        sim.task_of = request.task_of.tolist()
+        width = wmap.shape[1]
+        sim.route = [_frozen(r[:, 0].astype(np.int64) * width + r[:, 1]) for r in request.routes]
+        sim.route_idx = [0] * n
+        sim.handling_until = request.handling_until.tolist()
+        sim.hold_until = request.hold_until.tolist()
+        sim.parked_at = request.parked_at.tolist()
+        sim.amr_distance = request.amr_distance.copy()
+        sim.amr_hold = request.amr_hold_steps.copy()
+        sim.assigned = request.assigned.copy()
+        sim.delivery_time = request.delivery_times.copy()
+        sim.num_delivered = int((sim.delivery_time >= 0).sum())
+        sim.in_contact = request.in_contact.copy()
+        sim.events = []
+        sim.traffic, sim.contacts = int(request.traffic), int(request.contacts)
+        sim.substep = int(request.time) * sim._speed
+        sim._boundary_done = int(request.time)
+        sim._queue = list(request.queue)
+        sim.done = sim.truncated = False
+        sim.request = request
+        sim._build_requests = True
+        return sim
 
     # ----------------------------------------------------------------- public API
     def run(self, policy) -> Metrics:
@@ -289,6 +432,31 @@ class Simulation:
         while self.request is not None:
             self.dispatch(policy(self.request))
         return self.metrics()
+
+    def run_std(self) -> Metrics:
+        """Dispatch every remaining request by STD until the end; the metrics.
+
+        The same choices as ``run(ShortestTravelDistance())`` (tested), made from
+        the simulation's own arrays without building a :class:`DispatchRequest`
+        per decision: the fast path of look-ahead dispatchers whose base policy is STD.
+        """
+        self.advance()
+        self._build_requests = False
+        try:
+            while self.request is not None:
+                self.dispatch(self.std_choice())
+        finally:
+            self._build_requests = True
+            if self.request is _PENDING:  # stopped by an exception: pose the pending request properly
+                self.request = self._make_request(self.time)
+        return self.metrics()
+
+    def std_choice(self) -> int:
+        """STD's task for the pending request: the nearest pickup by grid steps, ties to the lowest id."""
+        ids = np.flatnonzero(self.assigned < 0)
+        table = self.routes
+        dist = table.target_dist[table.target_index[self.tasks.pickup_cells[ids]], self.pos[self._queue[0]]]
+        return int(ids[np.argmin(dist)])
 
     @property
     def time(self) -> int:
@@ -414,7 +582,7 @@ class Simulation:
 
     def _set_route(self, amr: int, state: AmrState, cells) -> None:
         self.state[amr] = state
-        self.route[amr] = np.asarray(cells, dtype=np.int64)
+        self.route[amr] = _frozen(np.array(cells, dtype=np.int64))  # shared by forks: never written
         self.route_idx[amr] = 0
 
     def _start_handling(self, amr: int, t: int) -> None:
@@ -472,21 +640,42 @@ class Simulation:
             self.parked_at[amr] = t
         if not self._queue:
             return
-        amr = self._queue[0]
+        self.request = self._make_request(t) if self._build_requests else _PENDING
+
+    def _make_request(self, t: int) -> DispatchRequest:
+        """The read-only snapshot of the state at boundary ``t`` for the first queued AMR."""
         ids = self.unassigned()
         tk = self.tasks
-        tasks = TaskSet(ids, tk.kinds[ids], tk.pickup_cells[ids], tk.dropoff_cells[ids], tk.pickups[ids], tk.dropoffs[ids])
-        self.request = DispatchRequest(
+        tasks = TaskSet(*(_frozen(a) for a in (ids, tk.kinds[ids], tk.pickup_cells[ids], tk.dropoff_cells[ids],
+                                                tk.pickups[ids], tk.dropoffs[ids])))
+        rc = self.map.rc
+        return DispatchRequest(
             time=t,
-            amr=amr,
-            positions=self.map.rc(self.pos).astype(np.int32),
-            cells=self.pos.astype(np.int32),
-            states=np.array(self.state, dtype=np.int8),
-            held=self.held(),
-            routes=tuple(self.map.rc(self.remaining_route(i)).reshape(-1, 2) for i in range(len(self.pos))),
+            amr=self._queue[0],
+            positions=_frozen(rc(self.pos).astype(np.int32)),
+            cells=_frozen(self.pos.astype(np.int32)),
+            states=_frozen(np.array(self.state, dtype=np.int8)),
+            held=_frozen(self.held()),
+            routes=tuple(_frozen(rc(self.remaining_route(i)).reshape(-1, 2).astype(np.int32))
+                         for i in range(len(self.pos))),
             tasks=tasks,
             map=self.map,
             route_table=self.routes,
+            config=self.config,
+            seed=self.seed,
+            hold_until=_frozen(np.array(self.hold_until, dtype=np.int64)),
+            handling_until=_frozen(np.array(self.handling_until, dtype=np.int64)),
+            task_of=_frozen(np.array(self.task_of, dtype=np.int32)),
+            parked_at=_frozen(np.array(self.parked_at, dtype=np.int64)),
+            amr_distance=_frozen(self.amr_distance.copy()),
+            amr_hold_steps=_frozen(self.amr_hold.copy()),
+            all_tasks=self.tasks,
+            assigned=_frozen(self.assigned.copy()),
+            delivery_times=_frozen(self.delivery_time.copy()),
+            in_contact=_frozen(self.in_contact.copy()),
+            queue=tuple(self._queue),
+            traffic=self.traffic,
+            contacts=self.contacts,
         )
 
     def _close(self, cells: np.ndarray) -> np.ndarray:
