@@ -8,6 +8,7 @@ from __future__ import annotations
 from typing import Callable
 
 from warehouse_marl.policies.base import Policy
+from warehouse_marl.policies.lookahead import Rollout
 from warehouse_marl.policies.rules import RandomDispatch, ShortestTravelDistance
 
 
@@ -36,6 +37,8 @@ _REGISTRY: dict[str, Callable[[], Policy]] = {
     "paper-dqn-shield": _paper_dqn(True),  # ours: the same model behind a one-step conflict shield
     "planner": _planner(0.0, "planner"),
     "planner-traffic": _planner(3.0, "planner-traffic"),  # the cpu recipe's traffic penalty 0.15 = 3 moves
+    "rollout": Rollout,  # ours: look-ahead through the simulator, base STD, makespan objective
+    "rollout-flow": lambda: Rollout(objective="flow"),  # ours: the same, sum-of-delivery-times objective
 }
 
 
@@ -63,4 +66,4 @@ def make_policy(name: str) -> Policy:
         raise KeyError(f"unknown policy {name!r}; known: {', '.join(policy_names())}") from None
 
 
-__all__ = ["Policy", "RandomDispatch", "ShortestTravelDistance", "make_policy", "policy_names", "register_policy"]
+__all__ = ["Policy", "RandomDispatch", "Rollout", "ShortestTravelDistance", "make_policy", "policy_names", "register_policy"]
