@@ -9,6 +9,7 @@ from typing import Callable
 
 from warehouse_marl.policies.base import Policy
 from warehouse_marl.policies.lookahead import Rollout
+from warehouse_marl.policies.plan import PlanDispatch
 from warehouse_marl.policies.rules import RandomDispatch, ShortestTravelDistance
 
 
@@ -39,6 +40,7 @@ _REGISTRY: dict[str, Callable[[], Policy]] = {
     "planner-traffic": _planner(3.0, "planner-traffic"),  # the cpu recipe's traffic penalty 0.15 = 3 moves
     "rollout": Rollout,  # ours: look-ahead through the simulator, base STD, makespan objective
     "rollout-flow": lambda: Rollout(objective="flow"),  # ours: the same, sum-of-delivery-times objective
+    "plan": PlanDispatch,  # ours: the optimal traffic-free plan, re-solved on drift
 }
 
 
@@ -66,4 +68,4 @@ def make_policy(name: str) -> Policy:
         raise KeyError(f"unknown policy {name!r}; known: {', '.join(policy_names())}") from None
 
 
-__all__ = ["Policy", "RandomDispatch", "Rollout", "ShortestTravelDistance", "make_policy", "policy_names", "register_policy"]
+__all__ = ["PlanDispatch", "Policy", "RandomDispatch", "Rollout", "ShortestTravelDistance", "make_policy", "policy_names", "register_policy"]
