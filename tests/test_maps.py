@@ -7,7 +7,8 @@ import pytest
 
 from warehouse_marl.core import DOCK, SHELF, MapError, load_map, parse_map
 from warehouse_marl.core.routing import RouteTable
-from warehouse_marl.scenarios import get_scenario, maps_dir
+from warehouse_marl.policies import make_policy
+from warehouse_marl.scenarios import custom_scenario, get_scenario, maps_dir
 
 HEADER = "name: t\nsource: test\nnotes: none\n\n"
 
@@ -69,6 +70,17 @@ def test_unreadable_and_non_utf8(tmp_path):
     path.write_bytes(b"\xff\xfe")
     with pytest.raises(MapError, match="not UTF-8"):
         load_map(path)
+
+
+def test_one_row_map_parses_and_runs(tmp_path):
+    """A single row is a valid grid (it used to be refused as "no grid")."""
+    wmap = parse_map(grid("S..D"))
+    assert wmap.shape == (1, 4) and wmap.start_cells.tolist() == [1, 2]
+    assert wmap.neighbours[0].tolist() == [-1, -1, -1, 1]
+    path = tmp_path / "row.txt"
+    path.write_text(grid("S..D.S"))
+    metrics = custom_scenario(path, num_amrs=2, num_tasks=4).run(make_policy("std"), seed=1)
+    assert metrics.delivered == 4 and not metrics.truncated
 
 
 def test_pockets_are_not_start_cells():

@@ -37,6 +37,7 @@ from warehouse_marl.rl import (
     prefill_demonstrations,
     quantile_huber_loss_per_sample,
     quantile_td_targets,
+    read_weights,
     save_weights,
     warm_start_weights,
 )
@@ -588,6 +589,35 @@ def test_warm_start_refuses_other_shapes(tmp_path):
     narrower = spaces.Box(0, 255, (3, 110, 110), np.uint8)
     with pytest.raises(ValueError, match="only a convolution's input channels may grow"):
         warm_start_weights(build_policy(narrower, ACTIONS, config), path)
+
+
+def unloadable_weights(folder) -> dict:
+    """Files named like weights that are not: text, a truncated save, an empty file, a bare tensor."""
+    good = save_weights(build_policy(IMAGE_SPACE, ACTIONS, DQNConfig(arch="compact", n_quantiles=5, **SMALL)),
+                        folder / "good.pt").read_bytes()
+    files = {"text": b"not weights\n", "truncated": good[: len(good) // 2], "empty": b""}
+    for name, data in files.items():
+        (folder / f"{name}.pt").write_bytes(data)
+    th.save(th.zeros(3), folder / "tensor.pt")
+    return {name: folder / f"{name}.pt" for name in (*files, "tensor")}
+
+
+def test_unloadable_weights_are_a_one_line_error_naming_the_file(tmp_path):
+    policy = build_policy(IMAGE_SPACE, ACTIONS, DQNConfig(arch="compact", n_quantiles=5, **SMALL))
+    for name, path in unloadable_weights(tmp_path).items():
+        for load in (read_weights, lambda p: load_weights(policy, p), lambda p: warm_start_weights(policy, p)):
+            with pytest.raises(ValueError) as info:
+                load(path)
+            message = str(info.value)
+            assert message.startswith(f"{path}: ") and "\n" not in message, (name, message)
+            expected = "not a state_dict of named tensors" if name == "tensor" else "not a weights file"
+            assert expected in message, (name, message)
+    with pytest.raises(ValueError, match="missing.pt: cannot read the weights file"):
+        read_weights(tmp_path / "missing.pt")
+    other = save_weights(build_policy(IMAGE_SPACE, ACTIONS, DQNConfig(arch="compact", n_quantiles=7, **SMALL)),
+                         tmp_path / "other.pt")
+    with pytest.raises(ValueError, match=r"other.pt: tensor .* has shape .*, this network needs"):
+        load_weights(policy, other)  # another architecture: one line too, not torch's multi-line RuntimeError
 
 
 def test_training_smoke_every_extension_on():

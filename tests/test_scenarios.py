@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from warehouse_marl.core import MapError, SimConfig
+from warehouse_marl.core import MapError, SimConfig, TrafficRules
 from warehouse_marl.policies import make_policy, policy_names
 from warehouse_marl.scenarios import Scenario, custom_scenario, get_scenario, scenario_ids
 
@@ -70,6 +70,36 @@ def test_config_validation_names_the_field():
         SimConfig(num_amrs=0)
     with pytest.raises(ValueError, match="TrafficRules.holders"):
         dataclasses.replace(get_scenario("S2A4").config.traffic, holders="some")
+
+
+_INT_FIELDS = ("num_amrs", "num_tasks", "speed_cells", "load_steps", "unload_steps", "max_steps")
+
+
+@pytest.mark.parametrize(
+    ("cls", "kwargs", "message"),
+    [
+        # bool is an int to Python; True must not pass as one AMR, one step, or a probability of 1.
+        *[(SimConfig, {"num_amrs": 2, name: True}, rf"SimConfig.{name} must be an integer in \[\d+, \d+\], got True")
+          for name in _INT_FIELDS],
+        (SimConfig, {"num_amrs": 2, "retrieval_prob": True}, r"SimConfig.retrieval_prob must be a number in \[0, 1\], "
+         r"got True"),
+        (SimConfig, {"num_amrs": 2, "retrieval_prob": "half"}, "SimConfig.retrieval_prob must be a number"),
+        (TrafficRules, {"hold_steps": True}, r"TrafficRules.hold_steps must be an integer in \[0, 10000\], got True"),
+        (TrafficRules, {"hold_steps": 2.5}, r"TrafficRules.hold_steps must be an integer in \[0, 10000\], got 2.5"),
+        (TrafficRules, {"radius_ft": True}, r"TrafficRules.radius_ft must be a number in \(0, 100\], got True"),
+        (TrafficRules, {"radius_ft": "4"}, r"TrafficRules.radius_ft must be a number in \(0, 100\], got '4'"),
+        (TrafficRules, {"radius_ft": float("inf")}, "TrafficRules.radius_ft must be a number"),
+    ],
+)
+def test_config_refuses_bools_and_non_numbers_naming_the_field(cls, kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        cls(**kwargs)
+
+
+def test_config_accepts_plain_and_numpy_numbers():
+    assert TrafficRules(radius_ft=3, hold_steps=0).radius_ft == 3
+    assert TrafficRules(radius_ft=np.float32(2.5)).radius_ft == 2.5
+    assert SimConfig(num_amrs=1, retrieval_prob=np.float64(0.25)).retrieval_prob == 0.25
 
 
 def test_same_seed_same_replication_and_common_random_numbers():

@@ -2,11 +2,23 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from numbers import Real
 from typing import Literal
 
 ContactMode = Literal["hold", "count", "ignore"]
 _MODES = ("hold", "count", "ignore")
+
+
+def _is_int(value) -> bool:
+    """A plain ``int``, not a ``bool`` (``True`` is an ``int`` to Python, never a count here)."""
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_real(value) -> bool:
+    """A finite real number (an ``int``, ``float`` or numpy scalar), not a ``bool``."""
+    return isinstance(value, Real) and not isinstance(value, bool) and math.isfinite(value)
 
 
 @dataclass(frozen=True)
@@ -49,10 +61,10 @@ class TrafficRules:
     event_unit: Literal["pair", "amr"] = "pair"
 
     def __post_init__(self) -> None:
-        if not 0 < self.radius_ft <= 100:
-            raise ValueError(f"TrafficRules.radius_ft must be in (0, 100], got {self.radius_ft}")
-        if not 0 <= self.hold_steps <= 10_000:
-            raise ValueError(f"TrafficRules.hold_steps must be in [0, 10000], got {self.hold_steps}")
+        if not _is_real(self.radius_ft) or not 0 < self.radius_ft <= 100:
+            raise ValueError(f"TrafficRules.radius_ft must be a number in (0, 100], got {self.radius_ft!r}")
+        if not _is_int(self.hold_steps) or not 0 <= self.hold_steps <= 10_000:
+            raise ValueError(f"TrafficRules.hold_steps must be an integer in [0, 10000], got {self.hold_steps!r}")
         if self.holders not in ("all", "moving"):
             raise ValueError(f"TrafficRules.holders must be 'all' or 'moving', got {self.holders!r}")
         if self.event_unit not in ("pair", "amr"):
@@ -97,9 +109,9 @@ class SimConfig:
             ("max_steps", 1, 10_000_000),
         ):
             value = getattr(self, name)
-            if not isinstance(value, int) or not lo <= value <= hi:
+            if not _is_int(value) or not lo <= value <= hi:
                 raise ValueError(f"SimConfig.{name} must be an integer in [{lo}, {hi}], got {value!r}")
-        if not 0.0 <= self.retrieval_prob <= 1.0:
-            raise ValueError(f"SimConfig.retrieval_prob must be in [0, 1], got {self.retrieval_prob}")
+        if not _is_real(self.retrieval_prob) or not 0.0 <= self.retrieval_prob <= 1.0:
+            raise ValueError(f"SimConfig.retrieval_prob must be a number in [0, 1], got {self.retrieval_prob!r}")
         if not isinstance(self.traffic, TrafficRules):
             raise ValueError(f"SimConfig.traffic must be a TrafficRules, got {type(self.traffic).__name__}")

@@ -169,7 +169,7 @@ def parse_map(text: str, filename: str = "<string>", sha256: str | None = None) 
     grid = [line.rstrip("\n\r") for line in lines[i + 1 :]]
     while grid and not grid[-1].strip():
         grid.pop()
-    if len(grid) < 2:
+    if not grid:
         raise MapError(f"{filename}:0:0: no grid after the header's blank line")
     width = len(grid[0])
     kinds = np.empty((len(grid), width), dtype=np.int8)

@@ -10,7 +10,8 @@ Needs the ``rl`` extra (torch, stable-baselines3, sb3-contrib). Pieces:
   uniform, n-step returns, kept demonstrations).
 - :mod:`warehouse_marl.rl.qrdqn`: :class:`PaperQRDQN` (double-Q targets,
   importance weights, priority updates, DQfD margin loss), :class:`DQNConfig`,
-  :func:`make_model`, weights-only :func:`save_weights` / :func:`load_weights`,
+  :func:`make_model`, weights-only :func:`save_weights` / :func:`load_weights`
+  (:func:`read_weights` checks a file: a corrupt one is a one-line ``ValueError``),
   :func:`build_policy`, :func:`prefill_demonstrations`.
 - :mod:`warehouse_marl.rl.train`: ``warehouse-marl train``, the recipes and the held-out evaluation.
 - :mod:`warehouse_marl.rl.soup`: ``warehouse-marl soup``, the uniform weight average of fine-tuned runs.
@@ -51,6 +52,7 @@ from warehouse_marl.rl.qrdqn import (
     prefill_demonstrations,
     quantile_huber_loss_per_sample,
     quantile_td_targets,
+    read_weights,
     save_weights,
     warm_start_weights,
 )
@@ -79,6 +81,7 @@ __all__ = [
     "prefill_demonstrations",
     "quantile_huber_loss_per_sample",
     "quantile_td_targets",
+    "read_weights",
     "save_weights",
     "warm_start_weights",
 ]

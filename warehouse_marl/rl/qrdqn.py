@@ -64,6 +64,7 @@ __all__ = [
     "prefill_demonstrations",
     "quantile_huber_loss_per_sample",
     "quantile_td_targets",
+    "read_weights",
     "save_weights",
     "warm_start_weights",
 ]
@@ -506,6 +507,38 @@ def save_weights(model_or_policy: PaperQRDQN | QRDQN | DuelingQRDQNPolicy, path:
     return path
 
 
+def read_weights(path: str | os.PathLike, map_location: str | th.device = "cpu") -> dict[str, th.Tensor]:
+    """A weights file's tensors (``torch.load(weights_only=True)``), checked to be what :func:`save_weights` writes.
+
+    Args:
+        path: The ``.pt`` file.
+        map_location: The device to load the tensors on.
+
+    Returns:
+        The ``state_dict``: tensor name to tensor.
+
+    Raises:
+        ValueError: The file cannot be read, is not one ``torch.save`` wrote (a text file, a truncated
+            download), or holds something other than named tensors; one line naming the file.
+    """
+    path = Path(path)
+    try:
+        state = th.load(path, map_location=map_location, weights_only=True)
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read the weights file ({exc.strerror or exc})") from None
+    except Exception as exc:  # torch's reader raises RuntimeError, UnpicklingError, KeyError, EOFError, ...
+        detail = " ".join(str(exc).split()).split(". ")[0][:160]
+        raise ValueError(
+            f"{path}: not a weights file written by torch.save (corrupt or truncated?): "
+            f"{type(exc).__name__}{': ' + detail if detail else ''}"
+        ) from None
+    if not (isinstance(state, dict) and state
+            and all(isinstance(k, str) and isinstance(v, th.Tensor) for k, v in state.items())):
+        raise ValueError(f"{path}: holds a {type(state).__name__}, not a state_dict of named tensors "
+                         "(what save_weights writes)")
+    return state
+
+
 def load_weights(
     model_or_policy: PaperQRDQN | QRDQN | DuelingQRDQNPolicy, path: str | os.PathLike
 ) -> DuelingQRDQNPolicy:
@@ -517,9 +550,20 @@ def load_weights(
 
     Returns:
         The policy, loaded.
+
+    Raises:
+        ValueError: The file is not a weights file (:func:`read_weights`), or its tensors' names or shapes
+            are not this network's.
     """
     policy = _policy_of(model_or_policy)
-    state = th.load(Path(path), map_location=policy.device, weights_only=True)
+    state = read_weights(path, policy.device)
+    new = policy.quantile_net.state_dict()
+    if set(state) != set(new):
+        raise ValueError(f"{path}: its tensors {sorted(set(state) ^ set(new))} do not match this network's")
+    for name, tensor in state.items():
+        if tensor.shape != new[name].shape:
+            raise ValueError(f"{path}: tensor {name!r} has shape {tuple(tensor.shape)}, this network needs "
+                             f"{tuple(new[name].shape)}")
     policy.quantile_net.load_state_dict(state)
     policy.quantile_net_target.load_state_dict(state)
     return policy
@@ -544,10 +588,11 @@ def warm_start_weights(
         The policy, loaded.
 
     Raises:
-        ValueError: A tensor is missing, extra, or of a shape that cannot grow into the new one.
+        ValueError: The file is not a weights file (:func:`read_weights`), or a tensor is missing, extra, or
+            of a shape that cannot grow into the new one.
     """
     policy = _policy_of(model_or_policy)
-    old = th.load(Path(path), map_location=policy.device, weights_only=True)
+    old = read_weights(path, policy.device)
     new = policy.quantile_net.state_dict()
     if set(old) != set(new):
         raise ValueError(f"{path}: its tensors {sorted(set(old) ^ set(new))} do not match this network's")

@@ -73,13 +73,14 @@ def average_weights(paths: Sequence[str | Path]) -> dict:
     """The element-wise mean of weights files (``torch.load(weights_only=True)``), in the first file's dtypes.
 
     Raises:
-        ValueError: Fewer than two files, or a file whose tensor names or shapes differ from the first's.
+        ValueError: Fewer than two files, one that is not a weights file (a text file, a truncated one), or
+            one whose tensor names or shapes differ from the first's.
     """
-    import torch as th
+    from warehouse_marl.rl.qrdqn import read_weights
 
     if len(paths) < 2:
         raise ValueError(f"a soup needs at least two weights files, got {len(paths)}")
-    states = [th.load(Path(p), map_location="cpu", weights_only=True) for p in paths]
+    states = [read_weights(p) for p in paths]
     first = states[0]
     for path, state in zip(paths[1:], states[1:]):
         if state.keys() != first.keys():
@@ -107,7 +108,7 @@ def make_soup(sources: Sequence[str | Path], out: str | Path, *, eval_seeds: int
         The evaluation (``requests``, ``success``, ``conflict``, ``timeout``, ``mean_steps``, ``passes``).
 
     Raises:
-        ValueError: Fewer than two ingredients, one given twice, a missing or unreadable one, one whose
+        ValueError: Fewer than two ingredients, one given twice, a missing or unloadable one, one whose
             architecture or observation differs from the first's, or ``out`` already holding a model.
     """
     from warehouse_marl import __version__

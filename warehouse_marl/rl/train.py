@@ -375,6 +375,7 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, init_fr
         load_weights,
         make_model,
         prefill_demonstrations,
+        read_weights,
         save_weights,
         warm_start_weights,
     )
@@ -389,6 +390,10 @@ def train(config: TrainConfig, out: str | Path, *, resume: bool = False, init_fr
             init_config = json.loads((init_from / "config.json").read_text())
         except (OSError, ValueError) as exc:
             raise ValueError(f"--init-from {init_from}: cannot read config.json ({exc})") from None
+        try:
+            read_weights(init_from / "model.pt")  # a corrupt file fails here, before the run's folder is touched
+        except ValueError as exc:
+            raise ValueError(f"--init-from {init_from}: {exc}") from None
     out.mkdir(parents=True, exist_ok=True)
     th.set_num_threads(config.threads)
     state_path, checkpoint, best_path = out / "state.json", out / "checkpoint.pt", out / "best.pt"
