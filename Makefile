@@ -1,7 +1,7 @@
 # Developer shortcuts. Each target makes .venv on first use.
 PY := .venv/bin/python
 
-.PHONY: install test evaluate bench calibrate maps leaderboard clean
+.PHONY: install test evaluate bench calibrate maps leaderboard bounds headroom clean
 
 .venv:
 	python3 -m venv .venv
@@ -18,6 +18,7 @@ evaluate: install  ## STD and random on the paper's three scenarios, official se
 
 bench: install  ## speed benchmarks
 	$(PY) benchmarks/sim_speed.py
+	$(PY) benchmarks/lookahead_speed.py
 
 calibrate: install  ## STD vs the paper's Tables 2-5 on dev seeds, with rule variants
 	$(PY) benchmarks/calibrate.py --variants
@@ -28,6 +29,15 @@ leaderboard: install  ## score the baseline entries again (after any change to t
 	.venv/bin/warehouse-marl submit leaderboard/baselines/planner_traffic.py --name planner-traffic --overwrite --workers 2
 	.venv/bin/warehouse-marl submit leaderboard/baselines/paper_dqn.py --name paper-dqn --overwrite --workers 2
 	.venv/bin/warehouse-marl submit leaderboard/baselines/paper_dqn_shield.py --name paper-dqn-shield --overwrite --workers 2
+	.venv/bin/warehouse-marl submit leaderboard/baselines/rollout.py --name rollout --overwrite --workers 2
+	.venv/bin/warehouse-marl submit leaderboard/baselines/rollout_flow.py --name rollout-flow --overwrite --workers 2
+	.venv/bin/warehouse-marl submit leaderboard/baselines/plan.py --name plan --overwrite --workers 2
+
+bounds: install  ## recompute the shipped per-seed lower bounds (maps/bounds.json) on the official seeds
+	.venv/bin/warehouse-marl bounds --scenario all --seed-set official --write --workers 2
+
+headroom: install  ## the look-ahead baselines against STD on the official seeds (README, "How much better")
+	.venv/bin/warehouse-marl evaluate --scenario all --policy std,rollout,rollout-flow,plan --replications 100 --workers 2
 
 maps: install  ## regenerate maps/S1.txt and maps/S2.txt (then scenario versions need a bump)
 	$(PY) tools/make_maps.py

@@ -7,16 +7,20 @@ milliseconds; a few run the real paper scenarios when their maps exist.
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from warehouse_marl import policies as policies_mod
 from warehouse_marl import scenarios as scenarios_mod
 from warehouse_marl.cli import main, resolve_scenarios
 from warehouse_marl.evaluation import MEASURES, evaluate, seeds_for
+from warehouse_marl.evaluation import bounds as bounds_mod
+from warehouse_marl.evaluation.runner import gap_closed
 
 ROOT = Path(__file__).resolve().parents[1]
 REAL_MAPS = all((ROOT / "maps" / name).is_file() for name in ("S1.txt", "S2.txt"))
@@ -72,8 +76,9 @@ def test_json_structure_exact(tiny, capsys):
     assert list(entry["policies"]) == ["std", "random"]
     seeds = list(seeds_for("tinyA2-v0", "official", 3))
     for result in entry["policies"].values():
-        assert list(result) == [*MEASURES, "per_replication"] == ["traffic", "distance", "makespan", "mft",
-                                                                   "per_replication"]
+        assert list(result) == [*MEASURES, "lookahead", "per_replication"] == [
+            "traffic", "distance", "makespan", "mft", "lookahead", "per_replication"]
+        assert result["lookahead"] == 0.0  # neither STD nor random forks the simulator
         for measure in MEASURES:
             assert list(result[measure]) == ["mean", "std"]
             assert all(isinstance(v, float) for v in result[measure].values())
@@ -81,8 +86,9 @@ def test_json_structure_exact(tiny, capsys):
         assert len(reps) == 3
         assert [r["seed"] for r in reps] == seeds
         for r in reps:
-            assert list(r) == ["seed", "traffic", "distance", "makespan", "mft"]
-            assert all(type(r[k]) is int for k in ("seed", "traffic", "distance", "makespan"))
+            assert list(r) == ["seed", "traffic", "distance", "makespan", "mft", "forks", "decisions"]
+            assert all(type(r[k]) is int for k in ("seed", "traffic", "distance", "makespan", "forks", "decisions"))
+            assert r["forks"] == 0 and r["decisions"] >= 1
             assert type(r["mft"]) is float
         for measure in MEASURES:
             assert result[measure]["mean"] == pytest.approx(sum(r[measure] for r in reps) / 3)
@@ -110,7 +116,9 @@ def test_human_output_has_the_four_tables(tiny, capsys):
         assert title in out
     assert "Seed set: official; 4 replications" in out
     assert "std - random" in out and "Diff. %" in out and "95% CI of Diff." in out
-    assert out.count("tinyA2-v0") == 4
+    assert out.count("tinyA2-v0") == 5  # a row of each table, and the look-ahead line
+    assert "tinyA2-v0: std none, random none." in out
+    assert "lower bound" not in out  # no bounds are shipped for a custom map
 
 
 def test_human_output_single_policy_has_no_diff(tiny, capsys):
@@ -137,7 +145,7 @@ def test_human_output_three_policies(tiny, capsys, monkeypatch):
         (["--scenario", "S9"], ["'S9'", "S1A2", "S2A4", "all"]),
         (["--scenario", "S2A4,nope"], ["'nope'", "S2A3"]),
         (["--scenario", "S2A4,"], ["empty scenario", "S2A4"]),
-        (["--policy", "dqn"], ["'dqn'", "random, std"]),
+        (["--policy", "dqn"], ["'dqn'", "random", "std"]),
         (["--policy", "std,"], ["empty policy", "std"]),
         (["--replications", "0"], ["--replications", "0"]),
         (["--replications", "-3"], ["--replications", "-3"]),
@@ -193,6 +201,92 @@ def test_help_documents_every_flag(capsys):
         assert flag in out
     code, out, _ = run_cli(capsys, "--help")
     assert code == 0 and "evaluate" in out and "scenarios" in out
+
+
+# --------------------------------------------------------------------------- look-ahead and lower bounds
+class TwoForks:
+    """STD's choice, after forking the simulator twice: a stand-in for a look-ahead policy."""
+
+    def __call__(self, request):
+        request.fork().fork()
+        return int(request.tasks.ids[np.argmin(request.distances_to_pickups())])
+
+
+def test_evaluate_counts_forks_per_decision(tiny, capsys, monkeypatch):
+    monkeypatch.setitem(policies_mod._REGISTRY, "twoforks", TwoForks)
+    (result,) = evaluate([tiny], ["std", "twoforks"], 3, progress=False)
+    std, two = result["policies"]["std"], result["policies"]["twoforks"]
+    assert std["lookahead"] == 0.0 and all(r["forks"] == 0 for r in std["per_replication"])
+    assert two["lookahead"] == 2.0
+    for a, b in zip(std["per_replication"], two["per_replication"]):
+        assert b["forks"] == 2 * b["decisions"] and b["decisions"] == a["decisions"]
+        assert {k: b[k] for k in MEASURES} == {k: a[k] for k in MEASURES}  # forking changes nothing
+    code, out, _ = run_cli(capsys, "evaluate", "--scenario", "tinyA2", "--policy", "std,twoforks",
+                           "--replications", "3", "--no-progress")
+    assert code == 0 and "tinyA2-v0: std none, twoforks 2.0 forks/decision." in out
+
+
+def write_bounds(path: Path, scenario, bounds: dict[int, int], map_sha256: str | None = None) -> Path:
+    """A bounds file (``maps/bounds.json`` layout) with ``{seed: bound}`` for one scenario."""
+    rows = [{"seed": s, "work_bound": b, "bound": b, "optimum": b, "optimal": True, "seconds": 0.1}
+            for s, b in bounds.items()]
+    block = {"map_sha256": map_sha256 or scenario.map_sha256, "config": repr(scenario.config),
+             "seed_set": "official", "seeds": rows}
+    path.write_text(json.dumps({"note": "test", "solver": {"name": "test"}, "scenarios": {scenario.id: block}}))
+    return path
+
+
+def test_evaluate_reports_the_lower_bound_and_gap_closed(tiny, capsys, monkeypatch, tmp_path):
+    seeds = list(seeds_for(tiny.id, "official", 3))
+    path = write_bounds(tmp_path / "bounds.json", tiny, {seeds[0]: 20, seeds[1]: 25, seeds[2]: 36, 7: 1})
+    monkeypatch.setattr(bounds_mod, "bounds_path", lambda: path)
+    code, out, _ = run_cli(capsys, "evaluate", "--scenario", "tinyA2", "--policy", "std,random",
+                           "--replications", "3", "--json", "--no-progress")
+    assert code == 0
+    (result,) = json.loads(out)["results"]
+    assert list(result) == ["scenario", "seed_set", "replications", "policies", "lower_bound"]
+    assert result["lower_bound"] == {"mean": 27.0, "per_seed": [20, 25, 36]}
+    std, rnd = (result["policies"][p]["makespan"]["mean"] for p in ("std", "random"))
+    closed = 100 * (std - rnd) / (std - 27.0)
+    code, out, _ = run_cli(capsys, "evaluate", "--scenario", "tinyA2", "--policy", "std,random",
+                           "--replications", "3", "--no-progress")
+    assert code == 0
+    makespan_table = out.split("Makespan (time steps)")[1].split("MFT")[0]
+    assert (f"tinyA2-v0: lower bound (traffic-free optimum) 27.00, mean over the 3 seeds; gap closed = "
+            f"(std - policy) / (std - bound): std 0.0%, random {closed:.1f}%.") in makespan_table
+
+
+@pytest.mark.parametrize("case", ["no_file", "seed_missing", "other_map"])
+def test_evaluate_without_shipped_bounds_shows_none(tiny, capsys, monkeypatch, tmp_path, case):
+    seeds = list(seeds_for(tiny.id, "official", 2))
+    path = tmp_path / "bounds.json"
+    if case == "seed_missing":
+        write_bounds(path, tiny, {seeds[0]: 20})
+    elif case == "other_map":
+        write_bounds(path, tiny, {s: 20 for s in seeds}, map_sha256="0" * 64)
+    monkeypatch.setattr(bounds_mod, "bounds_path", lambda: path)
+    code, out, _ = run_cli(capsys, "evaluate", "--scenario", "tinyA2", "--replications", "2", "--json",
+                           "--no-progress")
+    assert code == 0 and "lower_bound" not in json.loads(out)["results"][0]
+    code, out, _ = run_cli(capsys, "evaluate", "--scenario", "tinyA2", "--replications", "2", "--no-progress")
+    assert code == 0 and "lower bound" not in out
+
+
+def test_evaluate_with_a_malformed_bounds_file_warns(tiny, capsys, monkeypatch, tmp_path):
+    path = tmp_path / "bounds.json"
+    path.write_text("{not json")
+    monkeypatch.setattr(bounds_mod, "bounds_path", lambda: path)
+    code, out, err = run_cli(capsys, "evaluate", "--scenario", "tinyA2", "--replications", "1", "--no-progress")
+    assert code == 0 and "Makespan" in out
+    assert err.count("\n") == 1 and "warning: no lower bounds shown" in err and "bounds.json" in err
+
+
+def test_gap_closed_math():
+    assert gap_closed(400.0, 400.0, 300.0) == 0.0
+    assert gap_closed(400.0, 350.0, 300.0) == 0.5
+    assert gap_closed(400.0, 300.0, 300.0) == 1.0
+    assert gap_closed(400.0, 450.0, 300.0) == -0.5
+    assert math.isnan(gap_closed(300.0, 300.0, 300.0))  # STD at the bound: no gap to close
 
 
 # --------------------------------------------------------------------------- scenarios and names
@@ -346,3 +440,59 @@ def test_soup_command_averages_and_reports(capsys, monkeypatch, tmp_path):
     monkeypatch.undo()  # the real make_soup: its errors reach the command line as one line
     code, out, err = run_cli(capsys, "soup", str(tmp_path / "nowhere"), str(tmp_path), "--out", str(tmp_path / "s"))
     assert code == 2 and out == "" and err.count("\n") == 1 and "no weights file" in err
+
+
+def fake_run_folder(folder: Path, weights: bytes) -> Path:
+    """A run folder whose config.json reads but whose model.pt is ``weights`` (not loadable)."""
+    folder.mkdir()
+    (folder / "config.json").write_text(json.dumps({"dqn": {}, "scenario": "S1A2-v0"}))
+    (folder / "model.pt").write_bytes(weights)
+    return folder
+
+
+def truncated_weights(tmp_path: Path) -> bytes:
+    import torch
+
+    torch.save({"w": torch.zeros(64)}, tmp_path / "whole.pt")
+    data = (tmp_path / "whole.pt").read_bytes()
+    return data[: len(data) // 2]
+
+
+def test_soup_and_train_refuse_unloadable_weights_in_one_line(capsys, tmp_path):
+    pytest.importorskip("torch")
+    text = fake_run_folder(tmp_path / "text", b"hello, I am not weights\n")
+    cut = fake_run_folder(tmp_path / "cut", truncated_weights(tmp_path))
+    for sources in ([text, cut], [cut, text]):
+        code, out, err = run_cli(capsys, "soup", *map(str, sources), "--out", str(tmp_path / "soup"))
+        assert code == 2 and out == "" and err.count("\n") == 1 and "Traceback" not in err, err
+        assert err.startswith(f"warehouse-marl soup: error: {sources[0] / 'model.pt'}: not a weights file"), err
+    assert not (tmp_path / "soup").exists()
+    for source in (text, cut):
+        code, out, err = run_cli(capsys, "train", "--out", str(tmp_path / "run"), "--init-from", str(source),
+                                 "--no-progress")
+        assert code == 2 and out == "" and err.count("\n") == 1 and "Traceback" not in err, err
+        assert f"--init-from {source}: {source / 'model.pt'}: not a weights file" in err
+        assert not (tmp_path / "run").exists()  # nothing written
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--seed", "-1"], "argument --seed: must be an integer >= 0, got -1"),  # numpy's SeedSequence refuses it
+        (["--seed", "one"], "argument --seed: must be an integer >= 0, got 'one'"),
+        (["--fps", "0"], "argument --fps: must be a number of frames per second > 0, got 0"),  # not "seconds"
+        (["--fps", "fast"], "argument --fps: must be a number of frames per second > 0, got 'fast'"),
+    ],
+)
+def test_render_bad_seed_and_fps_exit_2_with_one_line(capsys, tmp_path, argv, message):
+    code, out, err = run_cli(capsys, "render", "--out", str(tmp_path / "x.gif"), *argv, "--no-progress")
+    assert code == 2 and out == "" and err.count("\n") == 1 and "Traceback" not in err, err
+    assert err.startswith(f"warehouse-marl render: error: {message} ")
+    assert not (tmp_path / "x.gif").exists()
+
+
+def test_seconds_flags_still_say_seconds(capsys):
+    code, _, err = run_cli(capsys, "submit", "x.py", "--decision-timeout", "-2")
+    assert code == 2 and "argument --decision-timeout: must be a number of seconds > 0, got -2" in err
+    code, _, err = run_cli(capsys, "train", "--out", "unused", "--seed", "-3")
+    assert code == 2 and "argument --seed: must be an integer >= 0, got -3" in err

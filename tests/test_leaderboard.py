@@ -16,9 +16,11 @@ from pathlib import Path
 
 import pytest
 
+from warehouse_marl import policies as policies_mod
 from warehouse_marl import scenarios as scenarios_mod
 from warehouse_marl.cli import main
 from warehouse_marl.evaluation import evaluate, seeds_for
+from warehouse_marl.evaluation import bounds as bounds_mod
 from warehouse_marl.evaluation import leaderboard as lb
 from warehouse_marl.evaluation import submission
 from warehouse_marl.evaluation.sandbox import Limits, SubmissionRejected, run_policy_file
@@ -248,6 +250,33 @@ BAD_POLICIES = {
         """,
         ["decision 1", "waypoints must be a sequence of (row, col), got 5"],
     ),
+    # BaseExceptions from the policy's own objects while its choice is applied (outside the policy(request) call).
+    "choice_index_raises_keyboard_interrupt": (
+        """
+        class Sneaky(int):
+            def __int__(self):
+                raise KeyboardInterrupt
+            __index__ = __int__
+
+        def make_policy(weights_path):
+            return lambda request: Sneaky(int(request.tasks.ids[0]))
+        """,
+        ["decision 1 (t=0, amr_0)", "returned 0 (Sneaky), which could not be applied",
+         "KeyboardInterrupt (at my_policy.py:4, in __int__)"],
+    ),
+    "waypoints_iteration_raises_system_exit": (
+        """
+        from warehouse_marl.core import Decision
+
+        class Points:
+            def __iter__(self):
+                raise SystemExit(4)
+
+        def make_policy(weights_path):
+            return lambda request: Decision(int(request.tasks.ids[0]), waypoints=Points())
+        """,
+        ["decision 1 (t=0, amr_0)", "which could not be applied", "SystemExit: 4 (at my_policy.py:6, in __iter__)"],
+    ),
     "worker_exits": (
         """
         import os
@@ -418,7 +447,15 @@ def _edit(entry: dict, sid: str, case: str):
     elif case == "extra":
         e["comment"] = "hi"
     elif case == "version":
-        e["schema_version"] = 2
+        e["schema_version"] = 1  # an entry written before the look-ahead count
+    elif case == "lookahead_ratio":
+        e["lookahead"]["forks_per_decision"] = 2.0  # std forks 0 times
+    elif case == "lookahead_sum":
+        s["lookahead"]["forks"] = 3
+    elif case == "lookahead_missing":
+        del s["lookahead"]
+    elif case == "rep_forks":
+        s["per_replication"][2]["forks"] = -1
     elif case == "mean_edited":
         s["metrics"]["makespan"]["mean"] -= 10
     elif case == "rep_edited":
@@ -441,7 +478,11 @@ def _edit(entry: dict, sid: str, case: str):
 SCHEMA_CASES = {
     "missing": "field package_version: missing",
     "extra": "field comment: unknown field",
-    "version": "field schema_version: expected 1",
+    "version": "field schema_version: expected 2",
+    "lookahead_ratio": "field lookahead.forks_per_decision: 2.0 is not forks / decisions (0.0)",
+    "lookahead_sum": "field scenarios.{sid}.lookahead.forks: 3 is not the sum of per_replication[*].forks (0)",
+    "lookahead_missing": "field scenarios.{sid}.lookahead: missing",
+    "rep_forks": "field scenarios.{sid}.per_replication[2].forks: expected an integer >= 0, got -1",
     "mean_edited": "field scenarios.{sid}.metrics.makespan.mean:",
     "rep_edited": "field scenarios.{sid}.per_replication[0].makespan: expected an integer >= 0, got \"fast\"",
     "seed_edited": "field scenarios.{sid}.per_replication[1].seed:",
@@ -555,6 +596,35 @@ def test_cli_bad_arguments_exit_2(tmp_path, capsys, argv, mentions):
         assert text in err
 
 
+def test_cli_submit_refuses_a_leaderboard_dir_that_is_a_file_before_scoring(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(submission, "score_policy", pytest.fail)  # it used to score for a minute, then crash
+    (tmp_path / "board.txt").write_text("not a folder\n")
+    (tmp_path / "lb").mkdir()
+    (tmp_path / "lb" / "entries").write_text("not a folder either\n")
+    for given, says in (("board.txt", "'board.txt': is not a folder"),
+                        ("board.txt/lb", "'board.txt/lb': 'board.txt' is not a folder"),
+                        ("lb", "'lb': 'lb/entries' is not a folder")):
+        monkeypatch.chdir(tmp_path)
+        before = snapshot(tmp_path)
+        code = main(["submit", str(STD_FILE), "--name", "x", "--leaderboard-dir", given, "--no-progress"])
+        out, err = capsys.readouterr()
+        assert code == 2 and out == "" and err.count("\n") == 1, err
+        assert err == f"warehouse-marl submit: error: --leaderboard-dir {says}\n"
+        assert snapshot(tmp_path) == before
+
+
+def test_cli_leaderboard_refuses_a_missing_folder(tmp_path, capsys):
+    for path, says in ((tmp_path / "nope", "no such folder"), (STD_FILE, "is not a folder")):
+        code = main(["leaderboard", "--leaderboard-dir", str(path)])
+        out, err = capsys.readouterr()
+        assert code == 2 and out == "", out  # not "No entries yet."
+        assert err == f"warehouse-marl leaderboard: error: --leaderboard-dir {str(path)!r}: {says}\n"
+    assert not (tmp_path / "nope").exists()
+    (tmp_path / "empty").mkdir()  # a folder without entries is an empty leaderboard
+    assert main(["leaderboard", "--leaderboard-dir", str(tmp_path / "empty")]) == 0
+    assert capsys.readouterr().out.startswith("No entries yet.")
+
+
 def test_cli_leaderboard_prints_tables(tiny, board, capsys):
     submit_tiny(tiny, board, RANDOM_FILE, "random")
     code = main(["leaderboard", "--leaderboard-dir", str(board)])
@@ -574,6 +644,115 @@ def test_checkout_script_runs_check(tmp_path):
     )
     assert proc.returncode == 0, proc.stderr
     assert "Check passed" in proc.stdout and list(tmp_path.iterdir()) == []
+
+
+# --------------------------------------------------------------------------- look-ahead
+TWO_FORKS = """
+    import numpy as np
+
+
+    class TwoForks:
+        \"\"\"STD's choice, after forking the simulator twice: a stand-in for a look-ahead policy.\"\"\"
+
+        def __call__(self, request):
+            request.fork().fork()
+            return int(request.tasks.ids[np.argmin(request.distances_to_pickups())])
+
+
+    def make_policy(weights_path):
+        return TwoForks()
+"""
+
+
+def test_sandbox_counts_forks_per_decision_as_evaluate_does(tiny, board, monkeypatch):
+    path = policy_file(board.parent, TWO_FORKS, "two_forks.py")
+    entry = submit_tiny(tiny, board, path, "two-forks").entry
+    block = entry["scenarios"][tiny.id]
+    decisions = sum(r["decisions"] for r in block["per_replication"])
+    assert decisions >= 3 * 2 and all(r["forks"] == 2 * r["decisions"] for r in block["per_replication"])
+    assert block["lookahead"] == entry["lookahead"] == {"forks": 2 * decisions, "decisions": decisions,
+                                                        "forks_per_decision": 2.0}
+    std = lb.load_entry(board / "entries" / "std.json")
+    assert std["lookahead"] == {"forks": 0, "decisions": decisions, "forks_per_decision": 0.0}
+    assert block["metrics"] == std["scenarios"][tiny.id]["metrics"]  # it dispatches as STD does
+    # The same policy, registered, through warehouse-marl evaluate: the same rows, forks included.
+    namespace: dict = {}
+    exec(textwrap.dedent(TWO_FORKS), namespace)
+    monkeypatch.setitem(policies_mod._REGISTRY, "two-forks", namespace["TwoForks"])
+    (result,) = evaluate([tiny], ["two-forks"], 3, progress=False)
+    assert result["policies"]["two-forks"]["per_replication"] == block["per_replication"]
+    assert result["policies"]["two-forks"]["lookahead"] == 2.0
+    text = lb.render_text(lb.load_entries(board))
+    assert "2.0 forks/decision" in text and "none" in text
+
+
+def test_lookahead_cell():
+    assert lb.format_lookahead({"forks": 0, "decisions": 9, "forks_per_decision": 0.0}) == "none"
+    assert lb.format_lookahead({"forks": 113, "decisions": 10, "forks_per_decision": 11.3}) == "11.3 forks/decision"
+    assert lb.format_lookahead({"forks": 1, "decisions": 200, "forks_per_decision": 0.005}) == "0.005 forks/decision"
+
+
+# --------------------------------------------------------------------------- the lower bound and the gap closed
+def write_bounds(path: Path, scenario, bounds: dict[int, int]) -> Path:
+    """A bounds file (``maps/bounds.json`` layout) with ``{seed: bound}`` for one scenario."""
+    rows = [{"seed": s, "work_bound": b, "bound": b, "optimum": b, "optimal": True, "seconds": 0.1}
+            for s, b in bounds.items()]
+    block = {"map_sha256": scenario.map_sha256, "config": repr(scenario.config), "seed_set": "official",
+             "seeds": rows}
+    path.write_text(json.dumps({"note": "test", "solver": {"name": "test"}, "scenarios": {scenario.id: block}}))
+    return path
+
+
+def test_board_shows_the_lower_bound_row_and_the_gap_closed(tiny, board, capsys, monkeypatch):
+    submit_tiny(tiny, board, RANDOM_FILE, "random")
+    entries = lb.load_entries(board)
+    seeds = list(seeds_for(tiny.id, "official", 3))
+    path = write_bounds(board.parent / "bounds.json", tiny, dict(zip(seeds, (20, 26, 35))))
+    bound = 27.0
+    std_mean = entries[1]["scenarios"][tiny.id]["metrics"]["makespan"]["mean"]
+    rnd_mean = entries[0]["scenarios"][tiny.id]["metrics"]["makespan"]["mean"]
+    closed = 100 * (std_mean - rnd_mean) / (std_mean - bound)
+    assert lb.lower_bounds(entries, path) == {tiny.id: bound}
+    assert lb.entry_gap_closed(entries[1]["scenarios"][tiny.id], bound) == 0.0
+    assert lb.entry_gap_closed(entries[0]["scenarios"][tiny.id], bound) == pytest.approx(closed / 100)
+
+    md = lb.render_markdown(entries, None, bounds_path=path)
+    ratio = f"{bound / std_mean:.3f}"
+    assert "| Rank | Entry | Look-ahead | Score | " + tiny.id + " | gap closed | Package | Date |" in md
+    assert f"| - | {lb.BOUND_LABEL} | - | {ratio} | {ratio} | 100.0% | - | - |" in md  # first, unranked
+    assert "| 1 | std | none | 1.000 | 1.000 [1.000, 1.000] | 0.0% |" in md
+    assert f"| 2 | random | none | " in md and f"| {closed:.1f}% |" in md
+    row = next(line for line in md.splitlines() if line.startswith(f"| {lb.BOUND_LABEL} |"))  # the scenario table
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[1:8] == ["-"] * 7  # look-ahead, traffic and distance
+    assert cells[8:12] == [f"{bound:.2f}", f"{std_mean - bound:.2f}", f"{100 * (std_mean - bound) / std_mean:.2f}",
+                           "100.0%"]
+    assert cells[12:] == ["-"] * 3
+    assert md.index(f"| - | {lb.BOUND_LABEL} |") < md.index("| 1 | std |")
+
+    text = lb.render_text(entries, path)
+    assert lb.BOUND_LABEL in text and f"{closed:.1f}%" in text and "0.0%" in text
+    monkeypatch.setattr(bounds_mod, "bounds_path", lambda: path)  # the shipped file, as the CLI reads it
+    assert main(["leaderboard", "--leaderboard-dir", str(board)]) == 0
+    assert capsys.readouterr().out == text
+    lb.regenerate(board)
+    assert f"| - | {lb.BOUND_LABEL} |" in (board / "README.md").read_text()
+
+
+def test_board_without_bounds_has_no_row_and_no_gap(tiny, board, capsys, monkeypatch):
+    entries = lb.load_entries(board)
+    missing = board.parent / "no-bounds.json"
+    partial = write_bounds(board.parent / "partial.json", tiny, {seeds_for(tiny.id, "official", 1)[0]: 20})
+    for path in (missing, partial):
+        md = lb.render_markdown(entries, None, bounds_path=path)
+        assert lb.BOUND_LABEL not in md and "| 1 | std | none | 1.000 | 1.000 [1.000, 1.000] | - |" in md
+        assert lb.BOUND_LABEL not in lb.render_text(entries, path)
+    broken = board.parent / "broken.json"
+    broken.write_text("[]")
+    monkeypatch.setattr(bounds_mod, "bounds_path", lambda: broken)
+    code = main(["leaderboard", "--leaderboard-dir", str(board)])
+    out, err = capsys.readouterr()
+    assert code == 1 and out == "" and err.count("\n") == 1 and "broken.json" in err
 
 
 # --------------------------------------------------------------------------- the committed leaderboard

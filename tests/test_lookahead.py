@@ -113,3 +113,16 @@ def test_candidates_start_with_the_base_choice():
     assert tasks[0] == ShortestTravelDistance()(request)
     assert 3 <= len(tasks) <= 4 and len(set(tasks)) == len(tasks)
     assert np.isin(tasks, request.tasks.ids).all()
+
+
+def test_lookahead_speed_benchmark_quick():
+    """The benchmark runs and prints a row per scenario (its numbers are not checked: no timings in tests)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    proc = subprocess.run([sys.executable, str(root / "benchmarks" / "lookahead_speed.py"), "--quick"],
+                          capture_output=True, text=True, cwd=root, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert all(sid in proc.stdout for sid in ("S1A2-v0", "S2A3-v0", "S2A4-v0")) and "fork us" in proc.stdout

@@ -123,3 +123,64 @@ def test_plan_falls_back_to_std_when_the_solver_times_out(monkeypatch):
 def test_plan_refuses_a_bad_time_limit(limit):
     with pytest.raises(ValueError, match="time_limit_s must be a number > 0"):
         PlanDispatch(time_limit_s=limit)
+
+
+# --------------------------------------------------------------------------- bounds: the command and the shipped file
+def test_bounds_command_writes_and_merges(capsys, monkeypatch, tmp_path):
+    """``warehouse-marl bounds --write``: rows for each seed, merged into the file, each at most STD's makespan."""
+    import json
+
+    import warehouse_marl.evaluation.bounds as bounds
+    from warehouse_marl.cli import main
+
+    target = tmp_path / "bounds.json"
+    monkeypatch.setattr(bounds, "bounds_path", lambda: target)
+    argv = ["bounds", "--scenario", "S1A2", "--seed-set", "dev", "--replications", "2", "--no-progress"]
+    assert main([*argv, "--write", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)["S1A2-v0"]
+    assert [r["seed"] for r in rows] == list(seeds_for("S1A2", "dev", 2))
+    for r in rows:
+        assert r["work_bound"] <= r["bound"] == r["optimum"] <= r["std_makespan"] and r["optimal"]
+    assert bounds.mean_bound("S1A2", seeds_for("S1A2", "dev", 2)) == sum(r["bound"] for r in rows) / 2
+    assert main([*argv[:5], "--replications", "3", "--write", "--no-progress"]) == 0  # merges the third seed
+    assert "S1A2-v0 (dev seeds, 3)" in capsys.readouterr().out
+    assert len(bounds.seed_bounds("S1A2")) == 3 and bounds.mean_bound("S1A2", [1, 2]) is None
+
+
+def test_bounds_command_refuses_bad_arguments(capsys):
+    from warehouse_marl.cli import main
+
+    assert main(["bounds", "--scenario", "S9Z9"]) == 2
+    assert main(["bounds", "--time-limit", "0"]) == 2
+    assert main(["bounds", "--replications", "101", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 3 and all("error" in line for line in err)
+
+
+def test_shipped_bounds_are_valid_for_the_committed_entries():
+    """Every official seed of the paper's scenarios has a shipped bound, proven optimal, below every entry's makespan."""
+    import json
+    from pathlib import Path
+
+    from warehouse_marl.evaluation.bounds import seed_bounds
+
+    entries = [json.loads(p.read_text()) for p in (Path(__file__).parent.parent / "leaderboard" / "entries").glob("*.json")]
+    for sid in ("S1A2-v0", "S2A3-v0", "S2A4-v0"):
+        table = seed_bounds(sid)
+        assert sorted(table) == sorted(seeds_for(sid, "official", 100))
+        for row in table.values():
+            assert row["work_bound"] <= row["bound"] == row["optimum"] and row["optimal"]
+        for entry in entries:
+            for rep in entry["scenarios"][sid]["per_replication"]:
+                assert rep["makespan"] >= table[rep["seed"]]["bound"], (entry["name"], sid, rep["seed"])
+
+
+def test_a_shipped_bound_matches_a_fresh_solve():
+    from warehouse_marl.evaluation.bounds import seed_bound, seed_bounds
+
+    sid = "S2A4-v0"
+    seed = seeds_for(sid, "official", 1)[0]
+    fresh = seed_bound(get_scenario(sid), seed, 60.0)
+    shipped = seed_bounds(sid)[seed]
+    assert {k: fresh[k] for k in ("work_bound", "bound", "optimum")} == {
+        k: shipped[k] for k in ("work_bound", "bound", "optimum")}

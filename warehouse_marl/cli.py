@@ -4,7 +4,9 @@ Subcommands:
 
 * ``evaluate``: run dispatch policies on a scenario's published seeds and print
   the paper's Tables 2-5 (traffic, distance, makespan, MFT: mean and std per
-  policy, paired difference to the first policy), or JSON with ``--json``.
+  policy, paired difference to the first policy), each policy's look-ahead
+  (simulator forks per decision) and, where lower bounds are shipped, the mean
+  bound and the share of the gap to it each policy closes; or JSON with ``--json``.
 * ``scenarios``: list the registered scenarios.
 * ``submit``: score a policy file (``leaderboard/README.md`` documents the
   format) on S1A2, S2A3 and S2A4 with the official seeds, in separate
@@ -16,6 +18,8 @@ Subcommands:
 * ``train``: train the paper's DQN (:mod:`warehouse_marl.rl.train`).
 * ``soup``: average the weights of fine-tuned runs into one model
   (:mod:`warehouse_marl.rl.soup`).
+* ``bounds``: per-seed lower bounds on makespan, the exact traffic-free optimum
+  (:mod:`warehouse_marl.evaluation.bounds`).
 
 Examples::
 
@@ -36,7 +40,7 @@ import math
 import sys
 import warnings
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 PROG = "warehouse-marl"
 
@@ -154,7 +158,36 @@ def build_parser() -> argparse.ArgumentParser:
     _add_leaderboard_parser(sub)
     _add_render_parser(sub)
     _add_train_parser(sub)
+    _add_bounds_parser(sub)
     return parser
+
+
+def _add_bounds_parser(sub) -> None:
+    bo = sub.add_parser(
+        "bounds",
+        help="per-seed lower bounds on makespan (the exact traffic-free optimum)",
+        description="For each seed, solve the scenario's mission without traffic to optimality "
+        "(warehouse_marl.core.mission: every leg at full speed on a shortest route, no holds) and print the "
+        "simple work bound, the optimum and its proven bound next to STD's makespan. No dispatcher can beat the "
+        "bound on that seed. --write stores the rows in the shipped maps/bounds.json, which the leaderboard and "
+        "evaluate read.",
+    )
+    bo.add_argument("--scenario", default="all", metavar="NAME[,NAME...]",
+                    help="scenario(s), as for evaluate (default: all)")
+    bo.add_argument("--seed-set", choices=("official", "dev"), default="official",
+                    help="the published seed set to bound (default: official)")
+    bo.add_argument("--replications", type=_positive_int, default=100, metavar="N",
+                    help="the first N seeds of the set, 1..100 (default: 100)")
+    bo.add_argument("--time-limit", type=_positive_seconds, default=60.0, metavar="S",
+                    help="solver seconds per seed; a seed not solved in time keeps the best proven bound "
+                    "(default: 60)")
+    bo.add_argument("--workers", type=_positive_int, default=1, metavar="K",
+                    help="worker processes; the rows are identical for any K (default: 1)")
+    bo.add_argument("--write", action="store_true",
+                    help="merge the rows into the shipped bounds file (maps/bounds.json), atomically")
+    bo.add_argument("--json", action="store_true", help="print the rows as JSON instead of tables")
+    bo.add_argument("--no-progress", action="store_true", help="do not show the progress bar (on stderr)")
+    bo.set_defaults(handler=_cmd_bounds)
 
 
 def _add_train_parser(sub) -> None:
@@ -210,7 +243,8 @@ def _add_train_parser(sub) -> None:
     tr.add_argument("--eval-every", type=int, default=10_000, help="env steps between held-out evaluations (default: 10000)")
     tr.add_argument("--eval-seeds", type=_positive_int, default=10, help="dev seeds per evaluation (default: 10)")
     tr.add_argument("--checkpoint-every", type=_positive_int, default=10_000, help="env steps between checkpoints")
-    tr.add_argument("--seed", type=int, default=0, help="seed of the env, the model and the demonstrations")
+    tr.add_argument("--seed", type=_seed, default=0,
+                    help="seed of the env, the model and the demonstrations, an integer >= 0 (default: 0)")
     tr.add_argument("--threads", type=_positive_int, default=1, help="torch CPU threads (default: 1)")
     tr.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     tr.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -239,24 +273,43 @@ def _add_render_parser(sub) -> None:
     )
     re_.add_argument("--scenario", default="S2A4", help="one scenario name or id (default: S2A4)")
     re_.add_argument("--policy", default="std", help="a registered policy name (default: std)")
-    re_.add_argument("--seed", type=int, default=0, help="the replication seed (default: 0)")
+    re_.add_argument("--seed", type=_seed, default=0, help="the replication seed, an integer >= 0 (default: 0)")
     re_.add_argument("--out", required=True, help="output file, ending in .mp4 or .gif")
     re_.add_argument("--scale", type=_positive_int, default=4, help="pixels per 1 ft cell (default: 4)")
-    re_.add_argument("--fps", type=_positive_float, default=10.0, help="frames per second of the video (default: 10)")
+    re_.add_argument("--fps", type=_positive_fps, default=10.0, help="frames per second of the video (default: 10)")
     re_.add_argument("--every", type=_positive_int, default=1,
                      help="time steps between frames (default: 1, a frame per time step)")
     re_.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     re_.set_defaults(handler=_cmd_render)
 
 
-def _positive_float(text: str) -> float:
-    """argparse type: a finite number > 0 (seconds)."""
+def _positive_number(unit: str) -> Callable[[str], float]:
+    """argparse type: a finite number > 0, of ``unit`` (which its error message names)."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a number of {unit} > 0, got {text!r}") from None
+        if not math.isfinite(value) or value <= 0:
+            raise argparse.ArgumentTypeError(f"must be a number of {unit} > 0, got {text}")
+        return value
+
+    return parse
+
+
+_positive_seconds = _positive_number("seconds")
+_positive_fps = _positive_number("frames per second")
+
+
+def _seed(text: str) -> int:
+    """argparse type: a seed, an integer >= 0 (numpy's ``SeedSequence`` takes no negative one)."""
     try:
-        value = float(text)
+        value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {text!r}") from None
-    if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {text}")
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {value}")
     return value
 
 
@@ -319,7 +372,7 @@ def _add_submit_parser(sub) -> None:
     )
     su.add_argument(
         "--decision-timeout",
-        type=_positive_float,
+        type=_positive_seconds,
         default=defaults.decision_s,
         metavar="SECONDS",
         help=f"wall-clock limit of one policy(request) call (and of reset(rng)) "
@@ -327,7 +380,7 @@ def _add_submit_parser(sub) -> None:
     )
     su.add_argument(
         "--setup-timeout",
-        type=_positive_float,
+        type=_positive_seconds,
         default=defaults.setup_s,
         metavar="SECONDS",
         help=f"wall-clock limit of importing the file in a worker, and of one make_policy call "
@@ -335,7 +388,7 @@ def _add_submit_parser(sub) -> None:
     )
     su.add_argument(
         "--time-limit",
-        type=_positive_float,
+        type=_positive_seconds,
         default=defaults.total_s,
         metavar="SECONDS",
         help=f"wall-clock limit of the whole run of the policy (default: {defaults.total_s:g})",
@@ -437,6 +490,7 @@ def resolve_policies(spec: str) -> list[str]:
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from warehouse_marl.core import MapError
     from warehouse_marl.evaluation import all_seeds, evaluate
+    from warehouse_marl.evaluation.runner import attach_lower_bounds
 
     scenarios = resolve_scenarios(args.scenario)
     policies = resolve_policies(args.policy)
@@ -458,6 +512,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         return EXIT_FAILURE
     for warning in caught:
         print(f"{PROG} evaluate: warning: {warning.message}", file=sys.stderr)
+    try:
+        results = attach_lower_bounds(results)
+    except ValueError as exc:  # a malformed bounds file: the results stand without bounds
+        print(f"{PROG} evaluate: warning: no lower bounds shown: {exc}", file=sys.stderr)
     if args.json:
         json.dump(_json_safe({"results": results}), sys.stdout, indent=2, allow_nan=False)
         sys.stdout.write("\n")
@@ -488,13 +546,20 @@ def format_report(results: Sequence[dict]) -> str:
     scenario, each policy's mean over its (std), and, when there are several
     policies, for each other policy the paired Diff. (first minus it) over its
     (std), Diff. % of the first policy's mean and the 95% confidence interval.
+    Under the makespan table, for each scenario with a ``"lower_bound"``
+    (:func:`~warehouse_marl.evaluation.runner.attach_lower_bounds`), the mean
+    bound and each policy's gap closed, (first policy - it) / (first policy -
+    bound) on mean makespan. Then each policy's look-ahead per scenario.
 
     Args:
-        results: The list :func:`~warehouse_marl.evaluation.evaluate` returns.
+        results: The list :func:`~warehouse_marl.evaluation.evaluate` returns,
+            optionally with ``"lower_bound"`` per scenario.
 
     Returns:
         The text, ending with a newline.
     """
+    from warehouse_marl.evaluation.leaderboard import BOUND_LABEL, format_lookahead
+    from warehouse_marl.evaluation.runner import gap_closed
     from warehouse_marl.evaluation.stats import paired_difference
 
     first = results[0]
@@ -525,6 +590,34 @@ def format_report(results: Sequence[dict]) -> str:
             rows += [top, bottom]
         lines.append(f"{title} ({unit}): mean over (std)")
         lines += _render(group if others else None, header, rows)
+        if key == "makespan":
+            for entry in results:
+                bound = entry.get("lower_bound")
+                if bound is None:
+                    continue
+                stats = entry["policies"]
+                closed = []
+                for p in policies:
+                    value = gap_closed(stats[base]["makespan"]["mean"], stats[p]["makespan"]["mean"], bound["mean"])
+                    closed.append(f"{p} {'n/a' if math.isnan(value) else f'{100 * value:.1f}%'}")
+                lines.append(
+                    f"{entry['scenario']}: {BOUND_LABEL} {_num(bound['mean'])}, mean over the "
+                    f"{len(bound['per_seed'])} seeds; gap closed = ({base} - policy) / ({base} - bound): "
+                    + ", ".join(closed) + "."
+                )
+        lines.append("")
+    counted = [(entry["scenario"], [(name, stats) for name, stats in entry["policies"].items() if "lookahead" in stats])
+               for entry in results]  # results put together by hand (examples/) may lack the count
+    if any(pairs for _, pairs in counted):
+        lines.append("Look-ahead: simulator forks per decision, counted by the harness (none for a rule or a learned "
+                     "policy).")
+        for scenario, pairs in counted:
+            cells = []
+            for name, stats in pairs:
+                forks = sum(r["forks"] for r in stats["per_replication"])
+                cells.append(f"{name} {format_lookahead({'forks': forks, 'forks_per_decision': stats['lookahead']})}")
+            if cells:
+                lines.append(f"  {scenario}: " + ", ".join(cells) + ".")
         lines.append("")
     for entry in results:
         for name, stats in entry["policies"].items():
@@ -654,14 +747,19 @@ def _cmd_submit(args: argparse.Namespace) -> int:
 def _cmd_leaderboard(args: argparse.Namespace) -> int:
     from warehouse_marl.evaluation import leaderboard as lb
 
+    folder = Path(args.leaderboard_dir)
+    if not folder.is_dir():  # a typo must not read as an empty leaderboard
+        what = "is not a folder" if folder.exists() else "no such folder"
+        raise UsageError(f"--leaderboard-dir {args.leaderboard_dir!r}: {what}")
     try:
         entries = lb.load_entries(args.leaderboard_dir)
+        text = lb.render_markdown(entries) if args.markdown else lb.render_text(entries)  # reads the bounds file
         if args.write:
             written = lb.regenerate(args.leaderboard_dir, entries)
     except (lb.EntryError, lb.LeaderboardError) as exc:
         print(f"{PROG} leaderboard: error: {exc}", file=sys.stderr)
         return EXIT_FAILURE
-    sys.stdout.write(lb.render_markdown(entries) if args.markdown else lb.render_text(entries))
+    sys.stdout.write(text)
     if args.write:
         print("Wrote " + ", ".join(str(p) for p in written) + ".", file=sys.stderr)
     return EXIT_OK
@@ -762,6 +860,53 @@ def _cmd_soup(args: argparse.Namespace) -> int:
     print(f"Averaged {len(args.sources)} weights files into {args.out}/model.pt: held-out success "
           f"{result['success']:.1%}, conflict {result['conflict']:.1%}, timeout {result['timeout']:.1%} over "
           f"{result['requests']} live requests of {args.eval_seeds} dev seeds.")
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------- bounds
+def _cmd_bounds(args: argparse.Namespace) -> int:
+    from warehouse_marl.core import MapError
+    from warehouse_marl.evaluation import seeds_for
+    from warehouse_marl.evaluation.bounds import bounds_path, compute_bounds, write_bounds
+    from warehouse_marl.scenarios import get_scenario
+
+    scenarios = [get_scenario(sid) for sid in resolve_scenarios(args.scenario)]
+    try:
+        seeds = {s.id: seeds_for(s.id, args.seed_set, args.replications) for s in scenarios}
+        for scenario in scenarios:
+            scenario.load_map()
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    except (MapError, OSError) as exc:
+        print(f"{PROG} bounds: error: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    solver = {"name": "subset-dp (warehouse_marl.core.mission.solve)", "time_limit_s": args.time_limit}
+    results, lines = {}, []
+    for scenario in scenarios:
+        rows = compute_bounds(scenario, seeds[scenario.id], args.time_limit, args.workers, not args.no_progress)
+        std = [scenario.simulation(seed).run_std().makespan for seed in seeds[scenario.id]]
+        for row, makespan in zip(rows, std):
+            row["std_makespan"] = int(makespan)
+        results[scenario.id] = rows
+        if args.write:
+            write_bounds(scenario, args.seed_set, [{k: v for k, v in r.items() if k != "std_makespan"} for r in rows],
+                         solver)
+        n = len(rows)
+        mean = lambda key: sum(r[key] for r in rows) / n  # noqa: E731
+        lines += [
+            f"{scenario.id} ({args.seed_set} seeds, {n}): work bound {mean('work_bound'):.1f}, "
+            f"traffic-free optimum {mean('optimum'):.1f} (proven bound {mean('bound'):.1f}, "
+            f"{sum(r['optimal'] for r in rows)}/{n} solved to optimality, mean gap "
+            f"{mean('optimum') - mean('bound'):.2f}), STD {mean('std_makespan'):.1f}: "
+            f"STD / bound {mean('std_makespan') / mean('bound'):.3f}; solver {mean('seconds'):.1f} s a seed "
+            f"(max {max(r['seconds'] for r in rows):.1f} s)",
+        ]
+    if args.json:
+        print(json.dumps(results, indent=1))
+    else:
+        print("\n".join(lines))
+    if args.write:
+        print(f"wrote {bounds_path()}", file=sys.stderr)
     return EXIT_OK
 
 

@@ -6,11 +6,6 @@ The built-in ``rollout-flow`` policy wrapped in the submission format of
     warehouse-marl submit leaderboard/baselines/rollout_flow.py --name rollout-flow
 """
 
-from warehouse_marl.policies import make_policy as make_builtin
+from warehouse_marl.policies import submission_factory
 
-
-def make_policy(weights_path=None):
-    """A fresh ``rollout-flow`` dispatcher (it has no weights; ``weights_path`` must be ``None``)."""
-    if weights_path is not None:
-        raise ValueError(f"rollout-flow takes no weights, got weights_path={weights_path!r}")
-    return make_builtin("rollout-flow")
+make_policy = submission_factory("rollout-flow")

@@ -5,6 +5,14 @@ replications), optionally over several worker processes, and returns plain
 dicts and lists, ready for ``json.dumps``. Results are ordered by seed and do
 not depend on the number of workers: a replication is a pure function of
 (scenario, policy, seed), and each gets a fresh policy instance.
+
+Every replication also records its **look-ahead**: the forks of the simulator
+(:func:`warehouse_marl.core.fork_count`) made inside the policy's calls, and
+the number of calls (decisions). A rule or a learned policy makes none; a
+policy that plans through the simulator (``rollout``) uses a model of the
+future that a deployed dispatcher does not have, and the count tells them apart.
+:func:`attach_lower_bounds` adds the shipped per-seed lower bounds on makespan
+(:mod:`warehouse_marl.evaluation.bounds`) to the results, where there are any.
 """
 
 from __future__ import annotations
@@ -13,8 +21,11 @@ import concurrent.futures
 import math
 import sys
 import warnings
+from pathlib import Path
 from typing import Iterable, Sequence
 
+from warehouse_marl.core import fork_count
+from warehouse_marl.evaluation import bounds as _bounds
 from warehouse_marl.evaluation.seeds import seeds_for
 from warehouse_marl.evaluation.stats import summarize
 from warehouse_marl import policies as _policies
@@ -25,6 +36,42 @@ MEASURES = ("traffic", "distance", "makespan", "mft")
 
 # Chunks per worker: enough to balance the load, few enough to keep IPC small.
 _CHUNKS_PER_WORKER = 4
+
+
+class CountedPolicy:
+    """A policy wrapper that counts its decisions and the simulator forks made inside them.
+
+    ``fork_count()`` is read just before and after every ``policy(request)``
+    call, as the submission sandbox does, so both paths count the same forks.
+    ``reset`` is passed on (when the policy has one).
+
+    Attributes:
+        policy: The wrapped policy.
+        forks: Forks made inside the policy's calls since the wrapper was made.
+        decisions: Calls since the wrapper was made.
+    """
+
+    def __init__(self, policy) -> None:
+        self.policy = policy
+        self.forks = 0
+        self.decisions = 0
+
+    def reset(self, rng) -> None:
+        reset = getattr(self.policy, "reset", None)
+        if callable(reset):
+            reset(rng)
+
+    def __call__(self, request):
+        before = fork_count()
+        choice = self.policy(request)
+        self.forks += fork_count() - before
+        self.decisions += 1
+        return choice
+
+
+def forks_per_decision(forks: int, decisions: int) -> float:
+    """Look-ahead: ``forks / decisions`` (0.0 when there were no decisions)."""
+    return forks / decisions if decisions else 0.0
 
 
 def run_replication(scenario: Scenario, policy_name: str, seed: int, policy=None) -> tuple[dict[str, float], bool]:
@@ -38,15 +85,18 @@ def run_replication(scenario: Scenario, policy_name: str, seed: int, policy=None
             replication afresh); default a new one.
 
     Returns:
-        ``({"seed", "traffic", "distance", "makespan", "mft"}, truncated)``; a
-        policy that counts fallbacks to another rule (``fallbacks`` and
-        ``decisions`` attributes, like ``paper-dqn``) adds both counts.
+        ``({"seed", "traffic", "distance", "makespan", "mft", "forks", "decisions"}, truncated)``:
+        the measures, the simulator forks made inside the policy's calls and
+        the number of calls (:class:`CountedPolicy`). A policy that counts
+        fallbacks to another rule (``fallbacks`` and ``decisions`` attributes,
+        like ``paper-dqn``) adds ``fallbacks``.
     """
     policy = policy if policy is not None else _policies.make_policy(policy_name)
-    metrics = scenario.run(policy, seed)
-    row = {"seed": int(seed), **metrics.summary()}
+    counted = CountedPolicy(policy)
+    metrics = scenario.run(counted, seed)
+    row = {"seed": int(seed), **metrics.summary(), "forks": counted.forks, "decisions": counted.decisions}
     if hasattr(policy, "fallbacks") and hasattr(policy, "decisions"):
-        row.update(fallbacks=int(policy.fallbacks), decisions=int(policy.decisions))
+        row["fallbacks"] = int(policy.fallbacks)
     return row, bool(metrics.truncated)
 
 
@@ -95,14 +145,18 @@ def evaluate(
 
             {"scenario": "S2A4-v0", "seed_set": "official", "replications": 100,
              "policies": {"std": {"traffic": {"mean": .., "std": ..}, "distance": {..},
-                                  "makespan": {..}, "mft": {..},
+                                  "makespan": {..}, "mft": {..}, "lookahead": 0.0,
                                   "per_replication": [{"seed": .., "traffic": .., "distance": ..,
-                                                       "makespan": .., "mft": ..}, ..]}}}
+                                                       "makespan": .., "mft": .., "forks": 0,
+                                                       "decisions": ..}, ..]}}}
 
         ``per_replication`` is in seed-set order; std is the sample std (``ddof=1``).
+        ``lookahead`` is the policy's forks of the simulator per decision over
+        all replications (0.0 for a rule or a learned policy), from the
+        per-replication ``forks`` and ``decisions``.
         A policy that falls back to another rule (``paper-dqn``) also gets
         ``"fallback_rate"`` (fallbacks / decisions over all replications) and
-        per-replication ``"fallbacks"`` and ``"decisions"``.
+        per-replication ``"fallbacks"``.
         A :class:`RuntimeWarning` is issued for replications that hit the
         scenario's ``max_steps`` cap (their measures are those at the cap).
 
@@ -173,8 +227,9 @@ def evaluate(
             reps = [summary for summary, _ in rows[k, name]]
             truncated += sum(flag for _, flag in rows[k, name])
             stats = {m: summarize([r[m] for r in reps]) for m in MEASURES}
+            decisions = sum(r["decisions"] for r in reps)
+            stats["lookahead"] = forks_per_decision(sum(r["forks"] for r in reps), decisions)
             if reps and "fallbacks" in reps[0]:
-                decisions = sum(r["decisions"] for r in reps)
                 stats["fallback_rate"] = sum(r["fallbacks"] for r in reps) / max(decisions, 1)
             entry["policies"][name] = {**stats, "per_replication": reps}
         results.append(entry)
@@ -188,6 +243,58 @@ def evaluate(
     return results
 
 
+def lower_bound(scenario_id: str, seeds: Sequence[int], path: str | Path | None = None) -> dict | None:
+    """The shipped lower bounds on makespan of ``seeds``: ``{"mean", "per_seed"}``, or ``None``.
+
+    ``per_seed`` is in the order of ``seeds``. ``None`` when the bounds file
+    (default :func:`warehouse_marl.evaluation.bounds.bounds_path`) is missing,
+    has no bound for one of the seeds, was computed on another map, or the
+    scenario is not registered.
+
+    Raises:
+        ValueError: The bounds file exists but is malformed (names the file).
+    """
+    from warehouse_marl.scenarios import scenario_ids
+
+    if scenario_id not in scenario_ids() or not seeds:
+        return None
+    table = _bounds.seed_bounds(scenario_id, path)
+    if any(int(s) not in table for s in seeds):
+        return None
+    per_seed = [table[int(s)]["bound"] for s in seeds]
+    return {"mean": math.fsum(per_seed) / len(per_seed), "per_seed": per_seed}
+
+
+def attach_lower_bounds(results: Sequence[dict], path: str | Path | None = None) -> list[dict]:
+    """:func:`evaluate` results with ``"lower_bound"`` (:func:`lower_bound`) added per scenario, where shipped.
+
+    The seeds are those of the scenario's replications. A scenario without
+    bounds for all of them is returned unchanged (no ``"lower_bound"`` key).
+
+    Raises:
+        ValueError: The bounds file exists but is malformed (names the file).
+    """
+    out = []
+    for result in results:
+        first = next(iter(result["policies"].values()))
+        bound = lower_bound(result["scenario"], [r["seed"] for r in first["per_replication"]], path)
+        out.append(dict(result) if bound is None else {**result, "lower_bound": bound})
+    return out
+
+
+def gap_closed(reference_mean: float, policy_mean: float, bound_mean: float) -> float:
+    """The share of the gap between a reference and the lower bound that a policy closes.
+
+    ``(reference - policy) / (reference - bound)`` on mean makespans: 0 for the
+    reference itself, 1 for a policy that reaches the bound, negative for one
+    worse than the reference. NaN when the reference is at (or below) the bound.
+    """
+    gap = reference_mean - bound_mean
+    if not gap > 0 or any(math.isnan(v) for v in (reference_mean, policy_mean, bound_mean)):
+        return math.nan
+    return (reference_mean - policy_mean) / gap
+
+
 def _progress_bar(total: int, enabled: bool):
     """A tqdm bar on stderr (imported lazily; a no-op bar when disabled)."""
     from tqdm import tqdm
@@ -195,4 +302,7 @@ def _progress_bar(total: int, enabled: bool):
     return tqdm(total=total, desc="replications", unit="rep", file=sys.stderr, disable=not enabled, dynamic_ncols=True)
 
 
-__all__ = ["MEASURES", "evaluate", "run_replication"]
+__all__ = [
+    "MEASURES", "CountedPolicy", "attach_lower_bounds", "evaluate", "forks_per_decision", "gap_closed",
+    "lower_bound", "run_replication",
+]

@@ -25,6 +25,11 @@ Results do not depend on the number of workers: every replication gets a
 fresh policy from ``make_policy`` and a generator from the replication's own
 policy stream, exactly as :meth:`warehouse_marl.core.Simulation.run` does, so a
 replication is a pure function of (policy file, scenario, seed).
+
+The harness also counts the policy's look-ahead: the simulator forks
+(:func:`warehouse_marl.core.fork_count`, read just before and after each
+``policy(request)`` call in the worker) and the decisions of every replication,
+as ``warehouse-marl evaluate`` does (:class:`warehouse_marl.evaluation.runner.CountedPolicy`).
 """
 
 from __future__ import annotations
@@ -47,7 +52,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from warehouse_marl.core import InvalidDecision
+from warehouse_marl.core import InvalidDecision, fork_count
 from warehouse_marl.scenarios import Scenario
 
 FACTORY_NAME = "make_policy"
@@ -118,8 +123,9 @@ class SandboxResult:
 
     Attributes:
         per_replication: Per scenario (in the given order), the replications in
-            seed order: ``{"seed", "traffic", "distance", "makespan", "mft"}``,
-            as :func:`warehouse_marl.evaluation.run_replication` gives them.
+            seed order: ``{"seed", "traffic", "distance", "makespan", "mft",
+            "forks", "decisions"}``, as :func:`warehouse_marl.evaluation.run_replication`
+            gives them (``forks``: simulator forks made inside the policy's calls).
         truncated: Per scenario, how many replications hit ``max_steps``.
         wall_time_s: Wall-clock seconds of the whole run (workers' start included).
     """
@@ -264,8 +270,9 @@ def run_replication(
 
     Does what :meth:`~warehouse_marl.core.Simulation.run` does (a fresh
     policy, ``reset`` with the replication's policy stream, then every
-    request), so the numbers are identical to it, but it numbers the decisions
-    and turns every failure of the user's code into :class:`SubmissionRejected`.
+    request), so the numbers are identical to it, but it numbers the decisions,
+    counts the simulator forks made inside each ``policy(request)`` call, and
+    turns every failure of the user's code into :class:`SubmissionRejected`.
 
     Args:
         factory: The file's ``make_policy``.
@@ -276,7 +283,7 @@ def run_replication(
         marker: Where to record each call into the user's code (in a worker).
 
     Returns:
-        ``({"seed", "traffic", "distance", "makespan", "mft"}, truncated)``.
+        ``({"seed", "traffic", "distance", "makespan", "mft", "forks", "decisions"}, truncated)``.
 
     Raises:
         SubmissionRejected: The policy raised or returned an invalid choice.
@@ -309,16 +316,18 @@ def run_replication(
             reset(np.random.default_rng(sim.policy_seed))
         except BaseException as exc:
             raise fail(PHASE_RESET, f"policy.reset(rng) raised {describe_exception(exc, policy_file)}")
-    decision = 0
+    decision = forks = 0
     while sim.request is not None:
         decision += 1
         request = sim.request
         t, amr = int(request.time), int(request.amr)
         mark.enter(PHASE_DECIDE, decision, t, amr)
+        before = fork_count()
         try:
             choice = policy(request)
         except BaseException as exc:
             raise fail(PHASE_DECIDE, f"the policy raised {describe_exception(exc, policy_file)}", decision, t, amr)
+        forks += fork_count() - before
         try:
             sim.dispatch(choice)
         except InvalidDecision as exc:
@@ -327,7 +336,10 @@ def run_replication(
                 f"the policy returned {short_repr(choice)}, which is not a valid choice: {_cut(exc)}",
                 decision, t, amr,
             )
-        except Exception as exc:  # e.g. waypoints whose iteration raises inside the user's own objects
+        except BaseException as exc:
+            # The choice's own code raised while it was applied (a task id whose __index__ raises, waypoints
+            # whose iteration raises), even KeyboardInterrupt or SystemExit: that is the policy's failure too.
+            # Workers ignore SIGINT (the parent stops them on Ctrl-C), so there it is never a real interrupt.
             raise fail(
                 PHASE_DECIDE,
                 f"the policy returned {short_repr(choice)}, which could not be applied: "
@@ -336,7 +348,7 @@ def run_replication(
             )
     mark.leave()
     metrics = sim.metrics()
-    return {"seed": int(seed), **metrics.summary()}, bool(metrics.truncated)
+    return {"seed": int(seed), **metrics.summary(), "forks": forks, "decisions": decision}, bool(metrics.truncated)
 
 
 # --------------------------------------------------------------------------- the worker process

@@ -12,6 +12,7 @@
    official seeds, 100 replications each; any failure rejects the submission
    and nothing is written;
 4. build the entry (schema: :mod:`warehouse_marl.evaluation.leaderboard`),
+   with the look-ahead the sandbox counted (simulator forks per decision),
    validate it, and render the README tables and the chart in memory;
 5. write ``entries/NAME.json``, ``chart.png`` and ``README.md``, each
    atomically (temporary file, then rename).
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
 import warnings
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -31,7 +33,7 @@ from pathlib import Path
 from typing import Iterator, Sequence
 
 from warehouse_marl.evaluation import leaderboard as lb
-from warehouse_marl.evaluation.runner import MEASURES, evaluate
+from warehouse_marl.evaluation.runner import MEASURES, evaluate, forks_per_decision
 from warehouse_marl.evaluation.sandbox import (
     Limits,
     SandboxResult,
@@ -110,6 +112,27 @@ def _check_paths(policy_file, weights) -> tuple[Path, Path | None]:
     return path, weights_path
 
 
+def check_leaderboard_dir(directory: str | Path) -> Path:
+    """The leaderboard folder, checked before any scoring: minutes of it must not end in a failed write.
+
+    It and its ``entries/`` may not exist yet (:func:`submit` creates them), but each, or else the nearest
+    folder above it that exists, must be a folder this process can write in.
+
+    Raises:
+        SubmissionError: A file where a folder must be, or a folder that cannot be written; the message
+            names the ``--leaderboard-dir`` given.
+    """
+    directory = Path(directory)
+    for folder in (directory, lb.entries_dir(directory)):
+        existing = next(p for p in (folder, *folder.parents) if p.exists())  # "." or "/" at the latest
+        if not existing.is_dir():
+            which = "" if existing == directory else f"{str(existing)!r} "
+            raise SubmissionError(f"--leaderboard-dir {str(directory)!r}: {which}is not a folder")
+        if not os.access(existing, os.W_OK | os.X_OK):
+            raise SubmissionError(f"--leaderboard-dir {str(directory)!r}: cannot write in {str(existing)!r}")
+    return directory
+
+
 def leaderboard_scenarios() -> list[Scenario]:
     """The latest registered versions of :data:`LEADERBOARD_SCENARIOS`."""
     return [get_scenario(name) for name in LEADERBOARD_SCENARIOS]
@@ -139,6 +162,12 @@ def _nan_to_none(value):
     return value
 
 
+def lookahead_block(forks: int, decisions: int) -> dict:
+    """An entry's ``lookahead`` object: the simulator forks made inside the policy's calls, the calls, their ratio."""
+    forks, decisions = int(forks), int(decisions)
+    return {"forks": forks, "decisions": decisions, "forks_per_decision": forks_per_decision(forks, decisions)}
+
+
 def scenario_block(scenario: Scenario, rows: Sequence[dict], std_rows: Sequence[dict], truncated: int) -> dict:
     """An entry's ``scenarios[ID]`` object from the policy's and STD's replications on the same seeds."""
     if [r["seed"] for r in rows] != [r["seed"] for r in std_rows]:
@@ -152,6 +181,7 @@ def scenario_block(scenario: Scenario, rows: Sequence[dict], std_rows: Sequence[
     return _nan_to_none({
         "map_sha256": scenario.map_sha256 or scenario.load_map().sha256,
         "truncated": int(truncated),
+        "lookahead": lookahead_block(sum(r["forks"] for r in rows), sum(r["decisions"] for r in rows)),
         "metrics": metrics,
         "per_replication": [dict(r) for r in rows],
         "vs_std": diffs,
@@ -175,6 +205,10 @@ def build_entry(
     from warehouse_marl import __version__
 
     date = date or datetime.now(timezone.utc)
+    blocks = {
+        s.id: scenario_block(s, rows, std, trunc)
+        for s, rows, std, trunc in zip(scenarios, result.per_replication, std_rows, result.truncated)
+    }
     return {
         "schema_version": lb.SCHEMA_VERSION,
         "name": name,
@@ -189,10 +223,9 @@ def build_entry(
         "wall_time_s": round(result.wall_time_s, 2),
         "workers": workers,
         "limits": limits.as_dict(),
-        "scenarios": {
-            s.id: scenario_block(s, rows, std, trunc)
-            for s, rows, std, trunc in zip(scenarios, result.per_replication, std_rows, result.truncated)
-        },
+        "lookahead": lookahead_block(sum(b["lookahead"]["forks"] for b in blocks.values()),
+                                     sum(b["lookahead"]["decisions"] for b in blocks.values())),
+        "scenarios": blocks,
     }
 
 
@@ -281,7 +314,7 @@ def submit(
         policy_file: The ``.py`` file defining ``make_policy(weights_path)``.
         name: The entry's name (:func:`validate_name`).
         weights: A file passed to ``make_policy`` by path, recorded by sha256.
-        directory: The leaderboard folder (created if missing).
+        directory: The leaderboard folder (created if missing; checked before scoring).
         workers: Worker processes; the entry is identical for any number.
         overwrite: Replace an existing entry of the same name.
         limits: Time limits of the policy.
@@ -291,7 +324,8 @@ def submit(
         replications: Official seeds per scenario; default all 100.
 
     Raises:
-        SubmissionError: Bad arguments, or the name is taken without ``overwrite``.
+        SubmissionError: Bad arguments (a ``directory`` that is a file or cannot be written, see
+            :func:`check_leaderboard_dir`), or the name is taken without ``overwrite``.
         SubmissionRejected: The policy failed; nothing was written.
         warehouse_marl.evaluation.leaderboard.EntryError: An existing entry is invalid.
         warehouse_marl.evaluation.leaderboard.LeaderboardError: The entries cannot share a table.
@@ -300,11 +334,12 @@ def submit(
     _check_paths(policy_file, weights)
     if workers < 1:
         raise SubmissionError(f"--workers must be >= 1, got {workers}")
-    directory = Path(directory)
+    directory = check_leaderboard_dir(directory)
     target = lb.entry_path(directory, name)
     if target.exists() and not overwrite:
         raise SubmissionError(f"entry {name!r} already exists ({target}); pass --overwrite to replace it")
     others = [e for e in lb.load_entries(directory) if e["name"] != name]  # fail now on a broken table
+    lb.lower_bounds(others)  # and on a malformed bounds file
     for other in others[:1]:
         if other["replications"] != replications:
             raise lb.LeaderboardError(
@@ -366,17 +401,19 @@ def check(
 
 
 def format_check(blocks: Sequence[dict]) -> str:
-    """A short text report of :func:`check`: per scenario, the policy's and STD's means."""
+    """A short text report of :func:`check`: per scenario, the policy's and STD's means, and its look-ahead."""
     n = len(blocks[0]["per_replication"]) if blocks else 0
     lines = [f"Check passed: {n} dev replications per scenario ran without error; nothing was written.", ""]
     header = ["Scenario"]
     for m in MEASURES:
         header += [m, "STD"]
+    header.append("look-ahead")
     rows = []
     for b in blocks:
         cells = [b["scenario"]]
         for m in MEASURES:
             cells += [_fmt(b["metrics"][m]["mean"]), _fmt(b["vs_std"][m]["std_mean"])]
+        cells.append(lb.format_lookahead(b["lookahead"]))
         rows.append(cells)
     widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
     for row in [header, ["-" * w for w in widths], *rows]:
@@ -386,7 +423,7 @@ def format_check(blocks: Sequence[dict]) -> str:
         lines.append(f"warning: {truncated} replication(s) hit max_steps before delivering every task")
     lines.append("")
     lines.append("Means of the policy and of STD on the same dev seeds (not the official ones); submit without --check "
-                 "to score on the official seeds.")
+                 "to score on the official seeds. Look-ahead: simulator forks per decision, counted by the harness.")
     return "\n".join(lines) + "\n"
 
 
@@ -396,6 +433,7 @@ def _fmt(value) -> str:
 
 __all__ = [
     "BASELINE", "CHECK_REPLICATIONS", "LEADERBOARD_SCENARIOS", "OFFICIAL_REPLICATIONS", "SubmissionError",
-    "SubmissionRejected", "SubmitResult", "build_entry", "check", "format_check", "iter_entry_json",
-    "leaderboard_scenarios", "scenario_block", "score_policy", "submit", "validate_name", "write_entry",
+    "SubmissionRejected", "SubmitResult", "build_entry", "check", "check_leaderboard_dir", "format_check",
+    "iter_entry_json", "leaderboard_scenarios", "lookahead_block", "scenario_block", "score_policy", "submit",
+    "validate_name", "write_entry",
 ]

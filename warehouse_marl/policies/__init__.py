@@ -56,6 +56,17 @@ def policy_names() -> list[str]:
     return sorted(_REGISTRY)
 
 
+def submission_factory(name: str) -> Callable[[str | None], Policy]:
+    """A leaderboard file's ``make_policy(weights_path)`` for the registered policy ``name`` (it takes no weights)."""
+
+    def make_policy_for_submission(weights_path: str | None = None) -> Policy:
+        if weights_path is not None:
+            raise ValueError(f"{name} takes no weights, got weights_path={weights_path!r}")
+        return make_policy(name)
+
+    return make_policy_for_submission
+
+
 def make_policy(name: str) -> Policy:
     """A fresh instance of the registered policy ``name``.
 
@@ -68,4 +79,5 @@ def make_policy(name: str) -> Policy:
         raise KeyError(f"unknown policy {name!r}; known: {', '.join(policy_names())}") from None
 
 
-__all__ = ["PlanDispatch", "Policy", "RandomDispatch", "Rollout", "ShortestTravelDistance", "make_policy", "policy_names", "register_policy"]
+__all__ = ["PlanDispatch", "Policy", "RandomDispatch", "Rollout", "ShortestTravelDistance", "make_policy",
+           "policy_names", "register_policy", "submission_factory"]
