@@ -184,3 +184,18 @@ def test_a_shipped_bound_matches_a_fresh_solve():
     shipped = seed_bounds(sid)[seed]
     assert {k: fresh[k] for k in ("work_bound", "bound", "optimum")} == {
         k: shipped[k] for k in ("work_bound", "bound", "optimum")}
+
+
+def test_plan_and_bounds_handle_more_tasks_than_the_exact_solver_takes():
+    """30 tasks: plan follows greedy plans (counted unproven) and never crashes; the bound row is the work bound."""
+    from warehouse_marl.evaluation.bounds import seed_bound
+    from warehouse_marl.scenarios import Scenario
+
+    base = get_scenario("S2A4")
+    big = Scenario("S2A4T30-v0", base.map_path, base.map_sha256, SimConfig(num_amrs=4, num_tasks=30,
+                                                                            traffic=base.config.traffic))
+    policy = PlanDispatch()
+    metrics = big.run(policy, 3)
+    assert metrics.delivered == 30 and policy.unproven >= 1 and policy.fallbacks == 0
+    row = seed_bound(big, 3, 5.0)
+    assert row["bound"] == row["work_bound"] <= metrics.makespan and not row["optimal"]

@@ -77,10 +77,19 @@ def mean_bound(scenario: str | Scenario, seeds, path: str | Path | None = None) 
 
 # --------------------------------------------------------------------------- computing them
 def seed_bound(scenario: Scenario, seed: int, time_limit_s: float) -> dict:
-    """One seed's row: the work bound and the exact traffic-free optimum of its mission at t = 0."""
-    from warehouse_marl.core.mission import mission_at, solve, work_bound
+    """One seed's row: the work bound and the exact traffic-free optimum of its mission at t = 0.
+
+    ``optimum`` is the best plan's makespan and ``bound`` the proven bound; they
+    are equal when ``optimal``. A mission with more tasks than the exact solver
+    takes gets the work bound and a greedy plan's makespan (``optimal`` false).
+    """
+    from warehouse_marl.core.mission import MAX_SOLVE_TASKS, greedy_plan, makespan_of, mission_at, solve, work_bound
 
     mission, _, _ = mission_at(scenario.simulation(seed).request)
+    if mission.num_tasks > MAX_SOLVE_TASKS:  # beyond the exact solver: the work bound, and a greedy plan above it
+        bound = work_bound(mission)
+        return {"seed": int(seed), "work_bound": int(bound), "bound": int(bound),
+                "optimum": int(makespan_of(mission, greedy_plan(mission))), "optimal": False, "seconds": 0.0}
     solution = solve(mission, time_limit=time_limit_s)
     return {
         "seed": int(seed),

@@ -16,10 +16,12 @@ The simulator has no "wait" decision: an AMR whose list is empty while tasks
 are left takes the task whose move to the front of its list raises the plan's
 makespan least (the other AMRs' lists are then re-planned at their requests).
 
-If the solver finds no plan within ``time_limit_s``, the request is answered
-by STD and counted in :attr:`PlanDispatch.fallbacks` (``fallback_rate`` in
-results). A solve stopped by the limit with a plan found but not proven optimal
-is used and counted in :attr:`PlanDispatch.unproven`.
+A solve stopped by ``time_limit_s`` returns its best plan so far (at worst a
+greedy list-scheduling plan), which is used and counted in
+:attr:`PlanDispatch.unproven`; so is the greedy plan for a mission with more
+tasks than the exact solver takes (``MAX_SOLVE_TASKS``, 22). Should the solver
+ever raise ``TimeoutError`` (it does not today), the request is answered by
+STD and counted in :attr:`PlanDispatch.fallbacks` (``fallback_rate`` in results).
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 from warehouse_marl.core import DispatchRequest
-from warehouse_marl.core.mission import Mission, makespan_of, mission_at, solve
+from warehouse_marl.core.mission import MAX_SOLVE_TASKS, Mission, greedy_plan, makespan_of, mission_at, solve
 
 DEFAULT_TIME_LIMIT_S = 8.0
 """Solver seconds per solve by default (below the leaderboard's 10 s per decision)."""
@@ -42,9 +44,9 @@ class PlanDispatch:
 
     Attributes:
         decisions: Requests answered, this replication.
-        fallbacks: Requests answered by STD because no plan was found in time, this replication.
+        fallbacks: Requests answered by STD because the solver found no plan, this replication.
         solves: Missions solved, this replication.
-        unproven: Solves stopped by the time limit before proving optimality, this replication.
+        unproven: Solves that did not prove their plan optimal (time limit, or too many tasks), this replication.
         solve_s: Wall seconds spent in the solver, this replication.
     """
 
@@ -70,15 +72,20 @@ class PlanDispatch:
         plan, target = self._remaining(amrs, task_ids), self._target
         if plan is None or makespan_of(mission, plan) != target:
             self.solves += 1
-            try:
-                solution = solve(mission, time_limit=self.time_limit_s)
-            except TimeoutError:
-                self.fallbacks += 1
-                self._lists = {}
-                return int(request.tasks.ids[np.argmin(request.distances_to_pickups())])
-            self.solve_s += solution.seconds
-            self.unproven += not solution.optimal
-            plan, target = [list(p) for p in solution.plan], solution.makespan
+            if mission.num_tasks > MAX_SOLVE_TASKS:  # too many for the exact solver: the greedy plan until then
+                self.unproven += 1
+                plan = [list(p) for p in greedy_plan(mission)]
+                target = makespan_of(mission, plan)
+            else:
+                try:
+                    solution = solve(mission, time_limit=self.time_limit_s)
+                except TimeoutError:
+                    self.fallbacks += 1
+                    self._lists = {}
+                    return int(request.tasks.ids[np.argmin(request.distances_to_pickups())])
+                self.solve_s += solution.seconds
+                self.unproven += not solution.optimal
+                plan, target = [list(p) for p in solution.plan], solution.makespan
         k = int(np.flatnonzero(amrs == request.amr)[0])
         if not plan[k]:
             plan = self._insert_front(mission, plan, k)
