@@ -1,7 +1,8 @@
 """Property tests: the fast simulator against the naive reference, and its invariants.
 
 Random small maps (6..16 x 6..16, some obstacles, floor pockets cut off from
-the shelves and docks), fleets of 1..5, 1..8 tasks, every ``TrafficRules``
+the shelves and docks), fleets of 1..16 (the larger ones also through the
+sweep that finds the pairs that can meet), 1..8 tasks, every ``TrafficRules``
 option, speeds 1..5, handling 0..20 steps, STD and a seeded random policy that
 sometimes routes through 1..3 random waypoints.
 """
@@ -15,6 +16,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from warehouse_marl.core import Decision, SimConfig, Simulation, TrafficRules, parse_map
+from warehouse_marl.core import sim as sim_module
 from warehouse_marl.policies import ShortestTravelDistance
 
 try:
@@ -70,7 +72,7 @@ rules_st = st.builds(
 def configs(max_steps=st.just(20_000)):
     return st.builds(
         SimConfig,
-        num_amrs=st.one_of(st.integers(3, 5), st.integers(1, 5)),
+        num_amrs=st.one_of(st.integers(3, 5), st.integers(1, 5), st.integers(6, 16)),
         num_tasks=st.integers(1, 8),
         speed_cells=st.integers(1, 5),
         load_steps=st.one_of(st.just(0), st.integers(0, 20)),
@@ -169,6 +171,22 @@ def test_boundary_by_boundary_matches_reference(wmap, config, seed, policy):
         assert tuple(int(s) for s in sim.state) == ref.boundary_states[t]
     assert sim.done
     assert_same(sim, sim.metrics(), ref)
+
+
+@settings(max_examples=200, **SETTINGS)
+@given(warehouse_maps(), configs(st.one_of(st.just(20_000), st.integers(1, 80))), seeds, policy_names)
+def test_sweep_matches_reference(wmap, config, seed, policy):
+    """The sweep over AMR squares (used for large fleets) gives the reference's events on every fleet size."""
+    assume(fits(wmap, config) and config.num_amrs >= 2)
+    saved = sim_module._SWEEP_FROM
+    sim_module._SWEEP_FROM = 0
+    try:
+        sim = Simulation(wmap, config, seed)
+        m = sim.run(fast_policy(policy))
+    finally:
+        sim_module._SWEEP_FROM = saved
+    ref = ReferenceSim(wmap, config, seed).run(reference_policy(policy))
+    assert_same(sim, m, ref)
 
 
 # --------------------------------------------------------------------------- invariants of the fast sim

@@ -15,6 +15,9 @@ from warehouse_marl.core.grid import WarehouseMap
 
 UNREACHABLE = -1
 
+ROUTE_CACHE_CELLS = 1_000_000
+"""Cells of recently used routes a :class:`RouteTable` keeps (least recently used first out), about 40 MB."""
+
 
 def bfs_fields(wmap: WarehouseMap, goals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Distance fields and next hops towards each goal cell, batched.
@@ -87,6 +90,9 @@ class RouteTable:
         target_index.setflags(write=False)
         self.target_index = target_index
         self.target_dist = dist  # (num_targets, num_cells) int32
+        # Recently used routes, (src, goal) -> path, oldest first; re-inserted on use (LRU).
+        self._paths: dict[tuple[int, int], tuple[np.ndarray, list[int], list[int]]] = {}
+        self._path_cells = 0
 
     def field(self, goal: int) -> np.ndarray:
         """``(num_cells,) int32`` grid steps from every cell to ``goal``."""
@@ -111,13 +117,41 @@ class RouteTable:
         dist = self.field(goal)
         if dist[src] < 0:
             raise ValueError(f"cell {self.map.rc(src).tolist()} has no route to {self.map.rc(goal).tolist()}")
-        hop = self._hop[int(goal)]
+        hop = memoryview(self._hop[int(goal)])  # items are Python ints: 2-3x faster to walk than the array
         cells = []
+        append = cells.append
         cell = int(src)
         for _ in range(int(dist[src])):
-            cell = int(hop[cell])
-            cells.append(cell)
+            cell = hop[cell]
+            append(cell)
         return cells
+
+    def path(self, src: int, goal: int) -> tuple[np.ndarray, list[int], list[int]]:
+        """The shortest route from ``src`` to ``goal`` as the simulator walks it, from an LRU cache.
+
+        Returns ``(cells, rows, cols)``: the :meth:`route` cells as a read-only ``(L,) int64`` array, and
+        their rows and columns as lists. Shared by every caller: never modify them. Look-ahead forks
+        travel the same routes again and again, so most calls are one dictionary lookup.
+
+        Raises:
+            ValueError: If ``goal`` is unreachable from ``src``.
+        """
+        key = (src, goal)
+        path = self._paths.pop(key, None)
+        if path is None:
+            path = self.path_of(self.route(src, goal))
+            self._path_cells += len(path[0])
+            while self._path_cells > ROUTE_CACHE_CELLS and self._paths:
+                self._path_cells -= len(self._paths.pop(next(iter(self._paths)))[0])
+        self._paths[key] = path
+        return path
+
+    def path_of(self, cells: list[int]) -> tuple[np.ndarray, list[int], list[int]]:
+        """``(cells, rows, cols)`` of a route given as flat cells (see :meth:`path`), not cached."""
+        array = np.array(cells, dtype=np.int64)
+        array.setflags(write=False)
+        rows, cols = divmod(array, self.map.shape[1])
+        return array, rows.tolist(), cols.tolist()
 
     def route_via(self, src: int, waypoints, goal: int) -> list[int]:
         """Shortest legs from ``src`` through each waypoint cell in order, then to ``goal``.

@@ -17,16 +17,21 @@ task's delivery time is the boundary at which its unload ends. AMR states
 change only at boundaries: an AMR that reached its goal mid-step counts as
 travelling until the next boundary.
 
-Speed. Between boundaries the simulation does not loop over sub-steps: it takes
-every AMR's cells over the whole span to the next scheduled change (an arrival,
-the end of a load, unload or hold) as one array, finds the first new contact
-with numpy, and jumps there. ``tests/reference_sim.py`` is the plain sub-step
-loop; tests check that both give identical results.
+Speed. Between boundaries the simulation does not loop over sub-steps: it
+jumps to the next scheduled change (an arrival, the end of a load, unload or
+hold), or to the first new contact before it, found without stepping: pairs of
+AMRs that cannot come within the radius over the span are ruled out from where
+they are and how far they move (:meth:`Simulation._scan`), and for the rest the
+sub-steps at which their closeness cannot change are skipped. Per-AMR state is
+plain Python lists (a handful of AMRs: scalars beat numpy's call overhead).
+``tests/reference_sim.py`` is the plain sub-step loop; tests check that both
+give identical results, event for event.
 """
 
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -78,6 +83,10 @@ class TaskKind(enum.IntEnum):
 _TRAVELLING = (AmrState.TO_PICKUP, AmrState.CARRYING)
 _HANDLING = (AmrState.LOADING, AmrState.UNLOADING)
 
+
+_EMPTY_ROUTE = _frozen(np.empty(0, np.int64))
+
+_SWEEP_FROM = 12  # fleets larger than this find the pairs that can meet by a sweep, not by testing all pairs
 
 _PENDING = object()  # stands for the request run_std does not build
 
@@ -320,27 +329,36 @@ class Simulation:
         starts = np.asarray(starts, dtype=np.int64)
         if starts.shape != (n,) or not wmap.passable[starts].all():
             raise ValueError(f"starts must be {n} passable cells, got {starts.tolist()}")
+        self._n = n
+        self._width = wmap.shape[1]
         self._speed = config.speed_cells
+        self._radius = float(config.traffic.radius_ft)
         self._radius2 = config.traffic.radius_ft**2
-        self._pairs_i, self._pairs_j = (a.astype(np.intp) for a in np.triu_indices(n, 1))
-        # Per-AMR state: short Python lists (a handful of AMRs; scalar logic is faster on lists).
-        self.pos = starts.copy()  # (n,) int64 flat cells
+        self._pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+        # Per-AMR state: short Python lists (scalar logic on a handful of AMRs beats numpy's call overhead).
+        self._cells = starts.tolist()  # flat cell per AMR (``pos`` is the array view of it)
         self.state = [AmrState.IDLE] * n
         self.task_of = [-1] * n
-        self.route: list[np.ndarray] = [_frozen(np.empty(0, np.int64))] * n  # route cells (read-only)
+        self.route: list[np.ndarray] = [_EMPTY_ROUTE] * n  # route cells (read-only, shared by forks)
+        self._rows: list[list[int]] = [[]] * n  # the route's rows and cols as lists (shared by forks, never written)
+        self._cols: list[list[int]] = [[]] * n
+        self._route_rc: list[np.ndarray | None] = [None] * n  # (L, 2) int32 (row, col) of a route, made on demand
         self.route_idx = [0] * n  # cells of route already travelled
         self.handling_until = [0] * n
         self.hold_until = [0] * n
         self.parked_at = [-1] * n
-        self.amr_distance = np.zeros(n, np.int64)
-        self.amr_hold = np.zeros(n, np.int64)
+        self._moved = [0] * n  # ft moved per AMR
+        self._held_steps = [0] * n  # hold steps per AMR
         # Tasks.
         m = len(self.tasks)
         self.assigned = np.full(m, -1, np.int32)  # AMR per task
         self.delivery_time = np.full(m, -1, np.int64)
         self.num_delivered = 0
-        # Contacts.
-        self.in_contact = self._close(self.pos[None, :])[0]  # (num_pairs,) bool; start contacts are not events
+        self._num_unassigned = m
+        # Contacts: the pairs (i < j) closer than the radius now; start contacts are not events.
+        rows, cols = (v.tolist() for v in divmod(starts, self._width))
+        self._contact = {(i, j) for i in range(n) for j in range(i + 1, n)
+                         if (rows[i] - rows[j]) ** 2 + (cols[i] - cols[j]) ** 2 < self._radius2}
         self.events: list[tuple[int, int, int, str]] = []  # (sub-step, amr_i, amr_j, mode) of each new contact
         self.traffic = 0  # traffic events, in TrafficRules.event_unit
         self.contacts = 0  # counted pair contacts
@@ -355,9 +373,9 @@ class Simulation:
 
     # Mutable state that a fork copies; everything else (map, route table, config, tasks, the
     # route arrays, the pending request) is read-only and shared.
-    _COPIED_LISTS = ("state", "task_of", "route", "route_idx", "handling_until", "hold_until", "parked_at",
-                     "events", "_queue")
-    _COPIED_ARRAYS = ("amr_distance", "amr_hold", "assigned", "delivery_time")
+    _COPIED_LISTS = ("state", "task_of", "route", "_rows", "_cols", "_route_rc", "route_idx", "handling_until",
+                     "hold_until", "parked_at", "_moved", "_held_steps", "events", "_queue", "_cells")
+    _COPIED_ARRAYS = ("assigned", "delivery_time")
 
     def fork(self) -> Simulation:
         """An independent copy of this simulation, positioned where it is now.
@@ -375,6 +393,7 @@ class Simulation:
             setattr(twin, name, list(getattr(self, name)))
         for name in self._COPIED_ARRAYS:
             setattr(twin, name, getattr(self, name).copy())
+        twin._contact = set(self._contact)
         return twin
 
     @classmethod
@@ -390,24 +409,31 @@ class Simulation:
         sim.routes = request.route_table
         sim.policy_seed = replication_streams(request.seed)[2]
         sim.tasks = request.all_tasks
+        sim._n, sim._width = n, wmap.shape[1]
         sim._speed = config.speed_cells
+        sim._radius = float(config.traffic.radius_ft)
         sim._radius2 = config.traffic.radius_ft**2
-        sim._pairs_i, sim._pairs_j = (a.astype(np.intp) for a in np.triu_indices(n, 1))
-        sim.pos = request.cells.astype(np.int64)
+        sim._pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+        sim._cells = request.cells.tolist()
         sim.state = [AmrState(int(s)) for s in request.states]
         sim.task_of = request.task_of.tolist()
-        width = wmap.shape[1]
+        width = sim._width
         sim.route = [_frozen(r[:, 0].astype(np.int64) * width + r[:, 1]) for r in request.routes]
+        sim._rows = [r[:, 0].tolist() for r in request.routes]
+        sim._cols = [r[:, 1].tolist() for r in request.routes]
+        sim._route_rc = list(request.routes)
         sim.route_idx = [0] * n
         sim.handling_until = request.handling_until.tolist()
         sim.hold_until = request.hold_until.tolist()
         sim.parked_at = request.parked_at.tolist()
-        sim.amr_distance = request.amr_distance.copy()
-        sim.amr_hold = request.amr_hold_steps.copy()
+        sim._moved = request.amr_distance.tolist()
+        sim._held_steps = request.amr_hold_steps.tolist()
         sim.assigned = request.assigned.copy()
         sim.delivery_time = request.delivery_times.copy()
         sim.num_delivered = int((sim.delivery_time >= 0).sum())
-        sim.in_contact = request.in_contact.copy()
+        sim._num_unassigned = int((sim.assigned < 0).sum())
+        pairs_i, pairs_j = np.triu_indices(n, 1)
+        sim._contact = set(zip(pairs_i[request.in_contact].tolist(), pairs_j[request.in_contact].tolist()))
         sim.events = []
         sim.traffic, sim.contacts = int(request.traffic), int(request.contacts)
         sim.substep = int(request.time) * sim._speed
@@ -455,13 +481,37 @@ class Simulation:
         """STD's task for the pending request: the nearest pickup by grid steps, ties to the lowest id."""
         ids = np.flatnonzero(self.assigned < 0)
         table = self.routes
-        dist = table.target_dist[table.target_index[self.tasks.pickup_cells[ids]], self.pos[self._queue[0]]]
-        return int(ids[np.argmin(dist)])
+        dist = table.target_dist[table.target_index[self.tasks.pickup_cells[ids]], self._cells[self._queue[0]]]
+        return int(ids[dist.argmin()])
 
     @property
     def time(self) -> int:
         """The current boundary time, or the step in progress."""
         return self.substep // self._speed
+
+    @property
+    def pos(self) -> np.ndarray:
+        """``(num_amrs,) int64`` every AMR's flat cell now (a new array)."""
+        return np.array(self._cells, dtype=np.int64)
+
+    @property
+    def amr_distance(self) -> np.ndarray:
+        """``(num_amrs,) int64`` ft moved so far per AMR (a new array)."""
+        return np.array(self._moved, dtype=np.int64)
+
+    @property
+    def amr_hold(self) -> np.ndarray:
+        """``(num_amrs,) int64`` traffic-hold steps so far per AMR (a new array)."""
+        return np.array(self._held_steps, dtype=np.int64)
+
+    @property
+    def in_contact(self) -> np.ndarray:
+        """``(num_pairs,) bool`` pairs closer than the radius now, in ``np.triu_indices(num_amrs, 1)`` order."""
+        n = self._n
+        close = np.zeros(n * (n - 1) // 2, dtype=bool)
+        for i, j in self._contact:
+            close[i * (2 * n - i - 1) // 2 + j - i - 1] = True
+        return close
 
     def dispatch(self, decision: int | Decision, *, until: int | None = None) -> DispatchRequest | None:
         """Apply the policy's choice for :attr:`request` and advance to the next request.
@@ -482,18 +532,19 @@ class Simulation:
         pickup = int(self.tasks.pickup_cells[task])
         if waypoints:
             try:
-                cells = self.routes.route_via(int(self.pos[amr]), waypoints, pickup)
+                path = self.routes.path_of(self.routes.route_via(self._cells[amr], waypoints, pickup))
             except ValueError as exc:  # a waypoint in a pocket the AMR cannot reach
                 raise InvalidDecision(f"t={self.time}, amr_{amr}: waypoints {decision.waypoints!r}: {exc}") from None
         else:
-            cells = self.routes.route(int(self.pos[amr]), pickup)
+            path = self.routes.path(self._cells[amr], pickup)
         # Valid: only now change state.
         self._queue.pop(0)
         t = self.time
         self.assigned[task] = amr
+        self._num_unassigned -= 1
         self.task_of[amr] = task
-        self._set_route(amr, AmrState.TO_PICKUP, cells)
-        if not cells:
+        self._set_route(amr, AmrState.TO_PICKUP, path)
+        if not len(path[0]):
             self._start_handling(amr, t)
         self.request = None
         return self.advance(until)
@@ -522,13 +573,13 @@ class Simulation:
         return Metrics(
             makespan=makespan,
             mft=float(delivered.mean()) if len(delivered) else float("nan"),
-            distance=int(self.amr_distance.sum()),
+            distance=sum(self._moved),
             traffic=self.traffic,
             contacts=self.contacts,
             truncated=self.truncated,
             delivered=self.num_delivered,
-            amr_distance=self.amr_distance.copy(),
-            amr_hold_steps=self.amr_hold.copy(),
+            amr_distance=self.amr_distance,
+            amr_hold_steps=self.amr_hold,
             amr_idle_steps=idle,
             delivery_times=self.delivery_time.copy(),
         )
@@ -540,6 +591,13 @@ class Simulation:
     def remaining_route(self, amr: int) -> np.ndarray:
         """Flat cells of an AMR's route still ahead of it."""
         return self.route[amr][self.route_idx[amr] :]
+
+    def _remaining_rc(self, amr: int) -> np.ndarray:
+        """``(L, 2) int32`` read-only ``(row, col)`` of the route still ahead of an AMR."""
+        rc = self._route_rc[amr]
+        if rc is None:
+            rc = self._route_rc[amr] = _frozen(self.map.rc(self.route[amr]).reshape(-1, 2).astype(np.int32))
+        return rc[self.route_idx[amr] :]
 
     def held(self) -> np.ndarray:
         """``(num_amrs,) bool``: in a traffic hold now."""
@@ -580,9 +638,11 @@ class Simulation:
                 cells.append(cell)
         return task, cells
 
-    def _set_route(self, amr: int, state: AmrState, cells) -> None:
+    def _set_route(self, amr: int, state: AmrState, path: tuple[np.ndarray, list[int], list[int]]) -> None:
+        """Start a route given as :meth:`RouteTable.path` returns it (shared with the route cache and forks)."""
         self.state[amr] = state
-        self.route[amr] = _frozen(np.array(cells, dtype=np.int64))  # shared by forks: never written
+        self.route[amr], self._rows[amr], self._cols[amr] = path
+        self._route_rc[amr] = None
         self.route_idx[amr] = 0
 
     def _start_handling(self, amr: int, t: int) -> None:
@@ -600,7 +660,7 @@ class Simulation:
         task = self.task_of[amr]
         if self.state[amr] == AmrState.LOADING:
             drop = int(self.tasks.dropoff_cells[task])
-            self._set_route(amr, AmrState.CARRYING, self.routes.route(int(self.pos[amr]), drop))
+            self._set_route(amr, AmrState.CARRYING, self.routes.path(self._cells[amr], drop))
             if len(self.route[amr]) == 0:
                 self._start_handling(amr, t)
         else:
@@ -634,7 +694,7 @@ class Simulation:
         if t >= self.config.max_steps:
             self.done = self.truncated = True
             return
-        while self._queue and not (self.assigned < 0).any():
+        while self._queue and not self._num_unassigned:
             amr = self._queue.pop(0)
             self.state[amr] = AmrState.PARKED
             self.parked_at[amr] = t
@@ -648,16 +708,17 @@ class Simulation:
         tk = self.tasks
         tasks = TaskSet(*(_frozen(a) for a in (ids, tk.kinds[ids], tk.pickup_cells[ids], tk.dropoff_cells[ids],
                                                 tk.pickups[ids], tk.dropoffs[ids])))
-        rc = self.map.rc
+        cells = np.array(self._cells, dtype=np.int32)
+        positions = np.empty((self._n, 2), dtype=np.int32)
+        positions[:, 0], positions[:, 1] = divmod(cells, self._width)
         return DispatchRequest(
             time=t,
             amr=self._queue[0],
-            positions=_frozen(rc(self.pos).astype(np.int32)),
-            cells=_frozen(self.pos.astype(np.int32)),
+            positions=_frozen(positions),
+            cells=_frozen(cells),
             states=_frozen(np.array(self.state, dtype=np.int8)),
             held=_frozen(self.held()),
-            routes=tuple(_frozen(rc(self.remaining_route(i)).reshape(-1, 2).astype(np.int32))
-                         for i in range(len(self.pos))),
+            routes=tuple(self._remaining_rc(i) for i in range(self._n)),
             tasks=tasks,
             map=self.map,
             route_table=self.routes,
@@ -667,23 +728,16 @@ class Simulation:
             handling_until=_frozen(np.array(self.handling_until, dtype=np.int64)),
             task_of=_frozen(np.array(self.task_of, dtype=np.int32)),
             parked_at=_frozen(np.array(self.parked_at, dtype=np.int64)),
-            amr_distance=_frozen(self.amr_distance.copy()),
-            amr_hold_steps=_frozen(self.amr_hold.copy()),
+            amr_distance=_frozen(self.amr_distance),
+            amr_hold_steps=_frozen(self.amr_hold),
             all_tasks=self.tasks,
             assigned=_frozen(self.assigned.copy()),
             delivery_times=_frozen(self.delivery_time.copy()),
-            in_contact=_frozen(self.in_contact.copy()),
+            in_contact=_frozen(self.in_contact),
             queue=tuple(self._queue),
             traffic=self.traffic,
             contacts=self.contacts,
         )
-
-    def _close(self, cells: np.ndarray) -> np.ndarray:
-        """``(K, num_pairs) bool``: pairs closer than the contact radius, per row of ``cells (K, n)``."""
-        rows, cols = self.map.rows[cells], self.map.cols[cells]
-        dr = rows[:, self._pairs_i] - rows[:, self._pairs_j]
-        dc = cols[:, self._pairs_i] - cols[:, self._pairs_j]
-        return dr * dr + dc * dc < self._radius2
 
     def _mode(self, i: int, j: int) -> str:
         rules = self.config.traffic
@@ -697,65 +751,160 @@ class Simulation:
         """Advance motion to the next scheduled change, or to the first new contact before it."""
         speed, u = self._speed, self.substep
         t = u // speed
-        n = self.config.num_amrs
-        mobile, horizon = [], self.config.max_steps
-        if until is not None:
-            horizon = min(horizon, until)
-        for i in range(n):
-            state = self.state[i]
-            if state in _HANDLING:
-                horizon = min(horizon, self.handling_until[i])
-            elif state in _TRAVELLING:
-                remaining = len(self.route[i]) - self.route_idx[i]
+        horizon = self.config.max_steps
+        if until is not None and until < horizon:
+            horizon = until
+        state, route_idx, rows, hold_until = self.state, self.route_idx, self._rows, self.hold_until
+        mobile = []
+        for i in range(self._n):
+            s = state[i]
+            if s in _HANDLING:
+                change = self.handling_until[i]
+            elif s in _TRAVELLING:
+                remaining = len(rows[i]) - route_idx[i]
                 if remaining == 0:  # arrived mid-step (held or not): handling starts at the next boundary
-                    horizon = min(horizon, t + 1)
-                elif self.hold_until[i] > t:
-                    horizon = min(horizon, self.hold_until[i])
+                    change = t + 1
+                elif hold_until[i] > t:
+                    change = hold_until[i]
                 else:
                     mobile.append(i)
-                    horizon = min(horizon, -(-(u + remaining) // speed))  # the boundary after its last cell
-        horizon = max(horizon, t + 1)
-        span = horizon * speed - u
-        if not mobile or span <= 0:
-            self.substep = horizon * speed
+                    change = -(-(u + remaining) // speed)  # the boundary after its last cell
+            else:
+                continue
+            if change < horizon:
+                horizon = change
+        end = max(horizon, t + 1) * speed
+        if not mobile:
+            self.substep = end
             return
-        steps = np.arange(1, span + 1)
-        cells = np.broadcast_to(self.pos, (span, n)).copy()  # (span, n) each AMR's cell after each sub-step
+        stop, new = self._scan(mobile, end - u)
+        cols, cells, moved = self._cols, self._cells, self._moved
         for i in mobile:
-            route, idx = self.route[i], self.route_idx[i]
-            cells[:, i] = route[np.minimum(idx + steps, len(route)) - 1]
-        close = self._close(cells)
-        new = close.copy()
-        new[0] &= ~self.in_contact
-        new[1:] &= ~close[:-1]
-        stop = span
-        if new.any():
-            modes = [self._mode(int(a), int(b)) for a, b in zip(self._pairs_i, self._pairs_j)]
-            live = np.array([m != "ignore" for m in modes])
-            hits = np.flatnonzero((new & live).any(axis=1))
-            if len(hits):
-                stop = int(hits[0]) + 1
-        for i in mobile:
-            idx = self.route_idx[i]
-            moved = min(idx + stop, len(self.route[i])) - idx
-            self.route_idx[i] = idx + moved
-            self.amr_distance[i] += moved
-        self.pos = cells[stop - 1].copy()
-        self.in_contact = close[stop - 1].copy()
+            idx = route_idx[i]
+            step = min(stop, len(rows[i]) - idx)
+            route_idx[i] = idx + step
+            moved[i] += step
+            cells[i] = rows[i][idx + step - 1] * self._width + cols[i][idx + step - 1]
         self.substep = u + stop
-        if stop < span or (stop == span and new[stop - 1].any()):
-            self._contacts(new[stop - 1], (self.substep - 1) // speed)
+        if new:
+            self._contacts(new, (self.substep - 1) // speed)
 
-    def _contacts(self, new_pairs: np.ndarray, step: int) -> None:
-        """Count and apply the new contacts of one sub-step of step ``step``."""
+    def _scan(self, mobile: list[int], span: int) -> tuple[int, list[tuple[int, int]]]:
+        """The first sub-step (1..span) of this motion with a new counted contact, and those contacts.
+
+        Returns ``(span, [])`` if there is none. Also updates ``_contact`` to the pairs close at that sub-step.
+
+        No sub-step loop: an AMR that moves ``e`` cells in the span stays in the square of half-side ``e``
+        around its cell, and two AMRs whose squares are at least the radius apart cannot meet. Small fleets
+        test every pair (a few scalar tests beat anything else); larger ones sweep the squares sorted by
+        top row (:meth:`_sweep`, O(n log n + k), k the pairs whose rows overlap) instead of testing all
+        n (n - 1) / 2 pairs. For a pair that can meet, the distance changes by at most one cell per moving
+        AMR and sub-step, so :meth:`_first_contact` jumps over sub-steps whose closeness cannot change.
+        """
+        n, w, r2 = self._n, self._width, self._radius2
+        rows, cols, route_idx = self._rows, self._cols, self.route_idx
+        ends = [0] * n  # sub-steps of this span in which each AMR moves
+        for i in mobile:
+            ends[i] = min(span, len(rows[i]) - route_idx[i])
+        here = [divmod(c, w) for c in self._cells]
+        pairs = self._pairs if n <= _SWEEP_FROM else self._sweep(here, ends)
+        near = []
+        for pair in pairs:
+            i, j = pair
+            e = ends[i] + ends[j]
+            if not e:
+                continue  # neither moves: their closeness cannot change
+            (ri, ci), (rj, cj) = here[i], here[j]
+            gap_r = abs(ri - rj) - e
+            gap_c = abs(ci - cj) - e
+            gap_r = gap_r if gap_r > 0 else 0
+            gap_c = gap_c if gap_c > 0 else 0
+            if gap_r * gap_r + gap_c * gap_c < r2:
+                near.append(pair)
+        if not near:
+            return span, []
+        stop, first = span, {}
+        for pair in near:
+            if self._mode(*pair) != "ignore":
+                k = self._first_contact(pair, ends, stop)
+                if k is not None:
+                    first[pair] = k
+                    if k < stop:
+                        stop = k
+        at = {}  # (row, col) after ``stop`` sub-steps
+        for i in {a for pair in near for a in pair}:
+            k = min(stop, ends[i])
+            at[i] = (rows[i][route_idx[i] + k - 1], cols[i][route_idx[i] + k - 1]) if k else here[i]
+        contact = self._contact
+        for pair in near:
+            (ri, ci), (rj, cj) = at[pair[0]], at[pair[1]]
+            if (ri - rj) ** 2 + (ci - cj) ** 2 < r2:
+                contact.add(pair)
+            else:
+                contact.discard(pair)
+        return stop, sorted(pair for pair, k in first.items() if k == stop)
+
+    def _sweep(self, here: list[tuple[int, int]], ends: list[int]) -> list[tuple[int, int]]:
+        """Pairs ``(i, j)``, ``i < j``, whose row ranges over the span come within the radius (sweep and prune).
+
+        AMR ``a`` spans rows ``row_a - ends[a] .. row_a + ends[a]``; sorted by the top row, each range is
+        compared only with those that start before it ends (plus the radius).
+        """
+        radius = self._radius
+        spans = sorted((r - e, r + e, i) for (r, _), e, i in zip(here, ends, range(self._n)))
+        pairs = []
+        for p, (_, bottom, i) in enumerate(spans):
+            reach = bottom + radius
+            for q in range(p + 1, len(spans)):
+                top, _, j = spans[q]
+                if top >= reach:
+                    break
+                pairs.append((i, j) if i < j else (j, i))
+        return pairs
+
+    def _first_contact(self, pair: tuple[int, int], ends: list[int], limit: int) -> int | None:
+        """The first sub-step ``k <= limit`` at which the pair comes into a new contact, or ``None``.
+
+        From a sub-step at distance ``d``, with ``v`` of the two AMRs still moving, the distance after ``m``
+        more sub-steps is within ``d +- m v``: closeness cannot change while ``m v < |d - r|``, so those
+        sub-steps are skipped (the bound is rounded down, so a skip is never too long).
+        """
+        i, j = pair
+        radius, r2, sqrt = self._radius, self._radius2, math.sqrt
+        ri, ci = divmod(self._cells[i], self._width)
+        rj, cj = divmod(self._cells[j], self._width)
+        # After k sub-steps AMR a is at route cell idx_a + min(k, end_a) - 1 (its current cell while k = 0).
+        end_i, end_j = ends[i], ends[j]
+        base_i, base_j = self.route_idx[i] - 1, self.route_idx[j] - 1
+        rows_i, cols_i, rows_j, cols_j = self._rows[i], self._cols[i], self._rows[j], self._cols[j]
+        d2 = (ri - rj) ** 2 + (ci - cj) ** 2
+        close = pair in self._contact
+        k = 0
+        while True:
+            moving = (k < end_i) + (k < end_j)
+            if not moving:
+                return None
+            k += 1 + int(abs(sqrt(d2) - radius) / moving - 1e-9)
+            if k > limit:
+                return None
+            if end_i:
+                a = base_i + min(k, end_i)
+                ri, ci = rows_i[a], cols_i[a]
+            if end_j:
+                a = base_j + min(k, end_j)
+                rj, cj = rows_j[a], cols_j[a]
+            d2 = (ri - rj) ** 2 + (ci - cj) ** 2
+            now = d2 < r2
+            if now and not close:
+                return k
+            close = now
+
+    def _contacts(self, new_pairs: list[tuple[int, int]], step: int) -> None:
+        """Count and apply the new counted contacts (pairs ``i < j``, sorted) of one sub-step of step ``step``."""
         rules = self.config.traffic
         held, involved = set(), set()
-        contacts_before = self.contacts
-        for p in np.flatnonzero(new_pairs):
-            i, j = int(self._pairs_i[p]), int(self._pairs_j[p])
+        for i, j in new_pairs:
             mode = self._mode(i, j)
-            if mode == "ignore":
-                continue
             self.contacts += 1
             involved.update((i, j))
             self.events.append((self.substep, i, j, mode))
@@ -763,8 +912,8 @@ class Simulation:
                 for a in (i, j):
                     if rules.holders == "all" or self.state[a] in _TRAVELLING:
                         held.add(a)
-        self.traffic += len(involved) if rules.event_unit == "amr" else self.contacts - contacts_before
+        self.traffic += len(involved) if rules.event_unit == "amr" else len(new_pairs)
         until = step + 1 + rules.hold_steps
         for a in held:
-            self.amr_hold[a] += max(until - max(self.hold_until[a], step + 1), 0)
+            self._held_steps[a] += max(until - max(self.hold_until[a], step + 1), 0)
             self.hold_until[a] = max(self.hold_until[a], until)
