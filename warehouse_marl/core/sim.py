@@ -355,6 +355,7 @@ class Simulation:
         self.delivery_time = np.full(m, -1, np.int64)
         self.num_delivered = 0
         self._num_unassigned = m
+        self._task_rows: np.ndarray | None = None  # the tasks as one int32 table, for requests (made on demand)
         # Contacts: the pairs (i < j) closer than the radius now; start contacts are not events.
         rows, cols = (v.tolist() for v in divmod(starts, self._width))
         self._contact = {(i, j) for i in range(n) for j in range(i + 1, n)
@@ -432,6 +433,7 @@ class Simulation:
         sim.delivery_time = request.delivery_times.copy()
         sim.num_delivered = int((sim.delivery_time >= 0).sum())
         sim._num_unassigned = int((sim.assigned < 0).sum())
+        sim._task_rows = None
         pairs_i, pairs_j = np.triu_indices(n, 1)
         sim._contact = set(zip(pairs_i[request.in_contact].tolist(), pairs_j[request.in_contact].tolist()))
         sim.events = []
@@ -596,7 +598,7 @@ class Simulation:
         """``(L, 2) int32`` read-only ``(row, col)`` of the route still ahead of an AMR."""
         rc = self._route_rc[amr]
         if rc is None:
-            rc = self._route_rc[amr] = _frozen(self.map.rc(self.route[amr]).reshape(-1, 2).astype(np.int32))
+            rc = self._route_rc[amr] = _frozen(np.array((self._rows[amr], self._cols[amr]), dtype=np.int32)).T
         return rc[self.route_idx[amr] :]
 
     def held(self) -> np.ndarray:
@@ -704,18 +706,24 @@ class Simulation:
 
     def _make_request(self, t: int) -> DispatchRequest:
         """The read-only snapshot of the state at boundary ``t`` for the first queued AMR."""
-        ids = self.unassigned()
+        # Few arrays, many read-only views: building a request is a per-decision cost.
         tk = self.tasks
-        tasks = TaskSet(*(_frozen(a) for a in (ids, tk.kinds[ids], tk.pickup_cells[ids], tk.dropoff_cells[ids],
-                                                tk.pickups[ids], tk.dropoffs[ids])))
-        cells = np.array(self._cells, dtype=np.int32)
-        positions = np.empty((self._n, 2), dtype=np.int32)
-        positions[:, 0], positions[:, 1] = divmod(cells, self._width)
+        if self._task_rows is None:  # (M, 7) int32: id, pickup and dropoff cell, pickup and dropoff (row, col)
+            self._task_rows = _frozen(np.column_stack([tk.ids, tk.pickup_cells, tk.dropoff_cells, tk.pickups,
+                                                       tk.dropoffs]).astype(np.int32))
+        ids = np.flatnonzero(self.assigned < 0)
+        rows = _frozen(self._task_rows[ids])
+        tasks = TaskSet(rows[:, 0], _frozen(tk.kinds[ids]), rows[:, 1], rows[:, 2], rows[:, 3:5], rows[:, 5:7])
+        w = self._width
+        per_amr = _frozen(np.array([self._cells, self.task_of, [c // w for c in self._cells],
+                                    [c % w for c in self._cells]], dtype=np.int32))  # (4, n)
+        timers = _frozen(np.array([self.hold_until, self.handling_until, self.parked_at, self._moved,
+                                   self._held_steps], dtype=np.int64))  # (5, n)
         return DispatchRequest(
             time=t,
             amr=self._queue[0],
-            positions=_frozen(positions),
-            cells=_frozen(cells),
+            positions=per_amr[2:].T,
+            cells=per_amr[0],
             states=_frozen(np.array(self.state, dtype=np.int8)),
             held=_frozen(self.held()),
             routes=tuple(self._remaining_rc(i) for i in range(self._n)),
@@ -724,12 +732,12 @@ class Simulation:
             route_table=self.routes,
             config=self.config,
             seed=self.seed,
-            hold_until=_frozen(np.array(self.hold_until, dtype=np.int64)),
-            handling_until=_frozen(np.array(self.handling_until, dtype=np.int64)),
-            task_of=_frozen(np.array(self.task_of, dtype=np.int32)),
-            parked_at=_frozen(np.array(self.parked_at, dtype=np.int64)),
-            amr_distance=_frozen(self.amr_distance),
-            amr_hold_steps=_frozen(self.amr_hold),
+            hold_until=timers[0],
+            handling_until=timers[1],
+            task_of=per_amr[1],
+            parked_at=timers[2],
+            amr_distance=timers[3],
+            amr_hold_steps=timers[4],
             all_tasks=self.tasks,
             assigned=_frozen(self.assigned.copy()),
             delivery_times=_frozen(self.delivery_time.copy()),
