@@ -1,10 +1,12 @@
-"""Generate the shipped maps ``maps/S1.txt`` and ``maps/S2.txt``.
+"""Generate the shipped maps ``maps/S1.txt``, ``maps/S2.txt`` and ``maps/W500.txt``.
 
 The paper's Figure 2 is not available, so both maps are reconstructions of what
 its text says (README, "Maps"): S1 a LiDAR-mapped real building, irregular,
 with about 2 aisles and 1 dock area; S2 a regular virtual layout with about 4
 aisles and 2 dock areas. The geometry parameters below were chosen by
-calibration (``benchmarks/calibrate.py``). The output is deterministic.
+calibration (``benchmarks/calibrate.py``). ``W500`` is not from the paper: a
+500 x 500 ft example (2,000 shelf locations, 40 docks) for scaling studies
+(``benchmarks/sim_scaling.py``). The output is deterministic.
 
 Usage: ``python tools/make_maps.py [--out maps]``
 """
@@ -131,6 +133,38 @@ def make_s1(
     return grid
 
 
+def make_w500(
+    size: int = 500,
+    band_tops: tuple[int, int] = (40, 270),
+    band_length: int = 202,
+    blocks: int = 11,
+    block_width: int = 30,
+    aisle_width: int = 6,
+    shelf_spacing: int = 4,
+    dock_row: int = 490,
+    dock_centres: tuple[int, ...] = (100, 200, 300, 400),
+    dock_count: int = 10,
+    dock_spacing: int = 3,
+) -> np.ndarray:
+    """W500 (not from the paper): two bands of rack blocks, 20 aisles, 2,000 shelf locations, 4 dock areas of 10."""
+    grid = np.full((size, size), ".", dtype="<U1")
+    grid[[0, -1], :] = "#"
+    grid[:, [0, -1]] = "#"
+    left = (size - blocks * block_width - (blocks - 1) * aisle_width) // 2
+    for top in band_tops:
+        rows = slice(top, top + band_length)
+        for b in range(blocks):
+            c0 = left + b * (block_width + aisle_width)
+            grid[rows, c0 : c0 + block_width] = "#"
+            if b < blocks - 1:
+                a0, a1 = c0 + block_width, c0 + block_width + aisle_width - 1
+                for r in range(top + 1, top + band_length - 1, shelf_spacing):
+                    grid[r, a0] = grid[r, a1] = "S"
+    for centre in dock_centres:
+        _docks(grid, dock_row, centre, dock_count, dock_spacing)
+    return grid
+
+
 def render(grid: np.ndarray, header: dict[str, str]) -> str:
     lines = [f"{k}: {v}" for k, v in header.items()] + [""] + ["".join(row) for row in grid]
     return "\n".join(lines) + "\n"
@@ -155,14 +189,24 @@ S1_HEADER = {
 }
 
 
+W500_HEADER = {
+    "name": "W500",
+    "source": "warehouse_marl example map, not from the paper; tools/make_maps.py",
+    "notes": "500 x 500 ft: two bands of 11 rack blocks 30 ft wide and 202 ft long, 20 aisles 6 ft wide with shelf "
+    "locations every 4 ft on both faces (2,000), 4 dock areas of 10 dock locations 3 ft apart near the bottom "
+    "wall (40); for scaling studies, uncalibrated",
+}
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parent.parent / "maps",
-                        help="folder to write S1.txt and S2.txt into")
+                        help="folder to write S1.txt, S2.txt and W500.txt into")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "S1.txt").write_text(render(make_s1(), S1_HEADER))
     (args.out / "S2.txt").write_text(render(make_s2(), S2_HEADER))
+    (args.out / "W500.txt").write_text(render(make_w500(), W500_HEADER))
 
 
 if __name__ == "__main__":

@@ -1,6 +1,10 @@
 """Scenarios: a map, a fleet and the rules, under a versioned id.
 
-``S1A2-v0``, ``S2A3-v0`` and ``S2A4-v0`` are the paper's three. Each carries
+``S1A2-v0``, ``S2A3-v0`` and ``S2A4-v0`` are the paper's three (``scenario_ids()``).
+``W500A50-v0`` is an example scenario, not from the paper, for scaling studies
+(``example_scenario_ids()``): a 500 x 500 ft map and 50 AMRs; ``get_scenario``
+finds it too, but the benchmark's seed sets, leaderboard and env tests are the
+paper's three. Each carries
 its map file's sha256, so every number reported for it is tied to exact map
 bytes; any change to a map or a rule gets a new version.
 """
@@ -94,19 +98,26 @@ class Scenario:
 
 
 _SCENARIOS: dict[str, Scenario] = {}
+_EXAMPLES: dict[str, Scenario] = {}  # not from the paper: found by get_scenario, not listed by scenario_ids
 
 
-def register_scenario(scenario: Scenario) -> Scenario:
-    """Add a scenario to the registry (an id may be registered once)."""
-    if scenario.id in _SCENARIOS and _SCENARIOS[scenario.id] != scenario:
+def register_scenario(scenario: Scenario, *, example: bool = False) -> Scenario:
+    """Add a scenario to the registry (an id may be registered once); ``example``: not a benchmark scenario."""
+    registry = _EXAMPLES if example else _SCENARIOS
+    if scenario.id in {**_SCENARIOS, **_EXAMPLES} and registry.get(scenario.id) != scenario:
         raise ValueError(f"scenario {scenario.id!r} is already registered differently")
-    _SCENARIOS[scenario.id] = scenario
+    registry[scenario.id] = scenario
     return scenario
 
 
 def scenario_ids() -> list[str]:
-    """Registered scenario ids, sorted."""
+    """Registered benchmark scenario ids (the paper's), sorted."""
     return sorted(_SCENARIOS)
+
+
+def example_scenario_ids() -> list[str]:
+    """Registered example scenario ids (not from the paper), sorted."""
+    return sorted(_EXAMPLES)
 
 
 def get_scenario(name: str) -> Scenario:
@@ -115,12 +126,13 @@ def get_scenario(name: str) -> Scenario:
     Raises:
         KeyError: Unknown name; the message lists the registered ids.
     """
-    by_id = {sid.lower(): s for sid, s in _SCENARIOS.items()}
+    every = {**_SCENARIOS, **_EXAMPLES}
+    by_id = {sid.lower(): s for sid, s in every.items()}
     if name.lower() in by_id:
         return by_id[name.lower()]
-    versions = [s for s in _SCENARIOS.values() if s.name.lower() == name.lower()]
+    versions = [s for s in every.values() if s.name.lower() == name.lower()]
     if not versions:
-        raise KeyError(f"unknown scenario {name!r}; registered: {', '.join(scenario_ids())}")
+        raise KeyError(f"unknown scenario {name!r}; registered: {', '.join(scenario_ids() + example_scenario_ids())}")
     return max(versions, key=lambda s: int(s.id.rpartition("-v")[2]))
 
 
@@ -155,3 +167,11 @@ S2A3 = register_scenario(Scenario("S2A3-v0", "S2.txt", S2_SHA256, SimConfig(num_
                                   "S2 (regular virtual layout), 3 AMRs"))
 S2A4 = register_scenario(Scenario("S2A4-v0", "S2.txt", S2_SHA256, SimConfig(num_amrs=4, traffic=V0_TRAFFIC),
                                   "S2 (regular virtual layout), 4 AMRs"))
+
+W500_SHA256 = "0649a841af158204193abf4d7a90156cb2eb314fafc46695ae72d0f9da5938cf"
+
+W500A50 = register_scenario(
+    Scenario("W500A50-v0", "W500.txt", W500_SHA256, SimConfig(num_amrs=50, num_tasks=200, traffic=V0_TRAFFIC),
+             "example, not from the paper: W500 (500 x 500 ft, 2,000 shelf locations, 40 docks), 50 AMRs, 200 tasks"),
+    example=True,
+)

@@ -753,7 +753,7 @@ def mission_at(request: DispatchRequest) -> tuple[Mission, np.ndarray, np.ndarra
         return -(-np.asarray(cells, dtype=np.int64) // speed)
 
     def dist(goals, sources):  # grid steps from each source cell to each goal cell (a shelf or dock)
-        return table.target_dist[table.target_index[goals], sources].astype(np.int64)
+        return table.distances(goals, sources).astype(np.int64)
 
     service = config.load_steps + steps(dist(tasks.dropoff_cells, tasks.pickup_cells)) + config.unload_steps
     floor = int(request.delivery_times.max(initial=0))

@@ -1,19 +1,43 @@
-"""Shortest routes on a map: BFS distance fields, precomputed once per map.
+"""Shortest routes on a map: BFS distance fields, within a memory budget.
 
-Every shelf and dock location gets a distance field (grid steps from every cell
-to it) and a next-hop table, computed together by one batched BFS and cached for
-the life of the process. Routes to other cells (policy waypoints) get the same
-tables on first use. A route always takes, among the neighbours one step closer
-to the goal, the first in the order N, S, W, E, so routes are deterministic.
+A goal's distance field (grid steps from every cell to it) and next-hop table
+cost 8 bytes a cell. On a map where the fields of every shelf and dock location
+fit a quarter of the budget (the paper's maps: about 25 MB), they are computed
+together by one batched BFS at construction and kept as one dense table
+(``target_dist``); any other goal (policy waypoints) is computed on first use.
+On a larger map each goal's field is computed on first use and kept in a
+least-recently-used cache that holds at most the budget. A route always takes,
+among the neighbours one step closer to the goal, the first in the order N, S,
+W, E, so routes are deterministic and the same either way.
+
+The budget is :data:`ROUTE_MEMORY_BYTES`, or the environment variable
+``WAREHOUSE_MARL_ROUTE_MEMORY`` (bytes, or with a K, M or G suffix), or the
+``memory_budget`` argument of :class:`RouteTable`.
 """
 
 from __future__ import annotations
+
+import os
 
 import numpy as np
 
 from warehouse_marl.core.grid import WarehouseMap
 
 UNREACHABLE = -1
+
+
+def _frozen(array: np.ndarray) -> np.ndarray:
+    array.setflags(write=False)
+    return array
+
+ROUTE_MEMORY_BYTES = 512 << 20
+"""Default memory budget of one map's distance fields: 512 MiB."""
+
+MIN_CACHED_FIELDS = 8
+"""Fields the cache must be able to hold at once; a map whose fields are too large for that is refused."""
+
+FIELD_BYTES_PER_CELL = 8  # int32 distance + int32 next hop
+_DENSE_BUILD_FACTOR = 2.5  # peak of the batched BFS over its output (its temporaries)
 
 ROUTE_CACHE_CELLS = 1_000_000
 """Cells of recently used routes a :class:`RouteTable` keeps (least recently used first out), about 40 MB."""
@@ -39,15 +63,23 @@ def bfs_fields(wmap: WarehouseMap, goals: np.ndarray) -> tuple[np.ndarray, np.nd
     frontier = np.arange(num_goals, dtype=np.int64) * num_cells + goals
     flat[frontier] = 0
     nbrs = wmap.neighbours.astype(np.int64)
+    # A cell reached twice in one level is kept once: each copy writes its position into ``slot`` and the copy
+    # whose position stuck survives (a linear-time dedup; np.unique's sort dominated large maps).
+    slot = np.empty(flat.size, dtype=np.int64)
     level = 0
     while len(frontier):
         level += 1
-        goal_base, cells = np.divmod(frontier, num_cells)
-        cand = nbrs[cells]  # (F, 4)
-        codes = (goal_base * num_cells)[:, None] + cand
-        codes = codes[cand >= 0]
+        if num_goals == 1:
+            cand = nbrs[frontier]  # (F, 4)
+            codes = cand[cand >= 0]
+        else:
+            goal_base, cells = np.divmod(frontier, num_cells)
+            cand = nbrs[cells]  # (F, 4)
+            codes = ((goal_base * num_cells)[:, None] + cand)[cand >= 0]
         codes = codes[flat[codes] == UNREACHABLE]
-        frontier = np.unique(codes)
+        positions = np.arange(len(codes))
+        slot[codes] = positions
+        frontier = codes[slot[codes] == positions]
         flat[frontier] = level
     # Next hop: the first neighbour (N, S, W, E) whose distance is one less.
     next_hop = np.full((num_goals, num_cells), UNREACHABLE, dtype=np.int32)
@@ -63,6 +95,30 @@ def bfs_fields(wmap: WarehouseMap, goals: np.ndarray) -> tuple[np.ndarray, np.nd
     return dist, next_hop
 
 
+class RouteBudgetError(MemoryError):
+    """A map's route fields cannot fit the memory budget; the message says how to raise it."""
+
+
+def _parse_bytes(text: str) -> int:
+    scale = {"K": 1 << 10, "M": 1 << 20, "G": 1 << 30}.get(text.strip()[-1:].upper(), 1)
+    return int(float(text.strip().rstrip("kKmMgGbB") or "nan") * scale)
+
+
+def memory_budget() -> int:
+    """The route memory budget in bytes: ``WAREHOUSE_MARL_ROUTE_MEMORY`` if set, else :data:`ROUTE_MEMORY_BYTES`."""
+    text = os.environ.get("WAREHOUSE_MARL_ROUTE_MEMORY")
+    if not text:
+        return ROUTE_MEMORY_BYTES
+    try:
+        return _parse_bytes(text)
+    except ValueError:
+        raise ValueError(f"WAREHOUSE_MARL_ROUTE_MEMORY must be bytes, e.g. 2G or 536870912, got {text!r}") from None
+
+
+def _mb(num_bytes: float) -> str:
+    return f"{num_bytes / 2**20:,.1f} MB"
+
+
 class RouteTable:
     """Distances and shortest routes on one map, cached per goal cell.
 
@@ -70,13 +126,49 @@ class RouteTable:
     simulation on the map in the process.
 
     ``table.distance(src, goal)`` is one array lookup; ``table.route(src, goal)``
-    follows the next-hop table. Shelf and dock locations are precomputed in one
-    batch at construction; any other goal is computed on first use.
+    follows the next-hop table; ``table.distances(goals, sources)`` works on any
+    map. On a small map (``dense``) shelf and dock locations are precomputed in
+    one batch at construction and stacked in ``target_dist``; on a large map
+    ``target_dist`` is ``None`` and fields are computed on first use and cached
+    within the budget.
+
+    Args:
+        wmap: The map.
+        memory_budget: Bytes the fields may use (default: :func:`memory_budget`).
+
+    Raises:
+        RouteBudgetError: Before any work, if not even :data:`MIN_CACHED_FIELDS`
+            fields fit the budget.
     """
 
-    def __init__(self, wmap: WarehouseMap):
+    def __init__(self, wmap: WarehouseMap, memory_budget: int | None = None):
         self.map = wmap
+        budget = globals()["memory_budget"]() if memory_budget is None else int(memory_budget)
+        self.memory_budget = budget
+        field_bytes = wmap.num_cells * FIELD_BYTES_PER_CELL
         targets = np.concatenate([wmap.shelf_cells, wmap.dock_cells])
+        height, width = wmap.shape
+        if MIN_CACHED_FIELDS * field_bytes > budget:
+            raise RouteBudgetError(
+                f"map {wmap.name!r} ({height}x{width}, {wmap.num_cells:,} cells): its route fields need at least "
+                f"{_mb(MIN_CACHED_FIELDS * field_bytes)} ({MIN_CACHED_FIELDS} goals x {_mb(field_bytes)}; all "
+                f"{len(targets):,} shelf and dock locations: {_mb(len(targets) * field_bytes)}), over the route "
+                f"memory budget of {_mb(budget)}; raise it with WAREHOUSE_MARL_ROUTE_MEMORY=4G (or "
+                f"RouteTable(wmap, memory_budget=...))"
+            )
+        self._lru: dict[int, None] = {}  # goals whose fields were computed on demand, least recently used first
+        self._lru_bytes = 0
+        self._field_bytes = field_bytes
+        # Recently used routes, (src, goal) -> path, oldest first; re-inserted on use (LRU).
+        self._paths: dict[tuple[int, int], tuple[np.ndarray, list[int], list[int]]] = {}
+        self._path_cells = 0
+        self.dense = len(targets) * field_bytes * _DENSE_BUILD_FACTOR <= budget / 4
+        if not self.dense:
+            self._dist: dict[int, np.ndarray] = {}
+            self._hop: dict[int, np.ndarray] = {}
+            self.target_index = _frozen(np.full(wmap.num_cells, -1, dtype=np.int32))
+            self.target_dist = None
+            return
         dist, hop = bfs_fields(wmap, targets)
         # Read-only before any view is taken, so the per-goal views handed out are read-only too:
         # the table is shared by every simulation (and fork) in the process.
@@ -90,19 +182,57 @@ class RouteTable:
         target_index.setflags(write=False)
         self.target_index = target_index
         self.target_dist = dist  # (num_targets, num_cells) int32
-        # Recently used routes, (src, goal) -> path, oldest first; re-inserted on use (LRU).
-        self._paths: dict[tuple[int, int], tuple[np.ndarray, list[int], list[int]]] = {}
-        self._path_cells = 0
+        self._pinned = len(self._dist)  # the dense table's fields are never evicted
 
     def field(self, goal: int) -> np.ndarray:
         """``(num_cells,) int32`` grid steps from every cell to ``goal``."""
         goal = int(goal)
-        if goal not in self._dist:
+        field = self._dist.get(goal)
+        if field is None:
             dist, hop = bfs_fields(self.map, np.array([goal]))
             dist.setflags(write=False)
             hop.setflags(write=False)
-            self._dist[goal], self._hop[goal] = dist[0], hop[0]
-        return self._dist[goal]
+            budget = self.memory_budget - (self._pinned * self._field_bytes if self.dense else 0)
+            while self._lru and self._lru_bytes + self._field_bytes > budget:
+                old = next(iter(self._lru))
+                del self._lru[old], self._dist[old], self._hop[old]
+                self._lru_bytes -= self._field_bytes
+            field = self._dist[goal] = dist[0]
+            self._hop[goal] = hop[0]
+            self._lru_bytes += self._field_bytes
+            self._lru[goal] = None
+        elif goal in self._lru:  # most recently used now
+            del self._lru[goal]
+            self._lru[goal] = None
+        return field
+
+    def distances(self, goals, sources) -> np.ndarray:
+        """Grid steps from each source cell to each goal cell (broadcast), ``UNREACHABLE`` where none.
+
+        On a dense table with shelf and dock goals this is one gather of
+        ``target_dist``; otherwise one field per distinct goal, or, for a
+        single source, the source's own field (routes are undirected).
+        """
+        goals = np.asarray(goals, dtype=np.int64)
+        sources = np.asarray(sources, dtype=np.int64)
+        if self.dense:
+            index = self.target_index[goals]
+            if (index >= 0).all():
+                return self.target_dist[index, sources]
+        if sources.ndim == 0:
+            return self.field(int(sources))[goals]
+        goals, sources = np.broadcast_arrays(goals, sources)
+        out = np.empty(goals.shape, dtype=np.int32)
+        for goal in np.unique(goals).tolist():
+            at = goals == goal
+            out[at] = self.field(goal)[sources[at]]
+        return out
+
+    def max_distance(self) -> int:
+        """The largest finite distance to a shelf or dock (dense), else a bound on it (the passable cells)."""
+        if self.dense:
+            return int(self.target_dist.max())
+        return int(self.map.passable.sum())
 
     def distance(self, src: int, goal: int) -> int:
         """Grid steps of the shortest route from ``src`` to ``goal`` (-1 if none)."""

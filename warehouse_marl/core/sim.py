@@ -205,8 +205,7 @@ class DispatchRequest:
 
     def distances_to_pickups(self) -> np.ndarray:
         """``(M,) int32`` grid steps from the requesting AMR to each task's pickup."""
-        table = self.route_table
-        return table.target_dist[table.target_index[self.tasks.pickup_cells], self.cells[self.amr]]
+        return self.route_table.distances(self.tasks.pickup_cells, int(self.cells[self.amr]))
 
     def fork(self) -> Simulation:
         """A new simulation positioned at this request, built from the request alone.
@@ -482,8 +481,7 @@ class Simulation:
     def std_choice(self) -> int:
         """STD's task for the pending request: the nearest pickup by grid steps, ties to the lowest id."""
         ids = np.flatnonzero(self.assigned < 0)
-        table = self.routes
-        dist = table.target_dist[table.target_index[self.tasks.pickup_cells[ids]], self._cells[self._queue[0]]]
+        dist = self.routes.distances(self.tasks.pickup_cells[ids], self._cells[self._queue[0]])
         return int(ids[dist.argmin()])
 
     @property

@@ -294,7 +294,7 @@ class WarehouseAecEnv(pettingzoo.AECEnv):
         height, width = self.map.shape
         self._row_scale = 1.0 / max(height - 1, 1)
         self._col_scale = 1.0 / max(width - 1, 1)
-        self._dist_scale = 1.0 / max(int(self.routes.target_dist.max()), 1)
+        self._dist_scale = 1.0 / max(self.routes.max_distance(), 1)
         self._handling_scale = 1.0 / max(config.load_steps, config.unload_steps, 1)
         self._hold_scale = 1.0 / max(config.traffic.hold_steps, 1)
         self._max_time = config.max_steps / TIME_SCALE
@@ -582,9 +582,7 @@ class WarehouseAecEnv(pettingzoo.AECEnv):
         if len(ids):
             slots = out[self._task_start :].reshape(self.max_tasks, self._num_task_features)
             slots[ids] = self._static_tasks[ids]
-            table = self.routes
-            pickups = tasks.pickup_cells[ids]
-            dist = table.target_dist[table.target_index[pickups], sim.pos[i]]
+            dist = self.routes.distances(tasks.pickup_cells[ids], int(sim.pos[i]))
             slots[ids, 6] = np.minimum(dist * self._dist_scale, 1.0)
             slots[ids, 8] = t / TIME_SCALE
         return out
@@ -600,7 +598,7 @@ class WarehouseAecEnv(pettingzoo.AECEnv):
         static[:, 3] = tasks.pickups[:, 1] * self._col_scale
         static[:, 4] = tasks.dropoffs[:, 0] * self._row_scale
         static[:, 5] = tasks.dropoffs[:, 1] * self._col_scale
-        carry = table.target_dist[table.target_index[tasks.dropoff_cells], tasks.pickup_cells]
+        carry = table.distances(tasks.dropoff_cells, tasks.pickup_cells)
         static[:, 7] = np.minimum(carry * self._dist_scale, 1.0)
         return static
 

@@ -374,7 +374,7 @@ def nearest_pickup_field(wmap: WarehouseMap, pickups: np.ndarray) -> np.ndarray:
     table = route_table(wmap)
     pickups = np.asarray(pickups, dtype=np.int64)
     index = table.target_index[pickups]
-    if (index >= 0).all():
+    if table.dense and (index >= 0).all():
         fields = table.target_dist[index]
     else:
         fields = bfs_fields(wmap, pickups)[0]
