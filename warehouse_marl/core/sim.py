@@ -88,7 +88,7 @@ _EMPTY_ROUTE = _frozen(np.empty(0, np.int64))
 
 _SWEEP_FROM = 12  # fleets larger than this find the pairs that can meet by a sweep, not by testing all pairs
 
-_PENDING = object()  # stands for the request run_std does not build
+_PENDING = object()  # a request is pending but not built yet (built when read: run_std never reads it)
 
 _forks_made = 0  # this process's forks, for the harness's look-ahead count (fork_count)
 
@@ -334,6 +334,7 @@ class Simulation:
         self._radius = float(config.traffic.radius_ft)
         self._radius2 = config.traffic.radius_ft**2
         self._pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+        self._can_ignore = "ignore" in (config.traffic.handling_contacts, config.traffic.parked_contacts)
         # Per-AMR state: short Python lists (scalar logic on a handful of AMRs beats numpy's call overhead).
         self._cells = starts.tolist()  # flat cell per AMR (``pos`` is the array view of it)
         self.state = [AmrState.IDLE] * n
@@ -367,9 +368,8 @@ class Simulation:
         self._queue: list[int] = []
         self.done = False
         self.truncated = False
-        self.request: DispatchRequest | None = None
-        self._build_requests = True  # False inside run_std: requests nobody reads are not built
-        self.advance()
+        self._request: DispatchRequest | object | None = None  # None, _PENDING or the built request
+        self._advance(None)
 
     # Mutable state that a fork copies; everything else (map, route table, config, tasks, the
     # route arrays, the pending request) is read-only and shared.
@@ -414,6 +414,7 @@ class Simulation:
         sim._radius = float(config.traffic.radius_ft)
         sim._radius2 = config.traffic.radius_ft**2
         sim._pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+        sim._can_ignore = "ignore" in (config.traffic.handling_contacts, config.traffic.parked_contacts)
         sim._cells = request.cells.tolist()
         sim.state = [AmrState(int(s)) for s in request.states]
         sim.task_of = request.task_of.tolist()
@@ -441,8 +442,7 @@ class Simulation:
         sim._boundary_done = int(request.time)
         sim._queue = list(request.queue)
         sim.done = sim.truncated = False
-        sim.request = request
-        sim._build_requests = True
+        sim._request = request
         return sim
 
     # ----------------------------------------------------------------- public API
@@ -467,15 +467,9 @@ class Simulation:
         the simulation's own arrays without building a :class:`DispatchRequest`
         per decision: the fast path of look-ahead dispatchers whose base policy is STD.
         """
-        self.advance()
-        self._build_requests = False
-        try:
-            while self.request is not None:
-                self.dispatch(self.std_choice())
-        finally:
-            self._build_requests = True
-            if self.request is _PENDING:  # stopped by an exception: pose the pending request properly
-                self.request = self._make_request(self.time)
+        self._advance(None)
+        while self._request is not None:
+            self._dispatch(self.std_choice(), None)
         return self.metrics()
 
     def std_choice(self) -> int:
@@ -488,6 +482,14 @@ class Simulation:
     def time(self) -> int:
         """The current boundary time, or the step in progress."""
         return self.substep // self._speed
+
+    @property
+    def request(self) -> DispatchRequest | None:
+        """The pending dispatch request, or ``None`` (running, or done). Built on first read."""
+        request = self._request
+        if request is _PENDING:
+            request = self._request = self._make_request(self.time)
+        return request
 
     @property
     def pos(self) -> np.ndarray:
@@ -525,7 +527,11 @@ class Simulation:
                 waypoints are not passable ``(row, col)`` cells reachable in
                 order. Nothing changes.
         """
-        if self.request is None:
+        self._dispatch(decision, until)
+        return self.request
+
+    def _dispatch(self, decision: int | Decision, until: int | None) -> None:
+        if self._request is None:
             raise RuntimeError("no dispatch request is pending")
         task, waypoints = self._validate(decision)
         amr = self._queue[0]
@@ -546,24 +552,27 @@ class Simulation:
         self._set_route(amr, AmrState.TO_PICKUP, path)
         if not len(path[0]):
             self._start_handling(amr, t)
-        self.request = None
-        return self.advance(until)
+        self._request = None
+        self._advance(until)
 
     def advance(self, until: int | None = None) -> DispatchRequest | None:
         """Run until the next dispatch request, the end, or boundary ``until``."""
+        self._advance(until)
+        return self.request
+
+    def _advance(self, until: int | None) -> None:
         speed = self._speed
-        while not self.done and self.request is None:
+        while not self.done and self._request is None:
             t, sub = divmod(self.substep, speed)
             if sub == 0:
                 if self._boundary_done < t:
                     self._boundary(t)
                 self._serve(t)
-                if self.request is not None or self.done:
+                if self._request is not None or self.done:
                     break
             if until is not None and self.substep >= until * speed:
                 break
             self._move(until)
-        return self.request
 
     def metrics(self) -> Metrics:
         """The replication's metrics (final once :attr:`done`)."""
@@ -700,7 +709,7 @@ class Simulation:
             self.parked_at[amr] = t
         if not self._queue:
             return
-        self.request = self._make_request(t) if self._build_requests else _PENDING
+        self._request = _PENDING
 
     def _make_request(self, t: int) -> DispatchRequest:
         """The read-only snapshot of the state at boundary ``t`` for the first queued AMR."""
@@ -814,6 +823,7 @@ class Simulation:
             ends[i] = min(span, len(rows[i]) - route_idx[i])
         here = [divmod(c, w) for c in self._cells]
         pairs = self._pairs if n <= _SWEEP_FROM else self._sweep(here, ends)
+        radius = self._radius
         near = []
         for pair in pairs:
             i, j = pair
@@ -823,6 +833,8 @@ class Simulation:
             (ri, ci), (rj, cj) = here[i], here[j]
             gap_r = abs(ri - rj) - e
             gap_c = abs(ci - cj) - e
+            if gap_r >= radius or gap_c >= radius:
+                continue
             gap_r = gap_r if gap_r > 0 else 0
             gap_c = gap_c if gap_c > 0 else 0
             if gap_r * gap_r + gap_c * gap_c < r2:
@@ -830,8 +842,9 @@ class Simulation:
         if not near:
             return span, []
         stop, first = span, {}
+        can_ignore = self._can_ignore
         for pair in near:
-            if self._mode(*pair) != "ignore":
+            if not can_ignore or self._mode(*pair) != "ignore":
                 k = self._first_contact(pair, ends, stop)
                 if k is not None:
                     first[pair] = k
