@@ -1,17 +1,21 @@
-"""Simulation speed: STD replications per second in one process, per paper scenario.
+"""Simulation speed: STD replications per second, the old simulator against the current one, in one process.
 
-For each scenario (S1A2, S2A3, S2A4), in one process:
+For each paper scenario (S1A2, S2A3, S2A4), pinned to one CPU core where the OS allows it:
 
-1. load the map and build its route table (BFS distance fields to every shelf
-   and dock location), timed on its own: it is built once per process and map,
-   so S2A4 reuses the table S2A3 built;
-2. run one warm-up replication (not timed);
-3. time ``--replications`` STD replications on the dev seeds (cycled when more
-   are asked for than the set holds; official seeds are not used here).
+1. load the map and build its route table, timed on its own (once per process and map: S2A4 reuses S2A3's);
+2. time STD replications on the dev seeds (cycled past 100) four ways, in alternating rounds so that load from
+   other processes hits all of them alike: ``old`` is ``benchmarks/legacy_sim.py`` (the simulator before the
+   issue #15 rewrite), ``new`` the current one; ``run(std)`` dispatches through a :class:`DispatchRequest` per
+   decision (what ``evaluate`` does), ``run_std`` without (what look-ahead forks do); each replication's
+   metrics must agree between old and new, or the benchmark fails;
+3. time ``Simulation.fork()`` mid-replication (after 5 decisions), old and new.
+
+The new simulator keeps recently used routes in a process-wide cache (:meth:`RouteTable.path`), as look-ahead
+forks reuse them; ``new, cold`` clears it before every replication, the worst case for a fresh seed.
 
 Usage::
 
-    python benchmarks/sim_speed.py                   # 200 replications per scenario
+    python benchmarks/sim_speed.py                   # 200 replications per scenario and way
     python benchmarks/sim_speed.py --replications 1000
     python benchmarks/sim_speed.py --quick           # smoke test: 3 replications
 """
@@ -19,59 +23,98 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
+import timeit
+from pathlib import Path
 from typing import Sequence
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 SCENARIOS = ("S1A2-v0", "S2A3-v0", "S2A4-v0")
 QUICK_REPLICATIONS = 3
+ROUNDS = 4  # alternating rounds per way
 
 
-def measure(scenario_id: str, replications: int, built_maps: set[str]) -> dict[str, float | int | bool]:
-    """Time the route-table build and ``replications`` STD replications of one scenario.
+def pin_to_one_core() -> str:
+    """Restrict this process to one CPU core (Linux); returns a note for the table's header."""
+    if hasattr(os, "sched_setaffinity"):
+        core = min(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {core})
+        return f"pinned to core {core}"
+    return "not pinned (no sched_setaffinity)"
 
-    Args:
-        scenario_id: A registered scenario id.
-        replications: Timed replications (after one warm-up).
-        built_maps: sha256 of the maps whose route table this process already
-            built; updated. Such a map's build time is reported as cached.
 
-    Returns:
-        ``{"scenario", "route_build_s", "route_cached", "replications", "seconds",
-        "reps_per_s", "ms_per_rep"}``.
-    """
-    from warehouse_marl.core import route_table
+def measure(scenario_id: str, replications: int, built_maps: set[str]) -> dict:
+    """Route-table build time, seconds per replication each way, and fork times, for one scenario."""
+    from legacy_sim import LegacySimulation
+
+    from warehouse_marl.core import Simulation, route_table
     from warehouse_marl.evaluation import all_seeds
-    from warehouse_marl.policies import make_policy
+    from warehouse_marl.policies import ShortestTravelDistance
     from warehouse_marl.scenarios import get_scenario
 
     scenario = get_scenario(scenario_id)
     start = time.perf_counter()
     wmap = scenario.load_map()
     cached = wmap.sha256 in built_maps
-    route_table(wmap)
+    table = route_table(wmap)
     built_maps.add(wmap.sha256)
     build = time.perf_counter() - start
+    config = scenario.config
+    dev = all_seeds(scenario.id, "dev")
+    seeds = [dev[i % len(dev)] for i in range(replications)]
 
-    seeds = all_seeds(scenario.id, "dev")
-    scenario.run(make_policy("std"), seeds[-1])  # warm-up
-    start = time.perf_counter()
-    for i in range(replications):
-        scenario.run(make_policy("std"), seeds[i % len(seeds)])
-    seconds = time.perf_counter() - start
-    return {
-        "scenario": scenario.id,
-        "route_build_s": build,
-        "route_cached": cached,
-        "replications": replications,
-        "seconds": seconds,
-        "reps_per_s": replications / seconds,
-        "ms_per_rep": 1000.0 * seconds / replications,
-    }
+    def old_run(seed):
+        return LegacySimulation(wmap, config, seed).run(ShortestTravelDistance())
+
+    def new_run(seed):
+        return Simulation(wmap, config, seed).run(ShortestTravelDistance())
+
+    def old_std(seed):
+        return LegacySimulation(wmap, config, seed).run_std()
+
+    def new_std(seed):
+        return Simulation(wmap, config, seed).run_std()
+
+    def new_cold(seed):
+        table._paths.clear()
+        table._path_cells = 0
+        return Simulation(wmap, config, seed).run_std()
+
+    ways = {"old run(std)": old_run, "new run(std)": new_run, "old run_std": old_std, "new run_std": new_std,
+            "new run_std, cold": new_cold}
+    for seed in seeds[:3]:  # warm-up, and the check that both simulators agree
+        results = {way(seed).summary().__repr__() for way in ways.values()}
+        if len(results) != 1:
+            raise AssertionError(f"{scenario.id} seed {seed}: the simulators disagree: {results}")
+    seconds = dict.fromkeys(ways, 0.0)
+    chunks = [seeds[k::ROUNDS] for k in range(ROUNDS)]
+    for chunk in chunks:
+        for name, way in ways.items():
+            start = time.perf_counter()
+            for seed in chunk:
+                way(seed)
+            seconds[name] += time.perf_counter() - start
+    for seed in seeds[: min(20, replications)]:
+        if old_std(seed).summary() != new_std(seed).summary():
+            raise AssertionError(f"{scenario.id} seed {seed}: the simulators disagree")
+
+    forks = {}
+    for name, cls in (("old", LegacySimulation), ("new", Simulation)):
+        sim = cls(wmap, config, seeds[0])
+        for _ in range(5):
+            sim.dispatch(ShortestTravelDistance()(sim.request))
+        sim.advance(until=sim.time + 2)  # mid-replication, between requests
+        number = 2000
+        forks[name] = min(timeit.repeat(sim.fork, number=number, repeat=3)) / number
+    return {"scenario": scenario.id, "route_build_s": build, "route_cached": cached, "replications": replications,
+            "seconds": seconds, "fork_s": forks}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the benchmark and print its table.
+    """Run the benchmark and print its tables.
 
     Args:
         argv: Arguments without the program name (default: ``sys.argv[1:]``).
@@ -81,14 +124,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     parser = argparse.ArgumentParser(
         prog="sim_speed.py",
-        description="STD replications per second in one process, per paper scenario (dev seeds, after a warm-up).",
+        description="STD replications per second, old simulator against new, one process (dev seeds).",
     )
     parser.add_argument(
         "--replications",
         type=int,
         default=200,
         metavar="N",
-        help="timed replications per scenario, after one warm-up; dev seeds, cycled past 100 (default: 200)",
+        help="timed replications per scenario and way, after a warm-up; dev seeds, cycled past 100 (default: 200)",
     )
     parser.add_argument(
         "--quick", action="store_true", help=f"smoke test: {QUICK_REPLICATIONS} replications per scenario"
@@ -97,26 +140,44 @@ def main(argv: Sequence[str] | None = None) -> int:
     replications = QUICK_REPLICATIONS if args.quick else args.replications
     if replications < 1:
         parser.error(f"--replications must be >= 1, got {replications}")
+    pinned = pin_to_one_core()
 
-    header = ("scenario", "route table (s)", "replications", "time (s)", "reps/s", "ms/rep")
     from warehouse_marl.core import MapError
 
-    rows = []
+    results = []
     built_maps: set[str] = set()
     for sid in SCENARIOS:
         try:
-            r = measure(sid, replications, built_maps)
+            results.append(measure(sid, replications, built_maps))
         except MapError as exc:
             print(f"sim_speed.py: error: {sid}: {exc}", file=sys.stderr)
             return 1
+
+    print(f"STD, one process, {pinned}, Python {sys.version.split()[0]}; {replications} replications per scenario "
+          "and way, dev seeds; old: benchmarks/legacy_sim.py, new: warehouse_marl.core")
+    header = ("scenario", "route table (s)", "way", "reps/s", "ms/rep", "new/old")
+    rows = []
+    for r in results:
         build = "cached" if r["route_cached"] else f"{r['route_build_s']:.3f}"
-        rows.append((r["scenario"], build, str(r["replications"]), f"{r['seconds']:.3f}", f"{r['reps_per_s']:.1f}",
-                     f"{r['ms_per_rep']:.2f}"))
-    widths = [max(len(row[i]) for row in (header, *rows)) for i in range(len(header))]
-    print(f"STD, one process, Python {sys.version.split()[0]}; route table: map load + BFS build, once per map")
-    for row in (header, tuple("-" * w for w in widths), *rows):
-        print("  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(row, widths))))
+        sec = r["seconds"]
+        for way, total in sec.items():
+            kind = "run(std)" if "run(std)" in way else "run_std"
+            ratio = "" if way.startswith("old") else f"x{sec['old ' + kind] / total:.2f}"
+            rows.append((r["scenario"], build, way, f"{r['replications'] / total:.1f}",
+                         f"{1000 * total / r['replications']:.2f}", ratio))
+            build = ""
+    print_table(header, rows)
+    print()
+    print("Simulation.fork() mid-replication (best of 3 x 2,000)")
+    rows = [(r["scenario"], f"{1e6 * r['fork_s']['old']:.2f}", f"{1e6 * r['fork_s']['new']:.2f}") for r in results]
+    print_table(("scenario", "old (us)", "new (us)"), rows)
     return 0
+
+
+def print_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> None:
+    widths = [max(len(row[i]) for row in (header, *rows)) for i in range(len(header))]
+    for row in (header, tuple("-" * w for w in widths), *rows):
+        print("  ".join(c.ljust(w) if i in (0, 2) else c.rjust(w) for i, (c, w) in enumerate(zip(row, widths))))
 
 
 if __name__ == "__main__":

@@ -356,6 +356,7 @@ class Simulation:
         self.num_delivered = 0
         self._num_unassigned = m
         self._task_rows: np.ndarray | None = None  # the tasks as one int32 table, for requests (made on demand)
+        self._pickup_rows: np.ndarray | None = None  # each task's pickup row of the dense table (made on demand)
         # Contacts: the pairs (i < j) closer than the radius now; start contacts are not events.
         rows, cols = (v.tolist() for v in divmod(starts, self._width))
         self._contact = {(i, j) for i in range(n) for j in range(i + 1, n)
@@ -433,7 +434,7 @@ class Simulation:
         sim.delivery_time = request.delivery_times.copy()
         sim.num_delivered = int((sim.delivery_time >= 0).sum())
         sim._num_unassigned = int((sim.assigned < 0).sum())
-        sim._task_rows = None
+        sim._task_rows = sim._pickup_rows = None
         pairs_i, pairs_j = np.triu_indices(n, 1)
         sim._contact = set(zip(pairs_i[request.in_contact].tolist(), pairs_j[request.in_contact].tolist()))
         sim.events = []
@@ -475,7 +476,14 @@ class Simulation:
     def std_choice(self) -> int:
         """STD's task for the pending request: the nearest pickup by grid steps, ties to the lowest id."""
         ids = np.flatnonzero(self.assigned < 0)
-        dist = self.routes.distances(self.tasks.pickup_cells[ids], self._cells[self._queue[0]])
+        table = self.routes
+        if table.dense:  # one gather from the dense table (pickups are shelf or dock locations: all in it)
+            rows = self._pickup_rows
+            if rows is None:
+                rows = self._pickup_rows = table.target_index[self.tasks.pickup_cells]
+            dist = table.target_dist[rows[ids], self._cells[self._queue[0]]]
+        else:
+            dist = table.distances(self.tasks.pickup_cells[ids], self._cells[self._queue[0]])
         return int(ids[dist.argmin()])
 
     @property
@@ -682,12 +690,12 @@ class Simulation:
     def _boundary(self, t: int) -> None:
         """Arrivals, handling completions and dispatch requests at boundary ``t``."""
         self._boundary_done = t
-        n = self.config.num_amrs
+        n, state = self._n, self.state
         for i in range(n):
-            if self.state[i] in _TRAVELLING and self.route_idx[i] == len(self.route[i]):
+            if state[i] in _TRAVELLING and self.route_idx[i] == len(self._rows[i]):
                 self._start_handling(i, t)
         for i in range(n):
-            if self.state[i] in _HANDLING and self.handling_until[i] == t:
+            if state[i] in _HANDLING and self.handling_until[i] == t:
                 self._finish_handling(i, t)
         if t == 0:
             self._queue = [i for i in range(n) if self.state[i] == AmrState.IDLE]
