@@ -299,6 +299,22 @@ def _positive_number(unit: str) -> Callable[[str], float]:
 
 
 _positive_seconds = _positive_number("seconds")
+
+
+def _memory_size(text: str) -> int | None:
+    """argparse type: bytes, or with a K, M or G suffix (powers of 1024); ``none`` for no limit."""
+    if text.strip().lower() == "none":
+        return None
+    units = {"k": 1024, "m": 1024**2, "g": 1024**3}
+    body, scale = (text[:-1], units[text[-1].lower()]) if text and text[-1].lower() in units else (text, 1)
+    try:
+        value = float(body)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be bytes, or with a K, M or G suffix (e.g. 4G), or none; got {text!r}") \
+            from None
+    if not math.isfinite(value) or value * scale < 64 * 1024**2:
+        raise argparse.ArgumentTypeError(f"must be at least 64M, got {text}")
+    return int(value * scale)
 _positive_fps = _positive_number("frames per second")
 
 
@@ -326,7 +342,7 @@ def _add_leaderboard_dir(parser: argparse.ArgumentParser) -> None:
 
 
 def _add_submit_parser(sub) -> None:
-    from warehouse_marl.evaluation.sandbox import Limits  # light: the package import already loaded numpy
+    from warehouse_marl.evaluation.sandbox import DEFAULT_MEMORY_LIMIT, Limits  # light: numpy is loaded already
 
     defaults = Limits()
     su = sub.add_parser(
@@ -392,6 +408,14 @@ def _add_submit_parser(sub) -> None:
         default=defaults.total_s,
         metavar="SECONDS",
         help=f"wall-clock limit of the whole run of the policy (default: {defaults.total_s:g})",
+    )
+    su.add_argument(
+        "--memory-limit",
+        type=_memory_size,
+        default=DEFAULT_MEMORY_LIMIT,
+        metavar="BYTES",
+        help="address-space limit of each policy worker (RLIMIT_AS), e.g. 8G, or none; a policy that exceeds it is "
+        f"rejected (default: {DEFAULT_MEMORY_LIMIT // 1024**3}G)",
     )
     _add_leaderboard_dir(su)
     su.add_argument("--no-progress", action="store_true", help="do not show the progress bar (on stderr)")
@@ -710,14 +734,15 @@ def _cmd_submit(args: argparse.Namespace) -> int:
         if args.name is not None:
             submission.validate_name(args.name)
         if args.check:
-            blocks = submission.check(args.policy_file, args.weights, args.workers, limits, not args.no_progress)
+            blocks = submission.check(args.policy_file, args.weights, args.workers, limits, not args.no_progress,
+                                      memory_limit=args.memory_limit)
             sys.stdout.write(submission.format_check(blocks))
             return EXIT_OK
         if args.name is None:
             raise UsageError("--name NAME is required (or pass --check for a quick validation that writes nothing)")
         result = submission.submit(
             args.policy_file, args.name, args.weights, args.leaderboard_dir, args.workers, args.overwrite, limits,
-            not args.no_progress,
+            not args.no_progress, memory_limit=args.memory_limit,
         )
     except submission.SubmissionError as exc:
         raise UsageError(str(exc)) from None

@@ -1,46 +1,65 @@
-"""Run a user's policy file in separate processes, with time limits.
+"""Run a user's policy file in a separate, contained process, with time and memory limits.
 
 A submission is a Python file that defines ``make_policy(weights_path)``
 (``leaderboard/README.md`` documents the contract). :func:`run_policy_file`
-imports it in worker processes started with the ``spawn`` method (a clean
-interpreter: nothing of the parent's state leaks in), hands each worker one
-replication at a time over a pipe, and collects the paper's measures.
+splits the roles:
 
-The parent enforces the limits. Each worker writes what it is doing into a
-small shared array (phase, start time, decision number, time step, AMR)
-before every call into the user's code; the parent polls that array and kills
-a worker whose call has run past its limit. So a policy that loops forever in
-Python, sleeps, or blocks in C code is stopped all the same, and the message
-names the scenario, seed and decision. A policy that raises, returns
-something that is not an unassigned task id or a
-:class:`~warehouse_marl.core.Decision` with valid waypoints
-(:class:`~warehouse_marl.core.InvalidDecision`), or kills its own process is
-rejected the same way: :class:`SubmissionRejected`, with one line that says
+- The **parent** (this process) runs every replication's
+  :class:`~warehouse_marl.core.Simulation`, computes the measures and holds the
+  clock. For each dispatch request it sends the request to a worker and
+  applies the choice that comes back with ``sim.dispatch``, which validates it.
+- A **worker** (a process started with ``spawn``) imports the file and holds
+  only the policy. It receives each :class:`~warehouse_marl.core.DispatchRequest`
+  over a pipe, with the map and route table sent by reference (their sha256,
+  resolved from the worker's own copies) and every array made read-only, and
+  returns the choice as plain data, with the simulator forks the policy made
+  (its look-ahead, information and not a measure).
+
+So nothing a policy does in its own process (patching ``Simulation.metrics``,
+this module, or ``time.monotonic``) changes a measure or a time limit: the
+parent's clock times each call and kills a worker whose call runs past its
+limit. The parent reads the worker's messages with an unpickler that accepts no
+class at all.
+
+A worker is contained (:func:`_contain`): its own session and process group,
+killed as a group at the end and on every rejection (no child it spawned
+survives); an address-space limit (``RLIMIT_AS``, :data:`DEFAULT_MEMORY_LIMIT`);
+its stdout and stderr, at the file-descriptor level, to a log file in a scratch
+folder; a fresh empty working directory. The file and the weights are hashed
+before the run, and each worker runs its own copy of those exact bytes.
+
+A policy that raises, runs out of memory, returns something that is not an
+unassigned task id or a :class:`~warehouse_marl.core.Decision` with valid
+waypoints (:class:`~warehouse_marl.core.InvalidDecision`), or kills its own
+process is rejected: :class:`SubmissionRejected`, with one line that says
 where and what.
 
-This is isolation against mistakes, not a security sandbox: the file is
-ordinary Python run with the user's permissions.
+This is isolation, not a security sandbox: the worker runs with the user's
+permissions and can still read and write any file they can (the board itself,
+by its absolute path), use the network, or start a process in a new session.
+The guarantee is about the measures, the clock and the terminal.
 
 Results do not depend on the number of workers: every replication gets a
 fresh policy from ``make_policy`` and a generator from the replication's own
 policy stream, exactly as :meth:`warehouse_marl.core.Simulation.run` does, so a
 replication is a pure function of (policy file, scenario, seed).
-
-The harness also counts the policy's look-ahead: the simulator forks
-(:func:`warehouse_marl.core.fork_count`, read just before and after each
-``policy(request)`` call in the worker) and the decisions of every replication,
-as ``warehouse-marl evaluate`` does (:class:`warehouse_marl.evaluation.runner.CountedPolicy`).
 """
 
 from __future__ import annotations
 
+import copyreg
+import hashlib
 import importlib.util
 import inspect
+import io
 import math
 import multiprocessing
 import os
+import pickle
+import shutil
 import signal
 import sys
+import tempfile
 import threading
 import time
 import traceback
@@ -52,7 +71,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from warehouse_marl.core import InvalidDecision, fork_count
+from warehouse_marl.core import Decision, InvalidDecision, Simulation, WarehouseMap, fork_count, route_table
+from warehouse_marl.core.routing import RouteTable
 from warehouse_marl.scenarios import Scenario
 
 FACTORY_NAME = "make_policy"
@@ -61,7 +81,7 @@ FACTORY_NAME = "make_policy"
 MODULE_NAME = "warehouse_marl_submission"
 """The module name a submission file is imported under in a worker."""
 
-# What a worker is doing, as written into its shared marker (slot 0).
+# What a worker is doing, as the parent tracks it.
 PHASE_IDLE, PHASE_IMPORT, PHASE_MAKE, PHASE_RESET, PHASE_DECIDE = 0, 1, 2, 3, 4
 _PHASE_WORDS = {
     PHASE_IMPORT: "importing the file",
@@ -69,10 +89,6 @@ _PHASE_WORDS = {
     PHASE_RESET: "policy.reset(rng)",
     PHASE_DECIDE: "policy(request)",
 }
-# Marker slots: phase, start (time.monotonic(), system-wide on Linux, macOS and Windows), decision, t, amr.
-_M_PHASE, _M_START, _M_DECISION, _M_TIME, _M_AMR = range(5)
-_MARKER_SIZE = 5
-
 _POLL_S = 0.02  # how often the parent checks the limits while it waits for results
 _REPR_LIMIT = 160
 _MESSAGE_LIMIT = 400
@@ -128,11 +144,15 @@ class SandboxResult:
             gives them (``forks``: simulator forks made inside the policy's calls).
         truncated: Per scenario, how many replications hit ``max_steps``.
         wall_time_s: Wall-clock seconds of the whole run (workers' start included).
+        policy_sha256: The sha256 of the policy file's bytes as read before the run (the bytes that ran).
+        weights_sha256: The same of the weights file, ``None`` without one.
     """
 
     per_replication: list[list[dict]]
     truncated: list[int]
     wall_time_s: float
+    policy_sha256: str = ""
+    weights_sha256: str | None = None
 
 
 # --------------------------------------------------------------------------- messages
@@ -241,30 +261,13 @@ def load_policy_factory(policy_file: str | Path) -> Callable:
     return factory
 
 
-# --------------------------------------------------------------------------- one replication
-class _Marker:
-    """The worker's side of the shared marker array."""
-
-    def __init__(self, array) -> None:
-        self.array = array
-
-    def enter(self, phase: int, decision: int = 0, t: int = -1, amr: int = -1) -> None:
-        a = self.array
-        a[_M_DECISION], a[_M_TIME], a[_M_AMR] = decision, t, amr
-        a[_M_START] = time.monotonic()
-        a[_M_PHASE] = phase  # last: the parent reads the phase first
-
-    def leave(self) -> None:
-        self.array[_M_PHASE] = PHASE_IDLE
-
-
+# --------------------------------------------------------------------------- one replication, in process
 def run_replication(
     factory: Callable,
     weights_path: str | None,
     scenario: Scenario,
     seed: int,
     policy_file: str | None = None,
-    marker: _Marker | None = None,
 ) -> tuple[dict, bool]:
     """One replication of a submission's policy, checked decision by decision.
 
@@ -280,7 +283,6 @@ def run_replication(
         scenario: The scenario.
         seed: The replication seed.
         policy_file: The file, to locate exceptions in it.
-        marker: Where to record each call into the user's code (in a worker).
 
     Returns:
         ``({"seed", "traffic", "distance", "makespan", "mft", "forks", "decisions"}, truncated)``.
@@ -288,14 +290,12 @@ def run_replication(
     Raises:
         SubmissionRejected: The policy raised or returned an invalid choice.
     """
-    mark = marker if marker is not None else _Marker([0.0] * _MARKER_SIZE)
     sim = scenario.simulation(seed)
     name = Path(policy_file).name if policy_file else "policy"
 
     def fail(phase: int, what: str, decision: int = 0, t: int = -1, amr: int = -1) -> SubmissionRejected:
         return SubmissionRejected(f"{name}: {where(scenario.id, seed, decision, t, amr, phase)}: {what}")
 
-    mark.enter(PHASE_MAKE)
     try:
         policy = factory(weights_path)
     except BaseException as exc:
@@ -311,7 +311,6 @@ def run_replication(
     except BaseException as exc:
         raise fail(PHASE_MAKE, f"reading policy.reset raised {describe_exception(exc, policy_file)}")
     if callable(reset):
-        mark.enter(PHASE_RESET)
         try:
             reset(np.random.default_rng(sim.policy_seed))
         except BaseException as exc:
@@ -321,7 +320,6 @@ def run_replication(
         decision += 1
         request = sim.request
         t, amr = int(request.time), int(request.amr)
-        mark.enter(PHASE_DECIDE, decision, t, amr)
         before = fork_count()
         try:
             choice = policy(request)
@@ -346,9 +344,170 @@ def run_replication(
                 f"{describe_exception(exc, policy_file)}",
                 decision, t, amr,
             )
-    mark.leave()
     metrics = sim.metrics()
     return {"seed": int(seed), **metrics.summary(), "forks": forks, "decisions": decision}, bool(metrics.truncated)
+
+
+# --------------------------------------------------------------------------- the wire between parent and worker
+DEFAULT_MEMORY_LIMIT = 4 * 1024**3
+"""The worker's default address-space limit (``RLIMIT_AS``) in bytes: 4 GiB."""
+
+
+_REGISTRY: dict[tuple[str, str], object] = {}  # in a worker: ("map" | "routes", sha256) -> its map or route table
+
+
+def _from_registry(kind: str, sha256: str):
+    """Resolve a map or route table sent by reference (:func:`_dumps_request`) from this process's registry."""
+    try:
+        return _REGISTRY[(kind, sha256)]
+    except KeyError:
+        raise pickle.UnpicklingError(f"no {kind} of sha256 {sha256} in this worker") from None
+
+
+def _register(wmap: WarehouseMap) -> None:
+    """Put a map and its route table (:func:`warehouse_marl.core.route_table`) in this process's registry."""
+    _REGISTRY[("map", wmap.sha256)] = wmap
+    _REGISTRY[("routes", wmap.sha256)] = route_table(wmap)
+
+
+def _read_only_array(data: bytes, dtype: str, shape: tuple[int, ...]) -> np.ndarray:
+    """An array over ``data`` (immutable ``bytes``): read-only from birth."""
+    return np.frombuffer(data, dtype=dtype).reshape(shape)
+
+
+def _reduce_array(array: np.ndarray):
+    if array.dtype.hasobject:
+        return array.__reduce_ex__(pickle.HIGHEST_PROTOCOL)
+    return (_read_only_array, (array.tobytes(), array.dtype.str, array.shape))
+
+
+# Reduce hooks: the map and the route table (tens of MB) go by their sha256, never by value. A dispatch table
+# is looked up by type in C, so the rest of the request pickles at full speed.
+_BY_REFERENCE = {
+    WarehouseMap: lambda wmap: (_from_registry, ("map", wmap.sha256)),
+    RouteTable: lambda table: (_from_registry, ("routes", table.map.sha256)),
+    np.ndarray: _reduce_array,  # numpy's own reduce is slower, and its arrays unpickle writeable
+}
+
+
+def _dumps_request(message) -> bytes:
+    """Pickle a message to a worker with its maps and route tables by reference."""
+    buffer = io.BytesIO()
+    pickler = pickle.Pickler(buffer, protocol=pickle.HIGHEST_PROTOCOL)
+    pickler.dispatch_table = {**copyreg.dispatch_table, **_BY_REFERENCE}
+    pickler.dump(message)
+    return buffer.getvalue()
+
+
+class _PlainUnpickler(pickle.Unpickler):
+    """The parent reads the worker's messages with this: plain data only, no class of any module.
+
+    A policy can take over its worker process, so what the worker sends is
+    untrusted; unpickling a user class could run its code in the parent.
+    """
+
+    def find_class(self, module, name):
+        raise pickle.UnpicklingError(f"the worker sent an object of {module}.{name}; only plain data is accepted")
+
+
+def _loads_plain(data: bytes):
+    return _PlainUnpickler(io.BytesIO(data)).load()
+
+
+def freeze_arrays(obj, skip: Sequence = ()) -> None:
+    """Make every NumPy array reachable from ``obj`` read-only (dataclasses, tuples, lists, dicts, ``__dict__``).
+
+    Unpickled arrays are writeable; a request in the worker must be as
+    read-only as one in the parent. ``skip``: objects not to walk into (the
+    worker's maps and route tables, frozen once when they were loaded).
+    """
+    seen = {id(o) for o in skip}
+    stack = [obj]
+    while stack:
+        value = stack.pop()
+        if id(value) in seen:
+            continue
+        seen.add(id(value))
+        if isinstance(value, np.ndarray):
+            if value.flags.writeable:
+                value.setflags(write=False)
+            if value.dtype == object:
+                stack.extend(value.ravel().tolist())
+        elif isinstance(value, (tuple, list, set, frozenset)):
+            stack.extend(value)
+        elif isinstance(value, dict):
+            stack.extend(value.values())
+        elif hasattr(value, "__dict__") and not isinstance(value, type):
+            stack.extend(vars(value).values())
+
+
+class _Opaque:
+    """The parent's stand-in for a value the worker could not send as plain data; ``repr`` is the worker's."""
+
+    def __init__(self, text: str) -> None:
+        self.text = text
+
+    def __repr__(self) -> str:
+        return self.text
+
+
+def _plain_int(value):
+    """A task id or coordinate as a plain ``int`` (may run the policy's ``__int__``), else ``{"opaque": repr}``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        return {"opaque": _safe_repr(value)}
+    return int(value)
+
+
+def _safe_repr(value) -> str:
+    try:
+        return _cut(repr(value), 2000)
+    except BaseException as exc:
+        return f"<{type(value).__name__} object; its repr raised {type(exc).__name__}>"
+
+
+def plain_choice(choice):
+    """The worker's side: a policy's choice as plain data the parent can check with ``sim.dispatch``.
+
+    Runs the policy's own conversions (``__int__``, ``__iter__``) here, in the
+    worker, so their failures are the policy's; anything that is not an int
+    travels as its ``repr`` and fails the parent's check with the same message.
+    """
+    if isinstance(choice, Decision):
+        task, waypoints = choice.task, choice.waypoints
+        if waypoints is None:
+            plain = None
+        elif isinstance(waypoints, (str, bytes)):
+            plain = waypoints
+        else:
+            try:
+                points = [tuple(p) for p in waypoints]
+            except TypeError:
+                plain = {"opaque": _safe_repr(waypoints)}
+            else:
+                plain = [tuple(_plain_int(v) for v in p) for p in points]
+        return ("decision", _plain_int(task), plain)
+    return ("task", _plain_int(choice))
+
+
+def _from_plain(value):
+    if isinstance(value, dict):
+        return _Opaque(str(value.get("opaque")))
+    if isinstance(value, (tuple, list)):
+        return type(value)(_from_plain(v) for v in value)
+    return value
+
+
+def choice_from_plain(plain):
+    """The parent's side of :func:`plain_choice`: a task id, a :class:`Decision`, or a stand-in that fails the check."""
+    if not isinstance(plain, tuple) or not plain or plain[0] not in ("task", "decision"):
+        raise ValueError("malformed choice message")
+    if plain[0] == "task" and len(plain) == 2:
+        return _from_plain(plain[1])
+    if plain[0] == "decision" and len(plain) == 3:
+        waypoints = plain[2]
+        waypoints = _from_plain(waypoints) if not isinstance(waypoints, (str, bytes)) else waypoints
+        return Decision(_from_plain(plain[1]), waypoints)
+    raise ValueError("malformed choice message")
 
 
 # --------------------------------------------------------------------------- the worker process
@@ -369,49 +528,164 @@ def _exit_with_parent() -> None:
     threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
-def _worker_main(conn, marker_array, policy_file: str, weights_path: str | None, scenarios: list[Scenario]) -> None:
-    """A worker: import the file, then run the replications the parent sends until ``None``.
+def _contain(workdir: str, log_path: str, memory_limit: int | None) -> None:
+    """The worker's containment, before any of the policy's code runs.
 
-    Messages to the parent: ``("ready",)``, ``("result", job, row, truncated)``,
-    ``("rejected", job, message)``. Ctrl-C is left to the parent, which stops
-    the workers; the policy's prints go to stderr, keeping stdout for the CLI.
+    Its own session and process group (the parent kills the group, so no child
+    it spawns survives), its output at the file-descriptor level to a log file
+    (never the CLI's stdout), a fresh empty working directory, and an
+    address-space limit the policy cannot raise.
     """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    sys.stdout = sys.stderr
+    os.setsid()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o600)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os.dup2(fd, 1)
+    os.dup2(fd, 2)
+    os.close(fd)
+    os.chdir(workdir)
+    if memory_limit is not None:
+        import resource
+
+        resource.setrlimit(resource.RLIMIT_AS, (memory_limit, memory_limit))
+
+
+def _failure(what: str, exc: BaseException, policy_file: str, memory_limit: int | None) -> str:
+    if isinstance(exc, MemoryError):
+        limit = "its" if memory_limit is None else f"the memory limit of {_format_bytes(memory_limit)} (--memory-limit)"
+        return f"{what} ran out of memory: {describe_exception(exc, policy_file)}; it exceeded {limit}"
+    return f"{what} raised {describe_exception(exc, policy_file)}"
+
+
+def _format_bytes(n: int) -> str:
+    for unit, size in (("GiB", 1024**3), ("MiB", 1024**2), ("KiB", 1024)):
+        if n >= size and n % size == 0:
+            return f"{n // size} {unit}"
+    return f"{n} bytes"
+
+
+def _worker_main(conn, policy_file: str, weights_path: str | None, scenarios: list[Scenario], workdir: str,
+                 log_path: str, memory_limit: int | None) -> None:
+    """A worker: import the file, then answer the parent's messages until ``None``.
+
+    The parent runs the simulation; the worker only holds the policy. From the
+    parent: ``("make", seed)``, ``("reset", policy_seed)``, ``("decide", request)``
+    (pickled with the map and route table by reference). To the parent, plain
+    data only: ``("booted",)``, ``("ready",)``, ``("made", has_reset)``,
+    ``("reset",)``, ``("choice", plain_choice, repr_text, forks)``, ``("error", text)``.
+    """
+    _contain(workdir, log_path, None)
     _exit_with_parent()
-    marker = _Marker(marker_array)
-    marker.enter(PHASE_IMPORT)
+    for scenario in scenarios:  # our own setup (maps, route tables), before the limits
+        _register(scenario.load_map())
+    frozen = list(_REGISTRY.values())
+    freeze_arrays(frozen)
+    if memory_limit is not None:
+        import resource
+
+        resource.setrlimit(resource.RLIMIT_AS, (memory_limit, memory_limit))
+
+    def send(*message) -> None:
+        conn.send_bytes(pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL))
+
+    send("booted")
     try:
         factory = load_policy_factory(policy_file)
     except SubmissionRejected as exc:
-        conn.send(("rejected", None, str(exc)))
+        send("error", str(exc))
         return
-    marker.leave()
-    for scenario in scenarios:  # our own setup (route tables), outside the policy's limits
-        scenario.load_map()
-    conn.send(("ready",))
+    send("ready")
+    policy = None
     while True:
-        job = conn.recv()
-        if job is None:
+        data = conn.recv_bytes()
+        message = pickle.loads(data)
+        if message is None:
             return
-        job_id, k, seed = job
-        try:
-            row, truncated = run_replication(factory, weights_path, scenarios[k], seed, policy_file, marker)
-        except SubmissionRejected as exc:
-            conn.send(("rejected", job_id, str(exc)))
-            return
-        conn.send(("result", job_id, row, truncated))
+        kind = message[0]
+        if kind == "make":
+            try:
+                policy = factory(weights_path)
+            except BaseException as exc:
+                send("error", _failure(f"{FACTORY_NAME}({weights_path!r})", exc, policy_file, memory_limit))
+                return
+            if not callable(policy):
+                send("error", f"{FACTORY_NAME}({weights_path!r}) returned {short_repr(policy)}, which is not "
+                              "callable (a policy is called as policy(request))")
+                return
+            try:
+                reset = getattr(policy, "reset", None)
+            except BaseException as exc:
+                send("error", _failure("reading policy.reset", exc, policy_file, memory_limit))
+                return
+            send("made", callable(reset))
+        elif kind == "reset":
+            try:
+                policy.reset(np.random.default_rng(message[1]))
+            except BaseException as exc:
+                send("error", _failure("policy.reset(rng)", exc, policy_file, memory_limit))
+                return
+            send("reset")
+        elif kind == "decide":
+            request = message[1]
+            freeze_arrays(request, frozen)
+            before = fork_count()
+            try:
+                choice = policy(request)
+            except BaseException as exc:
+                send("error", _failure("the policy", exc, policy_file, memory_limit))
+                return
+            forks = fork_count() - before
+            text = short_repr(choice)
+            try:
+                plain = plain_choice(choice)
+            except BaseException as exc:
+                # The choice's own code raised while it was read (a task id whose __index__ raises, waypoints
+                # whose iteration raises), even KeyboardInterrupt or SystemExit: the policy's failure too.
+                send("error", f"the policy returned {text}, which could not be applied: "
+                              f"{describe_exception(exc, policy_file)}")
+                return
+            send("choice", plain, text, forks)
+
+
+# --------------------------------------------------------------------------- the parent
+_EXPECTED = {PHASE_IMPORT: "ready", PHASE_MAKE: "made", PHASE_RESET: "reset", PHASE_DECIDE: "choice"}
 
 
 @dataclass
 class _Worker:
-    """The parent's handle on one worker."""
+    """The parent's handle on one worker, and the replication it is running (simulation and clock are here)."""
 
     process: multiprocessing.process.BaseProcess
     conn: object
-    marker: object
+    phase: int = PHASE_IDLE  # waiting for: 0 boot (or nothing), else the call the worker is in
+    started: float = 0.0  # the parent's time.monotonic() when that call began
     job: tuple[int, int, int] | None = None  # (job id, scenario index, seed) being run
+    sim: Simulation | None = None
+    decision: int = 0
+    forks: int = 0
+    t: int = -1
+    amr: int = -1
     finished: bool = False  # sent the stop message
+
+
+def _kill_group(process) -> None:
+    """Kill a worker and every process in its group (its own session: :func:`_contain`)."""
+    if process.pid is not None:
+        try:
+            os.killpg(process.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):  # no such group (already gone, or before setsid)
+            pass
+    if process.is_alive():
+        process.kill()
+
+
+def _write_copy(data: bytes, folder: Path, name: str) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / name
+    path.write_bytes(data)
+    path.chmod(0o444)
+    return path
 
 
 def run_policy_file(
@@ -423,32 +697,46 @@ def run_policy_file(
     limits: Limits = Limits(),
     progress: bool = True,
     label: str = "replications",
+    memory_limit: int | None = DEFAULT_MEMORY_LIMIT,
 ) -> SandboxResult:
     """Run a submission file's policy on each scenario's seeds, in ``workers`` processes.
+
+    The simulation, the measures and the clock stay in this process; each
+    worker holds only the policy and answers one request at a time. The file
+    and the weights are read and hashed once, before the run, and each worker
+    runs its own copy of those bytes from a scratch folder (so a file that
+    changes itself, or the original, changes nothing).
 
     Args:
         policy_file: The ``.py`` file defining ``make_policy(weights_path)``.
         scenarios: The scenarios (registered or custom).
         seeds: Per scenario, the seeds to run, in order.
-        weights_path: Passed to ``make_policy`` as an absolute path string, or ``None``.
+        weights_path: A file passed to ``make_policy`` (as the absolute path of the worker's copy), or ``None``.
         workers: Worker processes, ``>= 1`` (at most one per replication is started).
-        limits: Time limits, enforced here by killing the worker.
+        limits: Time limits, measured by this process's clock and enforced by killing the worker.
         progress: Show a tqdm progress bar on stderr.
         label: The progress bar's description.
+        memory_limit: Each worker's address-space limit in bytes (``RLIMIT_AS``), ``None`` for none.
 
     Returns:
-        The measures per replication, in seed order, whatever ``workers`` is.
+        The measures per replication, in seed order, whatever ``workers`` is, and the files' sha256.
 
     Raises:
         ValueError: Bad arguments (missing file, ``workers < 1``, unequal lengths).
-        SubmissionRejected: The policy failed; every worker has been stopped.
+        SubmissionRejected: The policy failed; every worker and its children have been stopped.
     """
     path = check_policy_path(policy_file)
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
+    if memory_limit is not None and memory_limit <= 0:
+        raise ValueError(f"memory_limit must be > 0 bytes or None, got {memory_limit}")
     if len(seeds) != len(scenarios) or not scenarios or not all(len(s) for s in seeds):
         raise ValueError(f"need one non-empty seed list per scenario, got {len(seeds)} for {len(scenarios)} scenarios")
-    weights = None if weights_path is None else str(Path(weights_path).resolve())
+    policy_bytes = path.read_bytes()  # read once: hashed and run are the same bytes
+    weights = None if weights_path is None else Path(weights_path).resolve()
+    weights_bytes = None if weights is None else weights.read_bytes()
+    policy_sha = hashlib.sha256(policy_bytes).hexdigest()
+    weights_sha = None if weights_bytes is None else hashlib.sha256(weights_bytes).hexdigest()
     scenarios = list(scenarios)
     for scenario in scenarios:
         scenario.load_map()  # a missing or changed map is our error, raised here (MapError), not the policy's
@@ -458,41 +746,116 @@ def run_policy_file(
     queue = deque(range(len(jobs)))
     ctx = multiprocessing.get_context("spawn")
     pool: list[_Worker] = []
+    scratch = Path(tempfile.mkdtemp(prefix="warehouse-marl-submit-"))
+    logs: list[Path] = []
+    rejected = False
     start = time.monotonic()
+    name = path.name
 
     def job_where(worker: _Worker) -> str:
-        m = worker.marker
-        phase = int(m[_M_PHASE])
         if worker.job is None:
-            return "while importing the file (before any replication)" if phase == PHASE_IMPORT else "while starting"
+            return "while importing the file (before any replication)" if worker.phase == PHASE_IMPORT \
+                else "while starting"
         _, k, seed = worker.job
-        return where(scenarios[k].id, seed, int(m[_M_DECISION]), int(m[_M_TIME]), int(m[_M_AMR]),
-                     phase or PHASE_DECIDE)
+        return where(scenarios[k].id, seed, worker.decision, worker.t, worker.amr, worker.phase or PHASE_DECIDE)
+
+    def reject(worker: _Worker, what: str) -> SubmissionRejected:
+        return SubmissionRejected(f"{name}: {job_where(worker)}: {_cut(what)}")
+
+    def send(worker: _Worker, message, phase: int) -> None:
+        data = _dumps_request(message)
+        worker.phase, worker.started = phase, time.monotonic()
+        try:
+            worker.conn.send_bytes(data)
+        except OSError:  # the worker died just now: its pipe reports EOF at the next wait, with the details
+            pass
 
     def give_job(worker: _Worker) -> None:
         if queue:
             job_id = queue.popleft()
-            worker.job = (job_id, *jobs[job_id])
-            message = worker.job
+            k, seed = jobs[job_id]
+            worker.job, worker.sim = (job_id, k, seed), scenarios[k].simulation(seed)
+            worker.decision, worker.forks, worker.t, worker.amr = 0, 0, -1, -1
+            send(worker, ("make", seed), PHASE_MAKE)
         else:
-            worker.job, worker.finished, message = None, True, None
-        try:
-            worker.conn.send(message)
-        except OSError:  # the worker died just now: its pipe reports EOF at the next wait, with the details
-            worker.finished = False
+            worker.job, worker.sim, worker.finished = None, None, True
+            send(worker, None, PHASE_IDLE)
+
+    def next_request(worker: _Worker) -> bool:
+        """Send the next request; ``False`` when the replication is over."""
+        request = worker.sim.request
+        if request is None:
+            return False
+        worker.decision += 1
+        worker.t, worker.amr = int(request.time), int(request.amr)
+        send(worker, ("decide", request), PHASE_DECIDE)
+        return True
+
+    def handle(worker: _Worker, message) -> bool:
+        """Act on one message; ``True`` when a replication finished."""
+        if not isinstance(message, tuple) or not message or not isinstance(message[0], str):
+            raise reject(worker, f"the worker sent a malformed message {short_repr(message)}")
+        kind = message[0]
+        if kind == "error" and len(message) == 2:
+            raise reject(worker, str(message[1])) if worker.job is not None or worker.phase != PHASE_IMPORT \
+                else SubmissionRejected(_cut(str(message[1])))
+        if kind == "booted" and worker.phase == PHASE_IDLE and worker.job is None and not worker.finished:
+            worker.phase, worker.started = PHASE_IMPORT, time.monotonic()
+            return False
+        if kind != _EXPECTED.get(worker.phase):
+            raise reject(worker, f"the worker sent an unexpected message {short_repr(kind)}")
+        if kind == "ready":
+            worker.phase = PHASE_IDLE
+            give_job(worker)
+            return False
+        if kind == "made":
+            if len(message) == 2 and message[1] is True:
+                send(worker, ("reset", worker.sim.policy_seed), PHASE_RESET)
+                return False
+        elif kind == "choice":
+            if len(message) != 4 or type(message[3]) is not int or message[3] < 0 or not isinstance(message[2], str):
+                raise reject(worker, f"the worker sent a malformed choice {short_repr(message)}")
+            _, plain, text, forks = message
+            worker.forks += forks
+            try:
+                choice = choice_from_plain(plain)
+            except ValueError:
+                raise reject(worker, f"the worker sent a malformed choice {short_repr(plain)}") from None
+            try:
+                worker.sim.dispatch(choice)
+            except InvalidDecision as exc:
+                raise reject(worker, f"the policy returned {_cut(text, _REPR_LIMIT + 40)}, which is not a valid "
+                                     f"choice: {_cut(exc)}") from None
+        if next_request(worker):
+            return False
+        metrics = worker.sim.metrics()
+        job_id = worker.job[0]
+        rows[job_id] = {"seed": int(worker.job[2]), **metrics.summary(), "forks": worker.forks,
+                        "decisions": worker.decision}
+        flags[job_id] = bool(metrics.truncated)
+        worker.phase = PHASE_IDLE
+        give_job(worker)
+        return True
 
     from tqdm import tqdm
 
     try:
-        for _ in range(min(workers, len(jobs))):
+        for i in range(min(workers, len(jobs))):
+            home = scratch / f"worker-{i}"
+            copy = _write_copy(policy_bytes, home / "policy", path.name)
+            weights_copy = None if weights is None else str(_write_copy(weights_bytes, home / "weights", weights.name))
+            workdir = home / "cwd"
+            workdir.mkdir()
+            logs.append(scratch / f"worker-{i}.log")
             parent_conn, child_conn = ctx.Pipe()
-            marker = ctx.RawArray("d", _MARKER_SIZE)
             process = ctx.Process(
-                target=_worker_main, args=(child_conn, marker, str(path), weights, scenarios), daemon=True
+                target=_worker_main,
+                args=(child_conn, str(copy), weights_copy, scenarios, str(workdir), str(logs[-1]), memory_limit),
+                daemon=True,
             )
             process.start()
             child_conn.close()  # so the parent sees EOF when the worker dies
-            pool.append(_Worker(process, parent_conn, marker))
+            pool.append(_Worker(process, parent_conn))
         with tqdm(total=len(jobs), desc=label, unit="rep", file=sys.stderr, disable=not progress,
                   dynamic_ncols=True) as bar:
             done = 0
@@ -501,57 +864,52 @@ def run_policy_file(
                 for conn in wait([w.conn for w in active], timeout=_POLL_S):
                     worker = next(w for w in active if w.conn is conn)
                     try:
-                        message = conn.recv()
+                        data = conn.recv_bytes()
                     except (EOFError, OSError):
                         worker.process.join(5)
-                        raise SubmissionRejected(
-                            f"{path.name}: {job_where(worker)}: the worker process died "
-                            f"(exit code {worker.process.exitcode}); did the policy exit or crash the interpreter?"
-                        ) from None
-                    if message[0] == "rejected":
-                        raise SubmissionRejected(message[2])
-                    if message[0] == "result":
-                        job_id, row, truncated = message[1:]
-                        rows[job_id], flags[job_id] = row, truncated
+                        raise reject(worker, f"the worker process died (exit code {worker.process.exitcode}); did "
+                                             "the policy exit or crash the interpreter?") from None
+                    try:
+                        message = _loads_plain(data)
+                    except Exception as exc:
+                        raise reject(worker, f"the worker sent a message that is not plain data: {exc}") from None
+                    if handle(worker, message):
                         done += 1
                         bar.update(1)
-                    give_job(worker)
                 now = time.monotonic()
                 for worker in pool:
-                    # The worker writes a call's start time before its phase, and the phase is read first here:
-                    # a call that has just begun shows its new start, so it is never charged for the last one.
-                    phase = int(worker.marker[_M_PHASE])
-                    started = worker.marker[_M_START]
-                    if phase and now - started > limits.for_phase(phase):
-                        worker.process.kill()
-                        raise SubmissionRejected(
-                            f"{path.name}: {job_where(worker)}: {_PHASE_WORDS[phase]} ran past its time limit of "
-                            f"{limits.for_phase(phase):g} s; the worker was stopped"
-                        )
+                    phase = worker.phase
+                    if phase and not worker.finished and now - worker.started > limits.for_phase(phase):
+                        _kill_group(worker.process)
+                        raise reject(worker, f"{_PHASE_WORDS[phase]} ran past its time limit of "
+                                             f"{limits.for_phase(phase):g} s; the worker was stopped")
                 if now - start > limits.total_s:
                     raise SubmissionRejected(
-                        f"{path.name}: the run passed its total time limit of {limits.total_s:g} s after "
+                        f"{name}: the run passed its total time limit of {limits.total_s:g} s after "
                         f"{done} of {len(jobs)} replications; stopped"
                     )
+    except SubmissionRejected:
+        rejected = True
+        raise
     finally:
         for worker in pool:
-            if worker.process.is_alive():
-                if worker.finished and worker.job is None:
-                    worker.process.join(2)
-                if worker.process.is_alive():
-                    worker.process.kill()
+            if worker.finished and worker.job is None and not rejected:
+                worker.process.join(2)  # a clean exit first
+            _kill_group(worker.process)  # then whatever it left behind
             worker.process.join(5)
             worker.conn.close()
+        shutil.rmtree(scratch, ignore_errors=True)
     result_rows, truncated, i = [], [], 0
     for scenario_seeds in seeds:
         n = len(scenario_seeds)
         result_rows.append(rows[i : i + n])
         truncated.append(sum(flags[i : i + n]))
         i += n
-    return SandboxResult(result_rows, truncated, time.monotonic() - start)
+    return SandboxResult(result_rows, truncated, time.monotonic() - start, policy_sha, weights_sha)
 
 
 __all__ = [
-    "FACTORY_NAME", "Limits", "SandboxResult", "SubmissionRejected", "check_policy_path", "describe_exception",
-    "load_policy_factory", "run_policy_file", "run_replication", "short_repr", "where",
+    "DEFAULT_MEMORY_LIMIT", "FACTORY_NAME", "Limits", "SandboxResult", "SubmissionRejected", "check_policy_path",
+    "choice_from_plain", "describe_exception", "freeze_arrays", "load_policy_factory", "plain_choice",
+    "run_policy_file", "run_replication", "short_repr", "where",
 ]

@@ -35,6 +35,7 @@ from typing import Iterator, Sequence
 from warehouse_marl.evaluation import leaderboard as lb
 from warehouse_marl.evaluation.runner import MEASURES, evaluate, forks_per_decision
 from warehouse_marl.evaluation.sandbox import (
+    DEFAULT_MEMORY_LIMIT,
     Limits,
     SandboxResult,
     SubmissionRejected,
@@ -213,9 +214,9 @@ def build_entry(
         "schema_version": lb.SCHEMA_VERSION,
         "name": name,
         "policy_file": policy_file.name,
-        "policy_sha256": _sha256(policy_file),
+        "policy_sha256": result.policy_sha256 or _sha256(policy_file),  # hashed before the run, what ran
         "weights_file": None if weights is None else weights.name,
-        "weights_sha256": None if weights is None else _sha256(weights),
+        "weights_sha256": None if weights is None else (result.weights_sha256 or _sha256(weights)),
         "package_version": __version__,
         "seed_set": seed_set,
         "replications": replications,
@@ -276,6 +277,7 @@ def score_policy(
     limits: Limits = Limits(),
     progress: bool = True,
     label: str = "scoring",
+    memory_limit: int | None = DEFAULT_MEMORY_LIMIT,
 ) -> tuple[SandboxResult, list[list[dict]]]:
     """Run STD and, sandboxed, the policy file on the first ``replications`` seeds of each scenario.
 
@@ -291,7 +293,7 @@ def score_policy(
     scenarios = list(scenarios) if scenarios is not None else leaderboard_scenarios()
     seeds = [seeds_for(s.id, seed_set, replications) for s in scenarios]
     std_rows = _std_rows(scenarios, seed_set, replications, workers)
-    result = run_policy_file(path, scenarios, seeds, weights_path, workers, limits, progress, label)
+    result = run_policy_file(path, scenarios, seeds, weights_path, workers, limits, progress, label, memory_limit)
     return result, std_rows
 
 
@@ -307,6 +309,7 @@ def submit(
     progress: bool = True,
     scenarios: Sequence[Scenario] | None = None,
     replications: int = OFFICIAL_REPLICATIONS,
+    memory_limit: int | None = DEFAULT_MEMORY_LIMIT,
 ) -> SubmitResult:
     """Score a policy file and add its entry to a leaderboard folder (see the module docstring).
 
@@ -322,6 +325,7 @@ def submit(
         scenarios: Override the scenarios (tests, custom studies); default
             :data:`LEADERBOARD_SCENARIOS`.
         replications: Official seeds per scenario; default all 100.
+        memory_limit: Each policy worker's address-space limit in bytes, ``None`` for none.
 
     Raises:
         SubmissionError: Bad arguments (a ``directory`` that is a file or cannot be written, see
@@ -348,7 +352,7 @@ def submit(
             )
     scenarios = list(scenarios) if scenarios is not None else leaderboard_scenarios()
     result, std_rows = score_policy(policy_file, weights, scenarios, "official", replications, workers, limits,
-                                    progress, label=f"scoring {name}")
+                                    progress, label=f"scoring {name}", memory_limit=memory_limit)
     path, weights_path = _check_paths(policy_file, weights)
     entry = build_entry(name, path, weights_path, scenarios, "official", replications, result, std_rows, workers,
                         limits)
@@ -377,6 +381,7 @@ def check(
     progress: bool = True,
     scenarios: Sequence[Scenario] | None = None,
     replications: int = CHECK_REPLICATIONS,
+    memory_limit: int | None = DEFAULT_MEMORY_LIMIT,
 ) -> list[dict]:
     """A quick validation of a policy file on the first dev seeds; writes nothing.
 
@@ -393,7 +398,7 @@ def check(
     """
     scenarios = list(scenarios) if scenarios is not None else leaderboard_scenarios()
     result, std_rows = score_policy(policy_file, weights, scenarios, "dev", replications, workers, limits, progress,
-                                    label="checking")
+                                    label="checking", memory_limit=memory_limit)
     return [
         {"scenario": s.id, **scenario_block(s, rows, std, trunc)}
         for s, rows, std, trunc in zip(scenarios, result.per_replication, std_rows, result.truncated)
