@@ -478,3 +478,17 @@ def test_a_hostile_submit_leaves_the_board_byte_identical(tiny, cwd):
         submission.submit(path, "hostile", directory=board, scenarios=[tiny], replications=2, limits=FAST,
                           progress=False)
     assert snapshot(board) == before
+
+
+def test_the_output_of_a_rejected_policy_is_kept_in_a_log(tiny, seeds, cwd):
+    path = write_policy(cwd, """
+        import os
+
+        def make_policy(weights_path):
+            os.write(1, b"debugging output\\n")
+            raise ValueError("no")
+        """)
+    message = rejected(path, tiny, seeds)
+    log = Path(message.rsplit("(the policy's output: ", 1)[1].rstrip(")"))
+    assert "debugging output" in log.read_text()
+    log.unlink()

@@ -680,6 +680,17 @@ def _kill_group(process) -> None:
         process.kill()
 
 
+def _keep_log(logs: list[Path]) -> str | None:
+    """On a rejection, the policy's output (the first worker log that is not empty), kept outside the scratch."""
+    for log in logs:
+        if log.is_file() and log.stat().st_size:
+            fd, kept = tempfile.mkstemp(prefix="warehouse-marl-policy-", suffix=".log")
+            with os.fdopen(fd, "wb") as out, open(log, "rb") as src:
+                shutil.copyfileobj(src, out)
+            return kept
+    return None
+
+
 def _write_copy(data: bytes, folder: Path, name: str) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / name
@@ -888,8 +899,13 @@ def run_policy_file(
                         f"{name}: the run passed its total time limit of {limits.total_s:g} s after "
                         f"{done} of {len(jobs)} replications; stopped"
                     )
-    except SubmissionRejected:
+    except SubmissionRejected as exc:
         rejected = True
+        for worker in pool:
+            _kill_group(worker.process)
+        kept = _keep_log(logs)
+        if kept is not None:
+            raise SubmissionRejected(f"{exc} (the policy's output: {kept})") from None
         raise
     finally:
         for worker in pool:
