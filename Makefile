@@ -23,7 +23,8 @@ bench: install  ## speed benchmarks
 calibrate: install  ## STD vs the paper's Tables 2-5 on dev seeds, with rule variants
 	$(PY) benchmarks/calibrate.py --variants
 
-leaderboard: install  ## score the baseline entries again (after any change to the simulator's numbers)
+leaderboard: install  ## score the baseline entries again (after any change to the simulator's numbers or the schema)
+	rm -f leaderboard/entries/*.json  # an entry of an older schema blocks submit; the old ones stay in git
 	.venv/bin/warehouse-marl submit leaderboard/baselines/std.py --name std --overwrite --workers 2
 	.venv/bin/warehouse-marl submit leaderboard/baselines/random.py --name random --overwrite --workers 2
 	.venv/bin/warehouse-marl submit leaderboard/baselines/planner_traffic.py --name planner-traffic --overwrite --workers 2

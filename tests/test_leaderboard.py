@@ -472,13 +472,25 @@ def _edit(entry: dict, sid: str, case: str):
         s["map_sha256"] = "0" * 64
     elif case == "short":
         s["per_replication"].pop()
+    elif case == "simulator_missing":
+        del e["simulator"]
+    elif case == "simulator_map":
+        e["simulator"]["scenarios"][sid]["map_sha256"] = "1" * 64
+    elif case == "simulator_config":
+        e["simulator"]["scenarios"][sid]["config_sha256"] = "2" * 64
+    elif case == "simulator_version":
+        e["simulator"]["package_version"] = "0.0.0"
     return e
 
 
 SCHEMA_CASES = {
     "missing": "field package_version: missing",
     "extra": "field comment: unknown field",
-    "version": "field schema_version: expected 2",
+    "version": "field schema_version: expected 3",
+    "simulator_missing": "field simulator: missing",
+    "simulator_map": "field simulator.scenarios.{sid}.map_sha256: is not scenarios.{sid}.map_sha256",
+    "simulator_config": "field simulator.scenarios.{sid}.config_sha256: 222222222222... is not the rules of the registered",
+    "simulator_version": "field simulator.package_version: expected",
     "lookahead_ratio": "field lookahead.forks_per_decision: 2.0 is not forks / decisions (0.0)",
     "lookahead_sum": "field scenarios.{sid}.lookahead.forks: 3 is not the sum of per_replication[*].forks (0)",
     "lookahead_missing": "field scenarios.{sid}.lookahead: missing",
@@ -756,6 +768,18 @@ def test_board_without_bounds_has_no_row_and_no_gap(tiny, board, capsys, monkeyp
 
 
 # --------------------------------------------------------------------------- the committed leaderboard
+def _committed_schema_versions() -> set:
+    return {json.loads(p.read_text()).get("schema_version") for p in (BOARD / "entries").glob("*.json")}
+
+
+needs_rescored_board = pytest.mark.skipif(
+    _committed_schema_versions() != {lb.SCHEMA_VERSION},
+    reason=f"needs the committed entries scored again with schema {lb.SCHEMA_VERSION} (make leaderboard; "
+    "issue 16: the lead rescores after merging)",
+)
+
+
+@needs_rescored_board
 def test_committed_entries_are_valid_and_the_readme_is_current():
     entries = lb.load_entries(BOARD)
     names = [e["name"] for e in entries]
@@ -768,6 +792,7 @@ def test_committed_entries_are_valid_and_the_readme_is_current():
     assert (BOARD / "chart.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@needs_rescored_board
 def test_committed_std_and_random_entries_match_evaluate():
     """If this fails the simulator's numbers changed: score the baselines again (leaderboard/README.md)."""
     results = evaluate(["S1A2", "S2A3", "S2A4"], ["std", "random"], 100, progress=False)

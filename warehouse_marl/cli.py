@@ -156,6 +156,7 @@ def build_parser() -> argparse.ArgumentParser:
     sc.set_defaults(handler=_cmd_scenarios)
     _add_submit_parser(sub)
     _add_leaderboard_parser(sub)
+    _add_verify_parser(sub)
     _add_render_parser(sub)
     _add_train_parser(sub)
     _add_bounds_parser(sub)
@@ -299,6 +300,7 @@ def _positive_number(unit: str) -> Callable[[str], float]:
 
 
 _positive_seconds = _positive_number("seconds")
+_positive_fps = _positive_number("frames per second")
 
 
 def _memory_size(text: str) -> int | None:
@@ -315,7 +317,17 @@ def _memory_size(text: str) -> int | None:
     if not math.isfinite(value) or value * scale < 64 * 1024**2:
         raise argparse.ArgumentTypeError(f"must be at least 64M, got {text}")
     return int(value * scale)
-_positive_fps = _positive_number("frames per second")
+
+
+def _non_negative_int(text: str) -> int:
+    """argparse type: an integer >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {value}")
+    return value
 
 
 def _seed(text: str) -> int:
@@ -442,7 +454,42 @@ def _add_leaderboard_parser(sub) -> None:
         action="store_true",
         help="also regenerate README.md (below its generated marker) and chart.png from the entries, atomically",
     )
+    check = le.add_mutually_exclusive_group()
+    check.add_argument(
+        "--check-sample",
+        type=_non_negative_int,
+        default=None,
+        metavar="N",
+        help="before writing, check that the entries come from the current simulator: re-run STD on the official "
+        "seeds (its means must equal every entry's), and the first N seeds per scenario of each entry whose policy "
+        "file is in baselines/ with the entry's sha256 (every replication must equal the entry's); any difference: "
+        "nothing is written, exit 1",
+    )
+    check.add_argument("--full", action="store_true", help="as --check-sample, with every seed of every entry")
+    le.add_argument("--workers", type=_positive_int, default=1, metavar="K",
+                    help="worker processes for --check-sample and --full (default: 1)")
     le.set_defaults(handler=_cmd_leaderboard)
+
+
+def _add_verify_parser(sub) -> None:
+    ve = sub.add_parser(
+        "verify",
+        help="score a leaderboard entry again from its files and compare",
+        description=(
+            "Re-score an entry (leaderboard/entries/NAME.json) from its policy file (and weights) on the entry's "
+            "seeds, under the entry's limits, and compare replication by replication, with STD's means. Prints "
+            "every difference (field, scenario, seed, the entry's value and the value now) and exits 1 if there "
+            "is any (a file whose sha256 is not the entry's counts), else prints one line saying it reproduces."
+        ),
+    )
+    ve.add_argument("entry", help="the entry's JSON file")
+    ve.add_argument("--policy", required=True, metavar="FILE", help="the entry's policy file (.py)")
+    ve.add_argument("--weights", default=None, metavar="FILE", help="the entry's weights file, if it has one")
+    ve.add_argument("--workers", type=_positive_int, default=1, metavar="K", help="worker processes (default: 1)")
+    ve.add_argument("--sample", type=_positive_int, default=None, metavar="N",
+                    help="re-run only the first N seeds per scenario (quicker; STD's means are then not compared)")
+    ve.add_argument("--no-progress", action="store_true", help="do not show the progress bar (on stderr)")
+    ve.set_defaults(handler=_cmd_verify)
 
 
 # --------------------------------------------------------------------------- argument resolution
@@ -779,6 +826,11 @@ def _cmd_leaderboard(args: argparse.Namespace) -> int:
     try:
         entries = lb.load_entries(args.leaderboard_dir)
         text = lb.render_markdown(entries) if args.markdown else lb.render_text(entries)  # reads the bounds file
+        if args.check_sample is not None or args.full:
+            if not _check_board(folder, entries, None if args.full else args.check_sample, args.workers):
+                print(f"{PROG} leaderboard: error: entries differ from the current simulator (above); nothing was "
+                      "written", file=sys.stderr)
+                return EXIT_FAILURE
         if args.write:
             written = lb.regenerate(args.leaderboard_dir, entries)
     except (lb.EntryError, lb.LeaderboardError) as exc:
@@ -787,6 +839,89 @@ def _cmd_leaderboard(args: argparse.Namespace) -> int:
     sys.stdout.write(text)
     if args.write:
         print("Wrote " + ", ".join(str(p) for p in written) + ".", file=sys.stderr)
+    return EXIT_OK
+
+
+def _check_board(folder: Path, entries: list[dict], sample: int | None, workers: int) -> bool:
+    """``leaderboard --check-sample N`` / ``--full``: STD's means now, and a re-run of each entry found in baselines/.
+
+    Prints each difference and each entry that could not be re-run on stderr; ``True`` when nothing differs.
+    """
+    from warehouse_marl.evaluation import submission
+    from warehouse_marl.evaluation.sandbox import SubmissionRejected
+
+    ok = True
+    if entries:  # STD's means on the official seeds: one STD for every entry, so one run checks the baseline
+        std = list(_std_differences(entries, workers))
+        for d in std:
+            print(f"{PROG} leaderboard: STD now differs from the entries: {d}", file=sys.stderr)
+        ok = not std
+    for entry in entries:
+        files = submission.baseline_files(folder, entry)
+        if files is None:
+            print(f"{PROG} leaderboard: {entry['name']}: not re-run (no baselines/{entry['policy_file']} with the "
+                  "entry's sha256)", file=sys.stderr)
+            continue
+        try:
+            result = submission.rescore(entry, files[0], files[1], workers, sample)
+        except SubmissionRejected as exc:
+            print(f"{PROG} leaderboard: {entry['name']}: rejected when re-run: {exc}", file=sys.stderr)
+            ok = False
+            continue
+        for d in result.differences:
+            print(f"{PROG} leaderboard: {entry['name']}: {d}", file=sys.stderr)
+        ok = ok and not result.differences
+        print(f"{PROG} leaderboard: {entry['name']}: {result.replications} replications re-run, "
+              f"{len(result.differences)} differences", file=sys.stderr)
+    return ok
+
+
+def _std_differences(entries: list[dict], workers: int):
+    from warehouse_marl.evaluation import submission
+    from warehouse_marl.evaluation.runner import MEASURES
+    from warehouse_marl.evaluation.stats import mean
+    from warehouse_marl.scenarios import get_scenario
+
+    first = entries[0]
+    sids = list(first["scenarios"])
+    rows = submission._std_rows([get_scenario(sid) for sid in sids], "official", first["replications"], workers)
+    for sid, std in zip(sids, rows):
+        for m in MEASURES:
+            values = [r[m] for r in std]
+            now = None if any(v is None or v != v for v in values) else mean(values)
+            was = first["scenarios"][sid]["vs_std"][m]["std_mean"]
+            if (now is None) != (was is None) or (now is not None and not math.isclose(now, was, rel_tol=1e-9)):
+                yield submission.Difference(f"std_mean.{m}", sid, None, was, now)
+
+
+def _cmd_verify(args: argparse.Namespace) -> int:
+    from warehouse_marl.evaluation import leaderboard as lb
+    from warehouse_marl.evaluation import submission
+    from warehouse_marl.evaluation.sandbox import SubmissionRejected
+
+    where = f"{PROG} verify"
+    try:
+        entry = lb.load_entry(args.entry)
+        result = submission.rescore(entry, args.policy, args.weights, args.workers, args.sample,
+                                    not args.no_progress)
+    except submission.SubmissionError as exc:
+        raise UsageError(str(exc)) from None
+    except (lb.EntryError, OSError) as exc:
+        print(f"{where}: error: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    except SubmissionRejected as exc:
+        print(f"{where}: {args.entry}: does not reproduce: the policy was rejected: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    scope = f"{result.replications} replications on {', '.join(result.scenarios)}"
+    if result.differences:
+        for d in result.differences:
+            print(d)
+        print(f"{where}: {args.entry}: does not reproduce: {len(result.differences)} difference(s) in {scope}",
+              file=sys.stderr)
+        return EXIT_FAILURE
+    sampled = "" if args.sample is None else f" (a sample: the first {args.sample} seeds per scenario)"
+    print(f"{entry['name']}: reproduces: {scope}{sampled} equal the entry, with the entry's policy file"
+          f"{' and weights' if entry['weights_file'] else ''} (sha256 {entry['policy_sha256'][:12]})")
     return EXIT_OK
 
 

@@ -32,6 +32,15 @@ V0_TRAFFIC = TrafficRules(
 )
 
 
+def config_sha256(config: SimConfig) -> str:
+    """The sha256 of a :class:`SimConfig` as canonical JSON (sorted keys): changes with any rule or fleet field."""
+    import dataclasses
+    import json
+
+    text = json.dumps(dataclasses.asdict(config), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
 def maps_dir() -> Path:
     """The folder of the shipped maps (inside the installed package, or the checkout's ``maps/``)."""
     packaged = Path(str(resources.files("warehouse_marl"))) / "maps"
@@ -83,6 +92,11 @@ class Scenario:
         """The map file: ``map_path`` if it exists as given, else that name in :func:`maps_dir`."""
         path = Path(self.map_path)
         return path if path.is_absolute() or path.exists() else maps_dir() / self.map_path
+
+    @property
+    def config_sha256(self) -> str:
+        """The sha256 of the rules and fleet (:func:`config_sha256`): an entry is tied to them as to the map."""
+        return config_sha256(self.config)
 
     def load_map(self) -> WarehouseMap:
         """The scenario's map (cached per process), checked against ``map_sha256``."""

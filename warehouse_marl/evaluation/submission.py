@@ -169,6 +169,19 @@ def lookahead_block(forks: int, decisions: int) -> dict:
     return {"forks": forks, "decisions": decisions, "forks_per_decision": forks_per_decision(forks, decisions)}
 
 
+def simulator_block(scenarios: Sequence[Scenario]) -> dict:
+    """An entry's ``simulator`` object: the package, and per scenario the map's and the rules' sha256."""
+    from warehouse_marl import __version__
+
+    return {
+        "package_version": __version__,
+        "scenarios": {
+            s.id: {"map_sha256": s.map_sha256 or s.load_map().sha256, "config_sha256": s.config_sha256}
+            for s in scenarios
+        },
+    }
+
+
 def scenario_block(scenario: Scenario, rows: Sequence[dict], std_rows: Sequence[dict], truncated: int) -> dict:
     """An entry's ``scenarios[ID]`` object from the policy's and STD's replications on the same seeds."""
     if [r["seed"] for r in rows] != [r["seed"] for r in std_rows]:
@@ -218,6 +231,7 @@ def build_entry(
         "weights_file": None if weights is None else weights.name,
         "weights_sha256": None if weights is None else (result.weights_sha256 or _sha256(weights)),
         "package_version": __version__,
+        "simulator": simulator_block(scenarios),
         "seed_set": seed_set,
         "replications": replications,
         "date": date.astimezone(timezone.utc).strftime(lb.DATE_FORMAT),
@@ -405,6 +419,112 @@ def check(
     ]
 
 
+# --------------------------------------------------------------------------- re-scoring an entry
+@dataclass(frozen=True)
+class Difference:
+    """One way a re-scored entry differs from the committed one.
+
+    Attributes:
+        field: What differs: a per-replication measure (``makespan``, ...), ``std_mean.M`` (STD's mean on the
+            entry's seeds), or ``policy_sha256`` / ``weights_sha256`` (the files given are not the entry's).
+        scenario: The scenario id, ``None`` for a file.
+        seed: The seed, ``None`` where the field is not per replication.
+        entry: The entry's value.
+        rescored: The value now.
+    """
+
+    field: str
+    scenario: str | None
+    seed: int | None
+    entry: object
+    rescored: object
+
+    def __str__(self) -> str:
+        where = "" if self.scenario is None else f", scenario {self.scenario}"
+        where += "" if self.seed is None else f", seed {self.seed}"
+        return f"{self.field}{where}: entry {self.entry!r}, re-scored {self.rescored!r}"
+
+
+@dataclass(frozen=True)
+class RescoreResult:
+    """What :func:`rescore` compared: the differences (none: the entry reproduces) and how much it ran."""
+
+    differences: list[Difference]
+    replications: int
+    scenarios: list[str]
+
+
+def rescore(
+    entry: dict,
+    policy_file: str | Path,
+    weights: str | Path | None = None,
+    workers: int = 1,
+    sample: int | None = None,
+    progress: bool = False,
+    memory_limit: int | None = DEFAULT_MEMORY_LIMIT,
+) -> RescoreResult:
+    """Score an entry's policy again on the entry's seeds and compare replication by replication.
+
+    Args:
+        entry: A validated entry.
+        policy_file: The policy file (its sha256 is compared with the entry's; it is re-scored either way).
+        weights: The weights file, if the entry has one.
+        workers: Worker processes.
+        sample: Re-run only the first ``sample`` seeds of each scenario (``None``: all, and STD's means too).
+        progress: Show a progress bar.
+        memory_limit: The workers' address-space limit.
+
+    Raises:
+        SubmissionError: Bad file or weights path.
+        SubmissionRejected: The policy failed now.
+    """
+    path, weights_path = _check_paths(policy_file, weights)
+    differences = []
+    for key, file in (("policy_sha256", path), ("weights_sha256", weights_path)):
+        actual = None if file is None else _sha256(file)
+        if actual != entry[key]:
+            differences.append(Difference(key, None, None, entry[key], actual))
+    sids = list(entry["scenarios"])
+    scenarios = [get_scenario(sid) for sid in sids]
+    n = entry["replications"] if sample is None else max(0, min(int(sample), entry["replications"]))
+    if n == 0:
+        return RescoreResult(differences, 0, sids)
+    seeds = [[r["seed"] for r in entry["scenarios"][sid]["per_replication"][:n]] for sid in sids]
+    limits = Limits(**entry["limits"])
+    result = run_policy_file(path, scenarios, seeds, weights_path, workers, limits, progress,
+                             f"re-scoring {entry['name']}", memory_limit)
+    for sid, rows in zip(sids, result.per_replication):
+        for old, new in zip(entry["scenarios"][sid]["per_replication"], rows):
+            new = _nan_to_none(new)
+            for key in lb.REPLICATION_FIELDS:
+                if old[key] != new[key]:
+                    differences.append(Difference(key, sid, old["seed"], old[key], new[key]))
+    if sample is None:
+        for scenario, sid, std in zip(scenarios, sids, _std_rows(scenarios, "official", n, workers)):
+            for m in MEASURES:
+                values = [r[m] for r in std]
+                now = None if any(v is None or (isinstance(v, float) and math.isnan(v)) for v in values) \
+                    else mean(values)
+                was = entry["scenarios"][sid]["vs_std"][m]["std_mean"]
+                if (now is None) != (was is None) or (now is not None and not math.isclose(now, was, rel_tol=1e-9)):
+                    differences.append(Difference(f"std_mean.{m}", sid, None, was, now))
+    return RescoreResult(differences, n * len(sids), sids)
+
+
+def baseline_files(directory: str | Path, entry: dict) -> tuple[Path, Path | None] | None:
+    """The entry's policy (and weights) file in ``DIRECTORY/baselines/`` if its sha256 matches, else ``None``."""
+    folder = Path(directory) / "baselines"
+    policy = folder / entry["policy_file"]
+    if not policy.is_file() or _sha256(policy) != entry["policy_sha256"]:
+        return None
+    if entry["weights_file"] is None:
+        return policy, None
+    weights = folder / entry["weights_file"]
+    if not weights.is_file() or _sha256(weights) != entry["weights_sha256"]:
+        return None
+    return policy, weights
+
+
 def format_check(blocks: Sequence[dict]) -> str:
     """A short text report of :func:`check`: per scenario, the policy's and STD's means, and its look-ahead."""
     n = len(blocks[0]["per_replication"]) if blocks else 0
@@ -437,8 +557,9 @@ def _fmt(value) -> str:
 
 
 __all__ = [
-    "BASELINE", "CHECK_REPLICATIONS", "LEADERBOARD_SCENARIOS", "OFFICIAL_REPLICATIONS", "SubmissionError",
-    "SubmissionRejected", "SubmitResult", "build_entry", "check", "check_leaderboard_dir", "format_check",
-    "iter_entry_json", "leaderboard_scenarios", "lookahead_block", "scenario_block", "score_policy", "submit",
+    "BASELINE", "CHECK_REPLICATIONS", "Difference", "LEADERBOARD_SCENARIOS", "OFFICIAL_REPLICATIONS",
+    "RescoreResult", "SubmissionError", "SubmissionRejected", "SubmitResult", "baseline_files", "build_entry", "check", "check_leaderboard_dir", "format_check",
+    "iter_entry_json", "leaderboard_scenarios", "lookahead_block", "rescore", "scenario_block", "score_policy",
+    "simulator_block", "submit",
     "validate_name", "write_entry",
 ]
