@@ -603,7 +603,8 @@ def _worker_main(conn, policy_file: str, weights_path: str | None, scenarios: li
         if message is None:
             return
         kind = message[0]
-        if kind == "make":
+        if kind == "start":  # a new replication: make the policy, reset it, and answer the first request
+            _, seed, policy_seed, request = message
             try:
                 policy = factory(weights_path)
             except BaseException as exc:
@@ -619,33 +620,37 @@ def _worker_main(conn, policy_file: str, weights_path: str | None, scenarios: li
                 send("error", _failure("reading policy.reset", exc, policy_file, memory_limit))
                 return
             send("made", callable(reset))
-        elif kind == "reset":
-            try:
-                policy.reset(np.random.default_rng(message[1]))
-            except BaseException as exc:
-                send("error", _failure("policy.reset(rng)", exc, policy_file, memory_limit))
-                return
-            send("reset")
-        elif kind == "decide":
-            request = message[1]
-            freeze_arrays(request, frozen)
-            before = fork_count()
-            try:
-                choice = policy(request)
-            except BaseException as exc:
-                send("error", _failure("the policy", exc, policy_file, memory_limit))
-                return
-            forks = fork_count() - before
-            text = short_repr(choice)
-            try:
-                plain = plain_choice(choice)
-            except BaseException as exc:
-                # The choice's own code raised while it was read (a task id whose __index__ raises, waypoints
-                # whose iteration raises), even KeyboardInterrupt or SystemExit: the policy's failure too.
-                send("error", f"the policy returned {text}, which could not be applied: "
-                              f"{describe_exception(exc, policy_file)}")
-                return
-            send("choice", plain, text, forks)
+            if callable(reset):
+                try:
+                    reset(np.random.default_rng(policy_seed))
+                except BaseException as exc:
+                    send("error", _failure("policy.reset(rng)", exc, policy_file, memory_limit))
+                    return
+                send("reset")
+        if not decide(policy, message[-1], send, frozen, policy_file, memory_limit):
+            return
+
+
+def decide(policy, request, send, frozen: list, policy_file: str, memory_limit: int | None) -> bool:
+    """The worker's side of one decision: call the policy, send its choice as plain data; ``False`` on a failure."""
+    freeze_arrays(request, frozen)
+    before = fork_count()
+    try:
+        choice = policy(request)
+    except BaseException as exc:
+        send("error", _failure("the policy", exc, policy_file, memory_limit))
+        return False
+    forks = fork_count() - before
+    text = short_repr(choice)
+    try:
+        plain = plain_choice(choice)
+    except BaseException as exc:
+        # The choice's own code raised while it was read (a task id whose __index__ raises, waypoints whose
+        # iteration raises), even KeyboardInterrupt or SystemExit: that is the policy's failure too.
+        send("error", f"the policy returned {text}, which could not be applied: {describe_exception(exc, policy_file)}")
+        return False
+    send("choice", plain, text, forks)
+    return True
 
 
 # --------------------------------------------------------------------------- the parent
@@ -785,9 +790,12 @@ def run_policy_file(
         if queue:
             job_id = queue.popleft()
             k, seed = jobs[job_id]
-            worker.job, worker.sim = (job_id, k, seed), scenarios[k].simulation(seed)
-            worker.decision, worker.forks, worker.t, worker.amr = 0, 0, -1, -1
-            send(worker, ("make", seed), PHASE_MAKE)
+            sim = scenarios[k].simulation(seed)
+            worker.job, worker.sim = (job_id, k, seed), sim
+            worker.decision, worker.forks = 1, 0
+            request = sim.request  # every replication asks at t = 0; the worker answers after make and reset
+            worker.t, worker.amr = int(request.time), int(request.amr)
+            send(worker, ("start", seed, sim.policy_seed, request), PHASE_MAKE)
         else:
             worker.job, worker.sim, worker.finished = None, None, True
             send(worker, None, PHASE_IDLE)
@@ -819,11 +827,11 @@ def run_policy_file(
             worker.phase = PHASE_IDLE
             give_job(worker)
             return False
-        if kind == "made":
-            if len(message) == 2 and message[1] is True:
-                send(worker, ("reset", worker.sim.policy_seed), PHASE_RESET)
-                return False
-        elif kind == "choice":
+        if kind in ("made", "reset"):  # the worker goes on by itself: the next call's clock starts now
+            has_reset = kind == "made" and len(message) == 2 and message[1] is True
+            worker.phase, worker.started = (PHASE_RESET if has_reset else PHASE_DECIDE), time.monotonic()
+            return False
+        if kind == "choice":
             if len(message) != 4 or type(message[3]) is not int or message[3] < 0 or not isinstance(message[2], str):
                 raise reject(worker, f"the worker sent a malformed choice {short_repr(message)}")
             _, plain, text, forks = message
