@@ -366,14 +366,27 @@ def test_submit_and_leaderboard_help_document_every_flag(capsys):
     code, out, _ = run_cli(capsys, "submit", "--help")
     assert code == 0
     for flag in ("POLICY_FILE", "--name", "--weights", "--workers", "--overwrite", "--check", "--decision-timeout",
-                 "--setup-timeout", "--time-limit", "--leaderboard-dir", "--no-progress"):
+                 "--setup-timeout", "--time-limit", "--memory-limit", "--leaderboard-dir", "--no-progress"):
         assert flag in out
     code, out, _ = run_cli(capsys, "leaderboard", "--help")
     assert code == 0
-    for flag in ("--leaderboard-dir", "--markdown", "--write"):
+    for flag in ("--leaderboard-dir", "--markdown", "--write", "--check-sample", "--full", "--workers"):
+        assert flag in out
+    code, out, _ = run_cli(capsys, "verify", "--help")
+    assert code == 0
+    for flag in ("entry", "--policy", "--weights", "--workers", "--sample", "--no-progress"):
         assert flag in out
     code, out, _ = run_cli(capsys, "--help")
-    assert code == 0 and "submit" in out and "leaderboard" in out
+    assert code == 0 and "submit" in out and "leaderboard" in out and "verify" in out
+
+
+@pytest.mark.parametrize("text, value", [("4G", 4 * 1024**3), ("512m", 512 * 1024**2), ("none", None),
+                                         ("1073741824", 1024**3)])
+def test_memory_limit_flag_takes_bytes_with_a_suffix(text, value):
+    from warehouse_marl.cli import build_parser
+
+    args = build_parser().parse_args(["submit", "--check", "p.py", "--memory-limit", text])
+    assert args.memory_limit == value
 
 
 def test_submit_timeout_defaults_are_the_sandbox_defaults():

@@ -528,13 +528,13 @@ def _exit_with_parent() -> None:
     threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
-def _contain(workdir: str, log_path: str, memory_limit: int | None) -> None:
-    """The worker's containment, before any of the policy's code runs.
+def _contain(workdir: str, log_path: str) -> None:
+    """The worker's containment, first thing, before any of the policy's code runs.
 
     Its own session and process group (the parent kills the group, so no child
     it spawns survives), its output at the file-descriptor level to a log file
-    (never the CLI's stdout), a fresh empty working directory, and an
-    address-space limit the policy cannot raise.
+    (never the CLI's stdout), and a fresh empty working directory. The memory
+    limit follows once the worker's own setup is done (:func:`_limit_memory`).
     """
     os.setsid()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
@@ -545,6 +545,10 @@ def _contain(workdir: str, log_path: str, memory_limit: int | None) -> None:
     os.dup2(fd, 2)
     os.close(fd)
     os.chdir(workdir)
+
+
+def _limit_memory(memory_limit: int | None) -> None:
+    """An address-space limit (``RLIMIT_AS``), soft and hard: the policy cannot raise it again."""
     if memory_limit is not None:
         import resource
 
@@ -570,21 +574,20 @@ def _worker_main(conn, policy_file: str, weights_path: str | None, scenarios: li
     """A worker: import the file, then answer the parent's messages until ``None``.
 
     The parent runs the simulation; the worker only holds the policy. From the
-    parent: ``("make", seed)``, ``("reset", policy_seed)``, ``("decide", request)``
-    (pickled with the map and route table by reference). To the parent, plain
-    data only: ``("booted",)``, ``("ready",)``, ``("made", has_reset)``,
-    ``("reset",)``, ``("choice", plain_choice, repr_text, forks)``, ``("error", text)``.
+    parent: ``("start", seed, policy_seed, request)`` (make the policy, reset it,
+    answer the replication's first request), ``("decide", request)``, ``None``
+    (stop); requests are pickled with the map and route table by reference. To
+    the parent, plain data only: ``("booted",)``, ``("ready",)``,
+    ``("made", has_reset)``, ``("reset",)``, ``("choice", plain_choice, repr_text, forks)``,
+    ``("error", text)``.
     """
-    _contain(workdir, log_path, None)
+    _contain(workdir, log_path)
     _exit_with_parent()
     for scenario in scenarios:  # our own setup (maps, route tables), before the limits
         _register(scenario.load_map())
     frozen = list(_REGISTRY.values())
     freeze_arrays(frozen)
-    if memory_limit is not None:
-        import resource
-
-        resource.setrlimit(resource.RLIMIT_AS, (memory_limit, memory_limit))
+    _limit_memory(memory_limit)
 
     def send(*message) -> None:
         conn.send_bytes(pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL))
