@@ -768,18 +768,6 @@ def test_board_without_bounds_has_no_row_and_no_gap(tiny, board, capsys, monkeyp
 
 
 # --------------------------------------------------------------------------- the committed leaderboard
-def _committed_schema_versions() -> set:
-    return {json.loads(p.read_text()).get("schema_version") for p in (BOARD / "entries").glob("*.json")}
-
-
-needs_rescored_board = pytest.mark.skipif(
-    _committed_schema_versions() != {lb.SCHEMA_VERSION},
-    reason=f"needs the committed entries scored again with schema {lb.SCHEMA_VERSION} (make leaderboard; "
-    "issue 16: the lead rescores after merging)",
-)
-
-
-@needs_rescored_board
 def test_committed_entries_are_valid_and_the_readme_is_current():
     entries = lb.load_entries(BOARD)
     names = [e["name"] for e in entries]
@@ -792,7 +780,6 @@ def test_committed_entries_are_valid_and_the_readme_is_current():
     assert (BOARD / "chart.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-@needs_rescored_board
 def test_committed_std_and_random_entries_match_evaluate():
     """If this fails the simulator's numbers changed: score the baselines again (leaderboard/README.md)."""
     results = evaluate(["S1A2", "S2A3", "S2A4"], ["std", "random"], 100, progress=False)
