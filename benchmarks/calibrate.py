@@ -3,7 +3,7 @@
 Runs the STD rule on the ``dev`` seeds (never the official ones) under the v0
 rules and, with ``--variants``, under alternative traffic rules on the same
 maps, so the effect of each rule choice is visible. This is how the v0 maps
-and rules were chosen (README, "Calibration"); the map geometry itself is set
+and rules were chosen (docs/calibration.md); the map geometry itself is set
 in ``tools/make_maps.py``.
 
 Usage: ``python benchmarks/calibrate.py [--replications N] [--variants]``

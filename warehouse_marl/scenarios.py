@@ -19,7 +19,7 @@ from pathlib import Path
 
 from warehouse_marl.core import MapError, Metrics, SimConfig, Simulation, TrafficRules, WarehouseMap, load_map
 
-# The v0 traffic rules, ours, chosen by calibration against the paper's Tables 2-5 (README, "Calibration"):
+# The v0 traffic rules, ours, chosen by calibration against the paper's Tables 2-5 (docs/calibration.md):
 # a contact between two travelling AMRs holds both 15 steps; a contact with an AMR that is loading, unloading
 # or parked counts but holds nobody; each AMR in a new contact counts one event.
 V0_TRAFFIC = TrafficRules(

@@ -27,7 +27,7 @@ class TrafficRules:
 
     The paper: "when multiple agents get closer than 4 ft., all agents will stay
     at the current location for 15 time steps". Its other details are ours,
-    exposed here and set by calibration (README, "Calibration").
+    exposed here and set by calibration (docs/calibration.md).
 
     A *contact* starts when two AMRs come closer than ``radius_ft`` (Euclidean,
     between cell centres) at a 1 ft motion sub-step, having been at least
