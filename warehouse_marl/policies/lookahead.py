@@ -97,11 +97,6 @@ class Rollout:
         """Start a replication: the counters go back to zero (the policy is deterministic)."""
         self.decisions = self.forks = self.budget_stops = 0
 
-    def _base_choice(self, request: DispatchRequest) -> int:
-        if self.base is None:
-            return int(request.tasks.ids[np.argmin(request.distances_to_pickups())])
-        choice = self.base(request)
-        return int(getattr(choice, "task", choice))
 
     def _finish(self, sim: Simulation) -> Metrics:
         return sim.run_std() if self.base is None else sim.run(self.base)
@@ -110,9 +105,13 @@ class Rollout:
         """The tasks to try, in the order tried: the base's choice first, then nearest pickup first."""
         ids = request.tasks.ids
         order = ids[np.argsort(request.distances_to_pickups(), kind="stable")].tolist()
+        if self.base is None:  # STD's choice: the nearest pickup, ties to the lowest id (a stable sort keeps id order)
+            first = order[0]
+        else:
+            choice = self.base(request)
+            first = int(getattr(choice, "task", choice))
         if self.candidates is not None:
             order = order[: self.candidates]
-        first = self._base_choice(request)
         return [first] + [t for t in order if t != first]
 
     def __call__(self, request: DispatchRequest) -> int:
