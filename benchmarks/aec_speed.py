@@ -22,8 +22,8 @@ import time
 import numpy as np
 
 from warehouse_marl.envs.aec import OBS_TYPES, env as make_env
-from warehouse_marl.evaluation.seeds import seeds_for
-from warehouse_marl.scenarios import get_scenario, scenario_ids
+from warehouse_marl.core.seeds import seeds_for
+from warehouse_marl.core.scenarios import get_scenario, scenario_ids
 
 
 def bench_env(scenario: str, obs_type: str, seeds) -> tuple[int, float]:

@@ -116,7 +116,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     import gymnasium as gym
 
     from warehouse_marl.envs.dispatch import DISPATCH_ENV_IDS, DispatchEnv, state_from_request
-    from warehouse_marl.scenarios import get_scenario
+    from warehouse_marl.core.scenarios import get_scenario
 
     rows = []
     ids = DISPATCH_ENV_IDS.items()

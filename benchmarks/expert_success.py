@@ -34,10 +34,10 @@ from __future__ import annotations
 import argparse
 
 from warehouse_marl.envs.dispatch import REWARD_MOVE
-from warehouse_marl.evaluation.seeds import seeds_for
+from warehouse_marl.core.seeds import seeds_for
 from warehouse_marl.policies.rollout import EnvCache
 from warehouse_marl.rl.train import evaluate_on_requests
-from warehouse_marl.scenarios import get_scenario, scenario_ids
+from warehouse_marl.core.scenarios import get_scenario, scenario_ids
 
 DRIVERS = {
     "shortest": lambda env: env.expert_action(),

@@ -34,7 +34,7 @@ MAPS = (110, 250, 500)
 def load(size: int):
     """The map of a size (see the module docstring)."""
     from warehouse_marl.core import parse_map
-    from warehouse_marl.scenarios import get_scenario
+    from warehouse_marl.core.scenarios import get_scenario
 
     if size == 110:
         return get_scenario("S2A4").load_map()
@@ -54,7 +54,7 @@ def load(size: int):
 def one(size: int, fleet: int, replications: int) -> dict:
     """Time one (map, fleet) in this process."""
     from warehouse_marl.core import SimConfig, Simulation, route_table
-    from warehouse_marl.scenarios import V0_TRAFFIC
+    from warehouse_marl.core.scenarios import V0_TRAFFIC
 
     wmap = load(size)
     config = SimConfig(num_amrs=fleet, num_tasks=max(20, 4 * fleet), traffic=V0_TRAFFIC)

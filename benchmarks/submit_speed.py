@@ -94,7 +94,7 @@ def main() -> None:
     import warehouse_marl
     from warehouse_marl.evaluation import sandbox, seeds_for
     from warehouse_marl.policies import make_policy
-    from warehouse_marl.scenarios import get_scenario
+    from warehouse_marl.core.scenarios import get_scenario
 
     scenarios = [get_scenario(name) for name in ("S1A2", "S2A3", "S2A4")]
     seeds = [seeds_for(s.id, "official", args.replications) for s in scenarios]

@@ -62,8 +62,8 @@ from warehouse_marl.envs.aec import (
     AMR_FEATURES, GLOBAL_FEATURES, OBS_TYPES, REWARD_TYPES, TASK_FEATURES, WarehouseAecEnv,
 )
 from warehouse_marl.evaluation import MEASURES, evaluate, seeds_for, summarize
-from warehouse_marl.evaluation.seeds import TRAINING_SEED_BASE
-from warehouse_marl.scenarios import Scenario, custom_scenario, get_scenario
+from warehouse_marl.core.seeds import TRAINING_SEED_BASE
+from warehouse_marl.core.scenarios import Scenario, custom_scenario, get_scenario
 
 TRANSITIONS = ("amr", "fleet")
 POLICIES = ("slots", "mlp")

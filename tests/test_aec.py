@@ -18,7 +18,7 @@ with warnings.catch_warnings():  # pettingzoo.test imports a classic env through
     warnings.simplefilter("ignore", DeprecationWarning)
     from pettingzoo.test import api_test, seed_test
 
-from warehouse_marl import scenarios as scenarios_module
+from warehouse_marl.core import scenarios as scenarios_module
 from warehouse_marl.core import AmrState, TaskKind
 from warehouse_marl.envs import aec
 from warehouse_marl.envs.aec import (
@@ -31,9 +31,9 @@ from warehouse_marl.envs.aec import (
     raw_env,
     register_aec_envs,
 )
-from warehouse_marl.evaluation.seeds import TRAINING_SEED_BASE, seeds_for
+from warehouse_marl.core.seeds import TRAINING_SEED_BASE, seeds_for
 from warehouse_marl.policies import make_policy
-from warehouse_marl.scenarios import custom_scenario, get_scenario, scenario_ids
+from warehouse_marl.core.scenarios import custom_scenario, get_scenario, scenario_ids
 
 # api_test's advice for envs without action masks; a Dict of observation and action_mask is PettingZoo's own pattern.
 pytestmark = [
@@ -288,7 +288,7 @@ def reference_features(env, i):
     values = [t / 1000.0, sum(unassigned) / m, sim.num_delivered / m]
     for k in range(n):
         j = (i + k) % n
-        row, col = divmod(int(sim.pos[j]), width)
+        row, col = divmod(int(sim.cells[j]), width)
         state = sim.state[j]
         onehot = [1.0 if state == s else 0.0 for s in AmrState]
         held = 1.0 if sim.hold_until[j] > t else 0.0
@@ -302,7 +302,7 @@ def reference_features(env, i):
         elif state in (AmrState.LOADING, AmrState.CARRYING, AmrState.UNLOADING):
             target = int(sim.tasks.dropoff_cells[task])
         else:
-            target = int(sim.pos[j])
+            target = int(sim.cells[j])
         trow, tcol = divmod(target, width)
         values += [row / (height - 1), col / (width - 1), *onehot, held, route_left, handling_left, hold_left,
                    trow / (height - 1), tcol / (width - 1)]
@@ -316,7 +316,7 @@ def reference_features(env, i):
         values += [
             1.0, 1.0 if sim.tasks.kinds[k] == TaskKind.RETRIEVAL else 0.0,
             prow / (height - 1), pcol / (width - 1), drow / (height - 1), dcol / (width - 1),
-            u.routes.distance(int(sim.pos[i]), pickup) / dist_scale, u.routes.distance(pickup, drop) / dist_scale,
+            u.routes.distance(int(sim.cells[i]), pickup) / dist_scale, u.routes.distance(pickup, drop) / dist_scale,
             t / 1000.0,
         ]
     return np.array(values)
@@ -344,9 +344,9 @@ def reference_image(env, i):
             put("waiting_dropoff", sim.tasks.dropoff_cells[k])
     for j in range(u.num_amrs):
         if j == i:
-            put("self", sim.pos[j])
+            put("self", sim.cells[j])
             continue
-        put("other_amr", sim.pos[j])
+        put("other_amr", sim.cells[j])
         for cell in sim.remaining_route(j):
             put("other_route", cell)
     return image

@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 from warehouse_marl import policies as policies_mod
-from warehouse_marl import scenarios as scenarios_mod
+from warehouse_marl.policies import registry as policy_registry
+from warehouse_marl.core import scenarios as scenarios_mod
 from warehouse_marl.cli import main, resolve_scenarios
 from warehouse_marl.evaluation import MEASURES, evaluate, seeds_for
 from warehouse_marl.evaluation import bounds as bounds_mod
@@ -128,7 +129,7 @@ def test_human_output_single_policy_has_no_diff(tiny, capsys):
 
 
 def test_human_output_three_policies(tiny, capsys, monkeypatch):
-    monkeypatch.setitem(policies_mod._REGISTRY, "std2", policies_mod.ShortestTravelDistance)
+    monkeypatch.setitem(policy_registry._REGISTRY, "std2", (policies_mod.ShortestTravelDistance, {}))
     code, out, _ = run_cli(
         capsys, "evaluate", "--scenario", "tinyA2", "--policy", "std,random,std2", "--replications", "3",
         "--no-progress",
@@ -213,7 +214,7 @@ class TwoForks:
 
 
 def test_evaluate_counts_forks_per_decision(tiny, capsys, monkeypatch):
-    monkeypatch.setitem(policies_mod._REGISTRY, "twoforks", TwoForks)
+    monkeypatch.setitem(policy_registry._REGISTRY, "twoforks", (TwoForks, {}))
     (result,) = evaluate([tiny], ["std", "twoforks"], 3, progress=False)
     std, two = result["policies"]["std"], result["policies"]["twoforks"]
     assert std["lookahead"] == 0.0 and all(r["forks"] == 0 for r in std["per_replication"])

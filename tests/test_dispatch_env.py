@@ -22,7 +22,6 @@ from warehouse_marl.core import DOCK, OBSTACLE, SHELF, Decision, MapError, parse
 from warehouse_marl.envs.dispatch import (
     ACTIVE_COLOUR,
     AGENT_COLOUR,
-    DISPATCH_ENV_IDS,
     PIXEL_ACTIVE_AMR,
     PIXEL_AGENT,
     PIXEL_EMPTY,
@@ -33,13 +32,13 @@ from warehouse_marl.envs.dispatch import (
     REWARD_OBSTACLE,
     REWARD_PICKUP,
     DispatchEnv,
-    DispatchState,
-    register_dispatch_envs,
-    sample_paper_state,
-    state_from_request,
 )
-from warehouse_marl.evaluation.seeds import is_training_seed
-from warehouse_marl.scenarios import get_scenario
+from warehouse_marl.core.dispatch_state import DispatchState, sample_paper_state, state_from_request
+from warehouse_marl.core.scenarios import get_scenario
+from warehouse_marl.core.seeds import is_training_seed
+from warehouse_marl.envs.registration import dispatch_env_ids, register_envs
+
+DISPATCH_ENV_IDS = dispatch_env_ids()
 
 N, S, W, E = 0, 1, 2, 3
 MOVES = ((-1, 0), (1, 0), (0, -1), (0, 1))
@@ -330,7 +329,7 @@ def test_registered_ids_observation_space():
             assert {PIXEL_OBSTACLE, PIXEL_AGENT, PIXEL_EMPTY} <= values
             assert view == "egocentric" or PIXEL_PICKUP in values  # a far pickup can lie outside the window
             assert (obs[-1] == PIXEL_AGENT).sum() == 1
-    assert register_dispatch_envs() == list(DISPATCH_ENV_IDS)  # idempotent
+    assert register_envs()[: len(DISPATCH_ENV_IDS)] == list(DISPATCH_ENV_IDS)  # idempotent
 
 
 def test_render_rgb_array():
@@ -528,7 +527,7 @@ def test_from_request_is_cheap_to_reuse():
     sim = get_scenario("S1A2").simulation(2**31)
     first = DispatchEnv.from_request(sim.request)
     second = DispatchEnv.from_request(sim.request)
-    assert first._tables is second._tables  # per-map tables built once
+    assert first._frames._tables is second._frames._tables  # per-map tables built once
     obs, info = second.reset(options={"request": sim.request})
     assert obs.shape == (4, 110, 110) and info["num_active"] == 1
 

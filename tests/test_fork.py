@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from warehouse_marl.core import Decision, DispatchRequest, RouteTable, SimConfig, Simulation, TaskSet, WarehouseMap
 from warehouse_marl.policies import ShortestTravelDistance
-from warehouse_marl.scenarios import get_scenario
+from warehouse_marl.core.scenarios import get_scenario
 
 try:
     from test_reference import SETTINGS, configs, fits, seeds, warehouse_maps
@@ -98,11 +98,11 @@ def test_fork_is_independent(wmap, config, seed, at):
             break
         sim.dispatch(ShortestTravelDistance()(sim.request))
     assume(sim.request is not None)
-    before = (sim.time, list(sim.state), sim.assigned.tolist(), sim.delivery_time.tolist(), sim.pos.tolist(),
+    before = (sim.time, list(sim.state), sim.assigned.tolist(), sim.delivery_time.tolist(), sim.cells.tolist(),
               sim.amr_distance.tolist(), sim.traffic, list(sim.hold_until), len(sim.events))
     sim.fork().run(Deterministic())
     sim.request.fork().run(Deterministic())
-    after = (sim.time, list(sim.state), sim.assigned.tolist(), sim.delivery_time.tolist(), sim.pos.tolist(),
+    after = (sim.time, list(sim.state), sim.assigned.tolist(), sim.delivery_time.tolist(), sim.cells.tolist(),
              sim.amr_distance.tolist(), sim.traffic, list(sim.hold_until), len(sim.events))
     assert after == before
 
@@ -172,7 +172,7 @@ def test_fork_shares_only_read_only_state():
     sim = get_scenario("S1A2").simulation(11)
     sim.dispatch(ShortestTravelDistance()(sim.request))
     twin = sim.fork()
-    assert twin.map is sim.map and twin.routes is sim.routes and twin.config is sim.config
+    assert twin.map is sim.map and twin.route_table is sim.route_table and twin.config is sim.config
     assert isinstance(twin.tasks, TaskSet) and not twin.tasks.ids.flags.writeable
     for name in Simulation._COPIED_LISTS + Simulation._COPIED_ARRAYS:
         assert getattr(twin, name) is not getattr(sim, name), name

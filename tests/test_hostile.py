@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from warehouse_marl import scenarios as scenarios_mod
+from warehouse_marl.core import scenarios as scenarios_mod
 from warehouse_marl.evaluation import seeds_for, submission
 from warehouse_marl.evaluation import leaderboard as lb
 from warehouse_marl.evaluation.sandbox import Limits, SubmissionRejected, load_policy_factory, run_policy_file, \

@@ -17,7 +17,8 @@ from pathlib import Path
 import pytest
 
 from warehouse_marl import policies as policies_mod
-from warehouse_marl import scenarios as scenarios_mod
+from warehouse_marl.policies import registry as policy_registry
+from warehouse_marl.core import scenarios as scenarios_mod
 from warehouse_marl.cli import main
 from warehouse_marl.evaluation import evaluate, seeds_for
 from warehouse_marl.evaluation import bounds as bounds_mod
@@ -690,7 +691,7 @@ def test_sandbox_counts_forks_per_decision_as_evaluate_does(tiny, board, monkeyp
     # The same policy, registered, through warehouse-marl evaluate: the same rows, forks included.
     namespace: dict = {}
     exec(textwrap.dedent(TWO_FORKS), namespace)
-    monkeypatch.setitem(policies_mod._REGISTRY, "two-forks", namespace["TwoForks"])
+    monkeypatch.setitem(policy_registry._REGISTRY, "two-forks", (namespace["TwoForks"], {}))
     (result,) = evaluate([tiny], ["two-forks"], 3, progress=False)
     assert result["policies"]["two-forks"]["per_replication"] == block["per_replication"]
     assert result["policies"]["two-forks"]["lookahead"] == 2.0

@@ -8,9 +8,9 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from warehouse_marl.core import Simulation, fork_count
-from warehouse_marl.evaluation.seeds import seeds_for
+from warehouse_marl.core.seeds import seeds_for
 from warehouse_marl.policies import Rollout, ShortestTravelDistance, make_policy
-from warehouse_marl.scenarios import get_scenario
+from warehouse_marl.core.scenarios import get_scenario
 
 try:
     from test_reference import SETTINGS, configs, fits, seeds, warehouse_maps

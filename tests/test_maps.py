@@ -8,7 +8,7 @@ import pytest
 from warehouse_marl.core import DOCK, SHELF, MapError, load_map, parse_map
 from warehouse_marl.core.routing import RouteTable
 from warehouse_marl.policies import make_policy
-from warehouse_marl.scenarios import custom_scenario, get_scenario, maps_dir
+from warehouse_marl.core.scenarios import custom_scenario, get_scenario, maps_dir
 
 HEADER = "name: t\nsource: test\nnotes: none\n\n"
 

@@ -16,7 +16,7 @@ from warehouse_marl.evaluation import evaluate  # noqa: E402
 from warehouse_marl.policies import make_policy  # noqa: E402
 from warehouse_marl.policies.paper_dqn import GreedyDQN, PaperDQNPolicy, models_dir  # noqa: E402
 from warehouse_marl.rl.train import TrainConfig, train, warm_start_steps  # noqa: E402
-from warehouse_marl.scenarios import get_scenario  # noqa: E402
+from warehouse_marl.core.scenarios import get_scenario  # noqa: E402
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -178,7 +178,7 @@ def test_shipped_models_evaluate_with_fallback_counts():
 
 def test_potential_shaping_telescopes():
     from warehouse_marl.envs.dispatch import DispatchEnv
-    from warehouse_marl.envs.dispatch_state import nearest_pickup_field
+    from warehouse_marl.core.experts import nearest_pickup_field
     from warehouse_marl.rl.train import PotentialShaping
 
     plain = DispatchEnv(scenario="S2A3")

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from test_dispatch_env import OPEN, env_on, grid, scenes
 
 from warehouse_marl.envs.dispatch import REWARD_MOVE, REWARD_PICKUP, DispatchEnv
-from warehouse_marl.envs.dispatch_state import PLAN_MOVE_COST, plan_episode
+from warehouse_marl.core.experts import PLAN_MOVE_COST, plan_episode
 
 N, S, W, E = 0, 1, 2, 3
 
@@ -56,18 +56,17 @@ def test_plan_cost_equals_brute_force_search_and_following_it_achieves_it(scene,
         return
     state = scene[0]
     max_steps = min(scene[4], 5)
-    near_cost = near_penalty / -REWARD_MOVE  # the penalised return, in planner units
     env = DispatchEnv(wmap=state.map, num_amrs=state.num_active + 1, max_steps=max_steps, near_penalty=near_penalty)
     env.reset(options={"state": state})
-    plan = plan_episode(state.map, np.array(env._traj).reshape(max_steps + 1, state.num_active), state.pickups,
-                        near_cost=near_cost)
+    plan = plan_episode(state.map, env.episode.trajectories, state.pickups,
+                        near_penalty=near_penalty)
     expected = best_by_search(env, state, max_steps)
     assert plan.costs[0, state.agent] == pytest.approx(expected, rel=1e-5)
     env.reset(options={"state": state})
     if np.isfinite(expected):
         total, info = 0.0, {}
         while not info:
-            _, reward, _, _, info = env.step(env.planner_action(near_cost))
+            _, reward, _, _, info = env.step(env.planner_action(near_penalty=near_penalty))
             total += reward
         assert info["outcome"] == "success" and as_cost(total) == pytest.approx(expected, rel=1e-5)
     else:
@@ -99,26 +98,26 @@ def test_planner_prefers_moves_to_bumps_and_ties_go_north_first():
     assert plan.costs[0, OPEN.cell(0, 0)] > 0  # a pickup is reached by moving onto it, not by standing there
 
 
-def test_near_cost_steers_clear_of_active_amrs():
+def test_near_penalty_steers_clear_of_active_amrs():
     wmap = grid(*(["S" + "." * 10] + ["." * 11] * 7 + ["." * 10 + "D"]))  # 9 x 11 open floor
     # An AMR parked at (4,5), half-way along the agent's row to the pickup (4,10).
     env, _, _ = env_on(wmap, (4, 0), [(4, 10)], amrs=[[(4, 5)]], max_steps=40)
-    traj = np.array(env._traj).reshape(-1, 1)
+    traj = env.episode.trajectories
     plain = plan_episode(wmap, traj, env.state.pickups)
-    near = plan_episode(wmap, traj, env.state.pickups, near_cost=5.0)
+    near = plan_episode(wmap, traj, env.state.pickups, near_penalty=0.25)  # 5 moves
     assert plain.costs[0, env.state.agent] == 12 * PLAN_MOVE_COST  # round the AMR: 2 moves more
     assert near.costs[0, env.state.agent] == 18 * PLAN_MOVE_COST  # along the top or bottom edge, 4 ft away
     info = {}
     while not info:
-        _, _, _, _, info = env.step(env.planner_action(near_cost=5.0))
+        _, _, _, _, info = env.step(env.planner_action(near_penalty=0.25))
     assert info["outcome"] == "success" and info["traffic"] == 0
 
 
 def test_plan_errors():
     with pytest.raises(ValueError, match="trajectories must be"):
         plan_episode(OPEN, np.zeros(3, np.int64), np.array([0]))
-    with pytest.raises(ValueError, match="near_cost must be"):
-        plan_episode(OPEN, np.zeros((3, 0), np.int64), np.array([0]), near_cost=-1.0)
+    with pytest.raises(ValueError, match="near_penalty must be"):
+        plan_episode(OPEN, np.zeros((3, 0), np.int64), np.array([0]), near_penalty=-1.0)
     with pytest.raises(RuntimeError, match="call reset"):
         DispatchEnv(wmap=OPEN, num_amrs=1).planner_action()
 
@@ -127,7 +126,7 @@ def test_planner_policies_dispatch_whole_replications_and_count_fallbacks():
     from warehouse_marl.core import Decision
     from warehouse_marl.evaluation import evaluate
     from warehouse_marl.policies import make_policy
-    from warehouse_marl.scenarios import get_scenario
+    from warehouse_marl.core.scenarios import get_scenario
 
     results = evaluate(["S2A4"], ["std", "planner", "planner-traffic"], replications=2, seed_set="dev",
                        progress=False)

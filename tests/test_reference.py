@@ -166,8 +166,8 @@ def test_boundary_by_boundary_matches_reference(wmap, config, seed, policy):
             else:
                 break
         assert sim.time == t and sim.time >= last
-        assert wmap.passable[sim.pos].all()
-        assert tuple(sim.pos.tolist()) == ref.boundary_positions[t]
+        assert wmap.passable[sim.cells].all()
+        assert tuple(sim.cells.tolist()) == ref.boundary_positions[t]
         assert tuple(int(s) for s in sim.state) == ref.boundary_states[t]
     assert sim.done
     assert_same(sim, sim.metrics(), ref)
@@ -230,7 +230,7 @@ def test_invariants(wmap, config, seed, policy):
     assert ((m.amr_hold_steps >= 0) & (m.amr_idle_steps >= 0) & (m.amr_idle_steps <= m.makespan)).all()
     # Lower bound: every task needs its handling time after the first delivery's travel.
     assert m.delivery_times.min() >= config.load_steps + config.unload_steps
-    assert wmap.passable[sim.pos].all()
+    assert wmap.passable[sim.cells].all()
     # Determinism: the same seed gives the same replication.
     again = Simulation(wmap, config, seed)
     m2 = again.run(fast_policy(policy))
@@ -245,7 +245,7 @@ def test_policies_face_the_same_replication(wmap, config, seed):
     """STD and random see identical tasks and starts for the same seed (and the reference too)."""
     assume(fits(wmap, config))
     a, b = Simulation(wmap, config, seed), Simulation(wmap, config, seed)
-    starts = a.pos.copy()
+    starts = a.cells.copy()
     for name in ("ids", "kinds", "pickup_cells", "dropoff_cells", "pickups", "dropoffs"):
         assert getattr(a.tasks, name).tolist() == getattr(b.tasks, name).tolist()
     a.run(ShortestTravelDistance())

@@ -10,7 +10,7 @@ from warehouse_marl.policies import make_policy
 from warehouse_marl.render import AMR_COLOURS, MapCanvas, render_simulation
 from warehouse_marl.render.rgb import HOLD_COLOUR, PALLET_COLOUR
 from warehouse_marl.render.video import render_replication, simulation_frames, step_boundaries, write_video
-from warehouse_marl.scenarios import get_scenario
+from warehouse_marl.core.scenarios import get_scenario
 
 CORRIDOR = parse_map("name: c\nsource: t\nnotes: t\n\n###############\n#S...........D#\n###############\n")
 
@@ -116,7 +116,7 @@ def test_rendering_does_not_import_pygame_or_imageio():
     import sys
 
     code = (
-        "import sys; from warehouse_marl.scenarios import get_scenario; from warehouse_marl.render import render_simulation;"
+        "import sys; from warehouse_marl.core.scenarios import get_scenario; from warehouse_marl.render import render_simulation;"
         "render_simulation(get_scenario('S2A4').simulation(0));"
         "print('pygame' in sys.modules, 'imageio' in sys.modules)"
     )

@@ -18,7 +18,7 @@ import pytest
 
 from warehouse_marl.core import RouteBudgetError, RouteTable, Simulation, routing
 from warehouse_marl.policies import ShortestTravelDistance
-from warehouse_marl.scenarios import example_scenario_ids, get_scenario, maps_dir, scenario_ids
+from warehouse_marl.core.scenarios import example_scenario_ids, get_scenario, maps_dir, scenario_ids
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -55,12 +55,12 @@ def test_simulation_on_demand_fields_is_identical(name):
     wmap = scenario.load_map()
     for seed in range(3):
         a, b = scenario.simulation(seed), scenario.simulation(seed)
-        b.routes = sparse_table(wmap)  # before any route is taken (a new simulation waits at its first request)
+        b.route_table = sparse_table(wmap)  # before any route is taken (a new simulation waits at its first request)
         ma, mb = a.run(ShortestTravelDistance()), b.run(ShortestTravelDistance())
         assert a.events == b.events and ma.summary() == mb.summary()
         assert ma.delivery_times.tolist() == mb.delivery_times.tolist()
         fa, fb = scenario.simulation(seed), scenario.simulation(seed)
-        fb.routes = sparse_table(wmap, fields=9)
+        fb.route_table = sparse_table(wmap, fields=9)
         assert fa.run_std().summary() == fb.run_std().summary()
 
 
@@ -108,7 +108,7 @@ def test_w500_is_an_example_not_a_paper_scenario(tmp_path):
 def test_w500_simulation_dispatches_on_demand_fields():
     """W500A50 dispatches by STD on fields computed on demand (a whole replication: benchmarks/sim_scaling.py)."""
     sim = get_scenario("W500A50").simulation(1)
-    table = sim.routes
+    table = sim.route_table
     for _ in range(5):
         request = sim.request
         task = ShortestTravelDistance()(request)

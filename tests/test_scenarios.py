@@ -9,7 +9,7 @@ import pytest
 
 from warehouse_marl.core import MapError, SimConfig, TrafficRules
 from warehouse_marl.policies import make_policy, policy_names
-from warehouse_marl.scenarios import Scenario, custom_scenario, get_scenario, scenario_ids
+from warehouse_marl.core.scenarios import Scenario, custom_scenario, get_scenario, scenario_ids
 
 # STD on the first official seeds. These pin the v0 rules and maps: if a change moves them, the change needs a
 # new scenario version (and these numbers regenerated), never a silent edit.
@@ -107,7 +107,7 @@ def test_same_seed_same_replication_and_common_random_numbers():
     a = scenario.simulation(11)
     b = scenario.simulation(11)
     c = scenario.simulation(12)
-    np.testing.assert_array_equal(a.pos, b.pos)
+    np.testing.assert_array_equal(a.cells, b.cells)
     np.testing.assert_array_equal(a.tasks.pickup_cells, b.tasks.pickup_cells)
     assert not np.array_equal(a.tasks.pickup_cells, c.tasks.pickup_cells)
     std = scenario.run(make_policy("std"), 11)
@@ -118,7 +118,7 @@ def test_same_seed_same_replication_and_common_random_numbers():
 
 
 def test_std_beats_random_on_makespan_dev_seeds():
-    from warehouse_marl.evaluation.seeds import seeds_for
+    from warehouse_marl.core.seeds import seeds_for
 
     for name in ("S1A2", "S2A3", "S2A4"):
         scenario = get_scenario(name)
@@ -137,7 +137,7 @@ class Block:
             raise ImportError('blocked: ' + name)
 sys.meta_path.insert(0, Block())
 import warehouse_marl.core as core
-from warehouse_marl.scenarios import get_scenario
+from warehouse_marl.core.scenarios import get_scenario
 from warehouse_marl.policies import make_policy
 print(get_scenario('S1A2').run(make_policy('std'), 1).delivered)
 """

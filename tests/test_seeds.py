@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from warehouse_marl.evaluation import seeds as seeds_mod
-from warehouse_marl.evaluation.seeds import (
+from warehouse_marl.core.seeds import (
     DEV_SEEDS,
     OFFICIAL_SEEDS,
     SEEDS_PER_SET,
@@ -21,7 +21,7 @@ from warehouse_marl.evaluation.seeds import (
     seeds_for,
     training_seeds,
 )
-from warehouse_marl.scenarios import scenario_ids
+from warehouse_marl.core.scenarios import scenario_ids
 
 PAPER = ("S1A2", "S2A3", "S2A4")
 PACKAGE = Path(seeds_mod.__file__).resolve().parents[1]

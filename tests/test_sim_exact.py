@@ -84,13 +84,13 @@ def trace(sim: Simulation, policy, end: int):
     out = []
     for t in range(end + 1):
         step_to(sim, policy, t)
-        out.append(([tuple(int(v) for v in rc) for rc in sim.map.rc(sim.pos)], list(sim.state)))
+        out.append(([tuple(int(v) for v in rc) for rc in sim.map.rc(sim.cells)], list(sim.state)))
     return out
 
 
 def run_both(sim: Simulation, policy):
     """Run the fast sim to the end and the reference on the same inputs; check they agree."""
-    ref = ReferenceSim(sim.map, sim.config, sim.seed, tasks=sim.tasks, starts=sim.pos.copy()).run(policy)
+    ref = ReferenceSim(sim.map, sim.config, sim.seed, tasks=sim.tasks, starts=sim.cells.copy()).run(policy)
     m = sim.run(policy)
     assert (m.makespan, m.delivery_times.tolist(), m.traffic, sim.events) == (
         ref.makespan,
@@ -327,7 +327,7 @@ def test_held_amr_keeps_loading_and_waits_to_leave():
     assert sim.state[1] == P.CARRYING and sim.held().tolist() == [True, True]
     step_to(sim, policy, 16)
     assert sim.held().tolist() == [False, False]
-    assert sim.map.rc(sim.pos).tolist() == [[1, 6], [2, 9]]
+    assert sim.map.rc(sim.cells).tolist() == [[1, 6], [2, 9]]
 
 
 # --------------------------------------------------------------------------- waypoints and decisions
@@ -376,7 +376,7 @@ def snapshot(sim: Simulation):
     return (
         id(sim.request),
         sim.time,
-        sim.pos.tolist(),
+        sim.cells.tolist(),
         list(sim.state),
         sim.unassigned().tolist(),
         [sim.remaining_route(i).tolist() for i in range(sim.config.num_amrs)],

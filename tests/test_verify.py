@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from warehouse_marl import scenarios as scenarios_mod
+from warehouse_marl.core import scenarios as scenarios_mod
 from warehouse_marl.cli import main
 from warehouse_marl.evaluation import leaderboard as lb
 from warehouse_marl.evaluation import seeds_for, submission

@@ -35,7 +35,7 @@ def digests() -> dict[str, str]:
     """``{"<scenario>/<policy>/<seed set>/<seed>": sha256}`` over the paper scenarios."""
     from warehouse_marl.evaluation import all_seeds
     from warehouse_marl.policies import make_policy
-    from warehouse_marl.scenarios import get_scenario
+    from warehouse_marl.core.scenarios import get_scenario
 
     out = {}
     for sid in SCENARIOS:

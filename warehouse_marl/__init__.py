@@ -2,33 +2,53 @@
 
 It reproduces Li et al., "Task selection by autonomous mobile robots in a
 warehouse using deep reinforcement learning" (WSC 2019). The simulator core
-(``warehouse_marl.core``) needs numpy alone.
+(``warehouse_marl.core``) needs numpy alone; this module loads the layers above
+it only when one of their names is used.
 
 Quick use::
 
     from warehouse_marl import get_scenario, make_policy
     print(get_scenario("S2A4").run(make_policy("std"), seed=1).summary())
 
-    import warehouse_marl, gymnasium
-    aec = warehouse_marl.env(scenario="S2A4")                  # PettingZoo AEC env, an agent per AMR
+    import gymnasium, warehouse_marl.envs                       # registers the Gymnasium and PettingZoo ids
+    aec = warehouse_marl.env(scenario="S2A4")                   # PettingZoo AEC env, an agent per AMR
     dispatch = gymnasium.make("warehouse_marl/Dispatch-S2A3-v0")  # the paper's dispatching-agent view
 """
 
-from warehouse_marl.policies import make_policy, policy_names, register_policy
-from warehouse_marl.scenarios import custom_scenario, get_scenario, register_scenario, scenario_ids
+from __future__ import annotations
 
-__version__ = "0.1.0"
+import importlib
 
-try:  # the environments need gymnasium and pettingzoo; the simulator core does not
-    import gymnasium as _gymnasium  # noqa: F401
-    import pettingzoo as _pettingzoo  # noqa: F401
-except ImportError:  # pragma: no cover - exercised by the numpy-only import test
-    pass
-else:
-    import warehouse_marl.envs.dispatch  # noqa: F401  registers warehouse_marl/Dispatch-*-v0
-    from warehouse_marl.envs.aec import env, raw_env  # registers warehouse_marl/Warehouse-*-v0
+from warehouse_marl._version import __version__
+
+_LAZY = {
+    "make_policy": "warehouse_marl.policies",
+    "policy_names": "warehouse_marl.policies",
+    "register_policy": "warehouse_marl.policies",
+    "custom_scenario": "warehouse_marl.core.scenarios",
+    "get_scenario": "warehouse_marl.core.scenarios",
+    "register_scenario": "warehouse_marl.core.scenarios",
+    "scenario_ids": "warehouse_marl.core.scenarios",
+    "env": "warehouse_marl.envs",
+    "raw_env": "warehouse_marl.envs",
+}
+
+
+def __getattr__(name: str):
+    """The public names, each imported from its layer on first use (so ``import warehouse_marl.core`` stays light)."""
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'warehouse_marl' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_LAZY])
+
 
 __all__ = [
-    "__version__", "custom_scenario", "env", "raw_env", "get_scenario", "make_policy", "policy_names", "register_policy",
-    "register_scenario", "scenario_ids",
+    "__version__", "custom_scenario", "env", "raw_env", "get_scenario", "make_policy", "policy_names",
+    "register_policy", "register_scenario", "scenario_ids",
 ]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from numbers import Real
@@ -115,3 +116,93 @@ class SimConfig:
             raise ValueError(f"SimConfig.retrieval_prob must be a number in [0, 1], got {self.retrieval_prob!r}")
         if not isinstance(self.traffic, TrafficRules):
             raise ValueError(f"SimConfig.traffic must be a TrafficRules, got {type(self.traffic).__name__}")
+
+
+@dataclass(frozen=True)
+class DispatchRules:
+    """The rules of the paper's dispatching-agent view (its virtual environment), in one place.
+
+    One episode walks the dispatching AMR, one cell a step, to a candidate pickup among the other ("active")
+    AMRs following their routes (:class:`~warehouse_marl.core.dispatch_episode.DispatchEpisode`). Every other
+    number of that view derives from these fields: the planner expert's costs (:meth:`in_moves`), the penalty in
+    moves of ``planner-traffic``, the action count.
+
+    | rule | field | value | source |
+    |---|---|---|---|
+    | a move onto a free cell | ``reward_move`` | -0.05 | paper, section 3.2 |
+    | reaching a candidate pickup (ends the episode) | ``reward_pickup`` | +2.5 | paper, section 3.2 |
+    | meeting an active AMR (ends the episode) | ``reward_conflict`` | -2.5 | paper, section 3.2 |
+    | a move into an obstacle (the AMR stays put) | ``reward_obstacle`` | -0.5 | paper, section 3.2 |
+    | steps before the episode is cut off | ``max_steps`` | 100 | paper, section 3.2 |
+    | most candidate pickups of a sampled episode | ``max_pickups`` | 15 | paper, section 3.2 |
+    | frames stacked in an observation | ``num_frames`` | 4 | paper, Table 1 |
+    | "traffic": closer than this to an active AMR | ``traffic_radius_ft`` | 4.0 ft | paper, section 4 |
+    | the moves, action ``k`` = ``actions[k]`` | ``actions`` | N, S, W, E | paper (4 moves); order ours |
+    | subtracted per step ending within the radius | ``near_penalty`` | 0 | ours (a training aid) |
+
+    Attributes:
+        reward_move: Reward of a move onto a free cell.
+        reward_pickup: Reward of reaching a candidate pickup.
+        reward_conflict: Reward of a conflict (same cell as an active AMR, or a swap).
+        reward_obstacle: Reward of a move into an obstacle or off the map.
+        max_steps: Steps before truncation.
+        max_pickups: Most candidate pickups of a paper-mode episode.
+        num_frames: Frames in an observation's stack.
+        traffic_radius_ft: A pass is coming closer than this (Euclidean, cell centres) to an active AMR.
+        actions: Names of the moves: north (row - 1), south, west (col - 1), east.
+        near_penalty: Reward subtracted when a step ends within ``traffic_radius_ft`` of an active AMR (>= 0).
+    """
+
+    reward_move: float = -0.05
+    reward_pickup: float = 2.5
+    reward_conflict: float = -2.5
+    reward_obstacle: float = -0.5
+    max_steps: int = 100
+    max_pickups: int = 15
+    num_frames: int = 4
+    traffic_radius_ft: float = 4.0
+    actions: tuple[str, ...] = ("N", "S", "W", "E")
+    near_penalty: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("reward_move", "reward_pickup", "reward_conflict", "reward_obstacle"):
+            if not _is_real(getattr(self, name)):
+                raise ValueError(f"DispatchRules.{name} must be a finite number, got {getattr(self, name)!r}")
+        if not self.reward_move < 0:
+            raise ValueError(f"DispatchRules.reward_move must be < 0 (it is the unit of cost), got {self.reward_move!r}")
+        for name, lo, hi in (("max_steps", 1, 100_000), ("max_pickups", 1, 100_000), ("num_frames", 1, 64)):
+            value = getattr(self, name)
+            if not _is_int(value) or not lo <= value <= hi:
+                raise ValueError(f"DispatchRules.{name} must be an integer in [{lo}, {hi}], got {value!r}")
+        if not _is_real(self.traffic_radius_ft) or not 0 < self.traffic_radius_ft <= 100:
+            raise ValueError(
+                f"DispatchRules.traffic_radius_ft must be a number in (0, 100], got {self.traffic_radius_ft!r}"
+            )
+        if tuple(self.actions) != ("N", "S", "W", "E"):
+            raise ValueError(f"DispatchRules.actions are the grid's moves ('N', 'S', 'W', 'E'), got {self.actions!r}")
+        if not _is_real(self.near_penalty) or self.near_penalty < 0:
+            raise ValueError(f"DispatchRules.near_penalty must be a number >= 0, got {self.near_penalty!r}")
+
+    @property
+    def num_actions(self) -> int:
+        """How many actions there are (4)."""
+        return len(self.actions)
+
+    def in_moves(self, reward: float) -> float:
+        """A (negative) reward as a cost in moves: ``reward / reward_move`` (-0.5 is 10 moves), to 9 decimals."""
+        return round(reward / self.reward_move, 9)
+
+    def penalty_in_moves(self, penalty: float) -> float:
+        """A penalty (subtracted from the reward) in moves: ``penalty / -reward_move`` (0.15 is 3), to 9 decimals."""
+        return round(penalty / -self.reward_move, 9)
+
+    def replace(self, **changes) -> DispatchRules:
+        """A copy with ``changes`` (validated)."""
+        return dataclasses.replace(self, **changes)
+
+
+PAPER_DISPATCH = DispatchRules()
+"""The paper's dispatching-agent rules (every default of :class:`DispatchRules`)."""
+
+TRAINING_NEAR_PENALTY = 0.15
+"""Ours: the traffic penalty of the shipped DQN models' ``cpu`` recipe, and of ``planner-traffic`` (3 moves)."""

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import enum
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -221,6 +222,17 @@ class DispatchRequest:
         return Simulation._from_request(self)
 
 
+def std_task(request: DispatchRequest) -> int:
+    """STD, the paper's baseline rule: the unassigned task whose pickup is the fewest grid steps away.
+
+    Distance is the shortest 4-connected route from the requesting AMR's cell to each pickup; ties go to the
+    lowest task id. The one definition of the rule: the ``"std"`` policy, the AEC env's answer to an invalid
+    action and the look-ahead dispatchers' fallback all call it; :meth:`Simulation.std_choice` is its
+    request-free fast path (tested equal).
+    """
+    return int(request.tasks.ids[np.argmin(request.distances_to_pickups())])
+
+
 @dataclass(frozen=True)
 class Metrics:
     """The outcome of a replication.
@@ -319,7 +331,7 @@ class Simulation:
         self.map = wmap
         self.config = config
         self.seed = seed
-        self.routes = route_table(wmap)
+        self.route_table = route_table(wmap)
         task_ss, start_ss, self.policy_seed = replication_streams(seed)
         self.tasks = _frozen_tasks(tasks) if tasks is not None else generate_tasks(wmap, config, np.random.default_rng(task_ss))
         n = config.num_amrs
@@ -407,7 +419,7 @@ class Simulation:
         sim = object.__new__(cls)
         wmap, config, n = request.map, request.config, len(request.cells)
         sim.map, sim.config, sim.seed = wmap, config, request.seed
-        sim.routes = request.route_table
+        sim.route_table = request.route_table
         sim.policy_seed = replication_streams(request.seed)[2]
         sim.tasks = request.all_tasks
         sim._n, sim._width = n, wmap.shape[1]
@@ -476,7 +488,7 @@ class Simulation:
     def std_choice(self) -> int:
         """STD's task for the pending request: the nearest pickup by grid steps, ties to the lowest id."""
         ids = np.flatnonzero(self.assigned < 0)
-        table = self.routes
+        table = self.route_table
         if table.dense:  # one gather from the dense table (pickups are shelf or dock locations: all in it)
             rows = self._pickup_rows
             if rows is None:
@@ -500,9 +512,21 @@ class Simulation:
         return request
 
     @property
-    def pos(self) -> np.ndarray:
-        """``(num_amrs,) int64`` every AMR's flat cell now (a new array)."""
+    def cells(self) -> np.ndarray:
+        """``(num_amrs,) int64`` every AMR's flat cell now (a new array; ``request.cells`` at a request)."""
         return np.array(self._cells, dtype=np.int64)
+
+    @property
+    def pos(self) -> np.ndarray:
+        """Deprecated alias of :attr:`cells` (flat cells, unlike ``request.positions``); kept for one release."""
+        warnings.warn("Simulation.pos is deprecated: use Simulation.cells", DeprecationWarning, stacklevel=2)
+        return self.cells
+
+    @property
+    def routes(self) -> RouteTable:
+        """Deprecated alias of :attr:`route_table` (``request.routes`` is each AMR's remaining route); one release."""
+        warnings.warn("Simulation.routes is deprecated: use Simulation.route_table", DeprecationWarning, stacklevel=2)
+        return self.route_table
 
     @property
     def amr_distance(self) -> np.ndarray:
@@ -546,11 +570,11 @@ class Simulation:
         pickup = int(self.tasks.pickup_cells[task])
         if waypoints:
             try:
-                path = self.routes.path_of(self.routes.route_via(self._cells[amr], waypoints, pickup))
+                path = self.route_table.path_of(self.route_table.route_via(self._cells[amr], waypoints, pickup))
             except ValueError as exc:  # a waypoint in a pocket the AMR cannot reach
                 raise InvalidDecision(f"t={self.time}, amr_{amr}: waypoints {decision.waypoints!r}: {exc}") from None
         else:
-            path = self.routes.path(self._cells[amr], pickup)
+            path = self.route_table.path(self._cells[amr], pickup)
         # Valid: only now change state.
         self._queue.pop(0)
         t = self.time
@@ -677,7 +701,7 @@ class Simulation:
         task = self.task_of[amr]
         if self.state[amr] == AmrState.LOADING:
             drop = int(self.tasks.dropoff_cells[task])
-            self._set_route(amr, AmrState.CARRYING, self.routes.path(self._cells[amr], drop))
+            self._set_route(amr, AmrState.CARRYING, self.route_table.path(self._cells[amr], drop))
             if len(self.route[amr]) == 0:
                 self._start_handling(amr, t)
         else:
@@ -744,7 +768,7 @@ class Simulation:
             routes=tuple(self._remaining_rc(i) for i in range(self._n)),
             tasks=tasks,
             map=self.map,
-            route_table=self.routes,
+            route_table=self.route_table,
             config=self.config,
             seed=self.seed,
             hold_until=timers[0],

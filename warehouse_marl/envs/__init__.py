@@ -1,4 +1,17 @@
-"""The environments: the PettingZoo AEC env (``aec``) and the paper's dispatching-agent Gymnasium env (``dispatch``).
+"""The environments: thin PettingZoo and Gymnasium adapters over the core.
 
-Importing ``warehouse_marl`` registers both (if gymnasium and pettingzoo are installed).
+* :mod:`warehouse_marl.envs.aec`: the PettingZoo AEC env, one agent per AMR (``env``, ``raw_env``); its
+  observations in :mod:`warehouse_marl.envs.aec_obs`.
+* :mod:`warehouse_marl.envs.dispatch`: the paper's dispatching-agent view as a Gymnasium env (``DispatchEnv``);
+  its frames in :mod:`warehouse_marl.envs.frames`.
+
+Importing this package registers every id (:mod:`warehouse_marl.envs.registration`).
 """
+
+from warehouse_marl.envs.aec import WarehouseAecEnv, env, raw_env
+from warehouse_marl.envs.dispatch import DispatchEnv
+from warehouse_marl.envs.registration import register_envs
+
+register_envs()
+
+__all__ = ["DispatchEnv", "WarehouseAecEnv", "env", "raw_env", "register_envs"]

@@ -6,10 +6,11 @@ of the simulating. ``env(...)`` is the env wrapped in PettingZoo's
 ``OrderEnforcingWrapper`` (clear errors for calls out of order), ``raw_env``
 the bare class. Importing this module registers
 ``warehouse_marl/Warehouse-<scenario id>`` (e.g. ``warehouse_marl/Warehouse-S2A4-v0``)
-in PettingZoo's registry for every registered scenario::
+in PettingZoo's registry for every registered scenario
+(:mod:`warehouse_marl.envs.registration`); the observations are built by :mod:`warehouse_marl.envs.aec_obs`::
 
     import pettingzoo
-    import warehouse_marl.envs.aec  # registers the envs
+    import warehouse_marl.envs  # registers the envs
 
     env = pettingzoo.make("aec", "warehouse_marl/Warehouse-S2A4-v0")
     env.reset(seed=7)
@@ -23,7 +24,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import warnings
 from pathlib import Path
 from typing import Any
 
@@ -32,47 +32,23 @@ import numpy as np
 import pettingzoo
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
-from warehouse_marl.core import DOCK, OBSTACLE, SHELF, AmrState, DispatchRequest, Simulation, TaskKind, route_table
-from warehouse_marl.scenarios import Scenario, custom_scenario, get_scenario, scenario_ids
-
-ENV_NAMESPACE = "warehouse_marl"
-"""Namespace of the ids this module registers in PettingZoo's registry."""
+from warehouse_marl.core import DispatchRequest, Simulation, route_table, std_task
+from warehouse_marl.core.scenarios import Scenario, custom_scenario, get_scenario, scenario_ids
+from warehouse_marl.core.seeds import TRAINING_SEED_BASE
+from warehouse_marl.envs.aec_obs import (  # noqa: F401  the feature names are part of this module's API
+    AMR_FEATURES,
+    GLOBAL_FEATURES,
+    IMAGE_CHANNELS,
+    TASK_FEATURES,
+    TIME_SCALE,
+    FeatureEncoder,
+    ImageEncoder,
+)
+from warehouse_marl.envs.registration import ENV_NAMESPACE, aec_env_id, register_envs
 
 OBS_TYPES = ("features", "image")
 REWARD_TYPES = ("flow_time", "makespan")
 RENDER_MODES = ("rgb_array", "human")
-
-TIME_SCALE = 1000.0
-"""Time features are sim time steps divided by this (a replication takes a few hundred steps)."""
-
-TRAINING_SEED_BASE = 2**31
-"""Seeds drawn by ``reset(seed=None)`` are at or above this: the training range of
-:mod:`warehouse_marl.evaluation.seeds`, disjoint from every evaluation seed (a test
-checks the two constants agree; ``envs`` may not import ``evaluation``)."""
-
-GLOBAL_FEATURES = ("time", "unassigned_fraction", "delivered_fraction")
-"""Features of the whole system, first in the ``"features"`` vector."""
-
-AMR_FEATURES = (
-    "row", "col",
-    *(f"state_{s.name.lower()}" for s in AmrState),
-    "held", "route_left", "handling_left", "hold_left", "target_row", "target_col",
-)
-"""Features of one AMR; one block per AMR follows the global features, the observing AMR first."""
-
-TASK_FEATURES = (
-    "valid", "retrieval", "pickup_row", "pickup_col", "dropoff_row", "dropoff_col",
-    "distance_to_pickup", "pickup_to_dropoff", "age",
-)
-"""Features of one task slot; one block per slot comes last. All zero unless the slot's task is unassigned."""
-
-IMAGE_CHANNELS = (
-    "obstacle", "shelf", "dock", "waiting_pickup", "waiting_dropoff", "other_amr", "other_route", "self",
-)
-"""Channels of the ``"image"`` observation, in order; each cell is 255 where the channel holds, else 0."""
-
-_HANDLING = (AmrState.LOADING, AmrState.UNLOADING)
-_CARRYING_TASK = (AmrState.LOADING, AmrState.CARRYING, AmrState.UNLOADING)
 
 
 class WarehouseAecEnv(pettingzoo.AECEnv):
@@ -197,8 +173,8 @@ class WarehouseAecEnv(pettingzoo.AECEnv):
 
     Args:
         scenario: A registered scenario id or name (``"S2A4-v0"``, ``"S2A4"``)
-            or a :class:`~warehouse_marl.scenarios.Scenario` (e.g. from
-            :func:`~warehouse_marl.scenarios.custom_scenario`). Default ``"S2A4"``.
+            or a :class:`~warehouse_marl.core.scenarios.Scenario` (e.g. from
+            :func:`~warehouse_marl.core.scenarios.custom_scenario`). Default ``"S2A4"``.
         render_mode: ``None``; ``"rgb_array"``: ``render()`` returns the floor as
             it stands at the current decision, ``(H, W, 3) uint8`` (see
             :func:`warehouse_marl.render.rgb.render_simulation`); ``"human"``:
@@ -290,34 +266,15 @@ class WarehouseAecEnv(pettingzoo.AECEnv):
         self.possible_agents = [f"amr_{i}" for i in range(self.num_amrs)]
         self._index = {agent: i for i, agent in enumerate(self.possible_agents)}
 
-        # Per-map constants, computed once.
-        height, width = self.map.shape
-        self._row_scale = 1.0 / max(height - 1, 1)
-        self._col_scale = 1.0 / max(width - 1, 1)
-        self._dist_scale = 1.0 / max(self.routes.max_distance(), 1)
-        self._handling_scale = 1.0 / max(config.load_steps, config.unload_steps, 1)
-        self._hold_scale = 1.0 / max(config.traffic.hold_steps, 1)
-        self._max_time = config.max_steps / TIME_SCALE
-        kinds = self.map.kinds
-        static = np.zeros((len(IMAGE_CHANNELS), height, width), np.uint8)  # (C, H, W) uint8
-        static[0] = np.where(kinds == OBSTACLE, 255, 0)
-        static[1] = np.where(kinds == SHELF, 255, 0)
-        static[2] = np.where(kinds == DOCK, 255, 0)
-        self._static_image = static
-
-        n, m = self.num_amrs, self.max_tasks
-        self._num_amr_features = len(AMR_FEATURES)
-        self._num_task_features = len(TASK_FEATURES)
-        self._amr_start = len(GLOBAL_FEATURES)
-        self._task_start = self._amr_start + n * self._num_amr_features
-        size = self._feature_size = self._task_start + m * self._num_task_features
-        highs = np.ones(size, np.float32)  # (size,) float32 upper bounds
-        highs[0] = self._max_time
-        highs[self._task_start :].reshape(m, -1)[:, TASK_FEATURES.index("age")] = self._max_time
+        self._features = FeatureEncoder(self.map, config, self.routes, self.max_tasks)
+        self._images = ImageEncoder(self.map, self.num_amrs)
+        m = self.max_tasks
         if obs_type == "features":
-            make_obs_space = lambda: gymnasium.spaces.Box(0.0, highs, (size,), np.float32)  # noqa: E731
+            make_obs_space = lambda: gymnasium.spaces.Box(  # noqa: E731
+                0.0, self._features.highs(), (self._features.size,), np.float32
+            )
         else:
-            make_obs_space = lambda: gymnasium.spaces.Box(0, 255, static.shape, np.uint8)  # noqa: E731
+            make_obs_space = lambda: gymnasium.spaces.Box(0, 255, self._images.shape, np.uint8)  # noqa: E731
         self.observation_spaces = {
             agent: gymnasium.spaces.Dict(
                 {"observation": make_obs_space(), "action_mask": gymnasium.spaces.Box(0, 1, (m,), np.int8)}
@@ -330,7 +287,6 @@ class WarehouseAecEnv(pettingzoo.AECEnv):
         self._canvas = None
         self.sim: Simulation | None = None
         self.replication_seed: int | None = None  # the seed of the current replication
-        self._static_tasks = np.zeros((0, self._num_task_features), np.float32)
 
     # ----------------------------------------------------------------- PettingZoo API
     def observation_space(self, agent: str) -> gymnasium.spaces.Dict:
@@ -363,7 +319,7 @@ class WarehouseAecEnv(pettingzoo.AECEnv):
         sim = self.sim = Simulation(self.map, self.scenario.config, seed)
         if sim.request is None:  # cannot happen with num_tasks >= 1 and max_steps >= 1
             raise RuntimeError(f"replication {seed} ended before its first dispatch request")
-        self._static_tasks = self._task_static()
+        self._features.begin(sim)
         n = self.num_amrs
         self.agents = list(self.possible_agents)
         self.rewards = {agent: 0.0 for agent in self.agents}
@@ -424,7 +380,8 @@ class WarehouseAecEnv(pettingzoo.AECEnv):
     def observe(self, agent: str) -> dict[str, np.ndarray]:
         """``agent``'s observation now: ``{"observation": ..., "action_mask": (max_tasks,) int8}``."""
         i = self._index[self._check_agent(agent)]
-        obs = self._features(i) if self.obs_type == "features" else self._image(i)
+        encoder = self._features if self.obs_type == "features" else self._images
+        obs = encoder.encode(self.sim, i)
         return {"observation": obs, "action_mask": self.action_mask()}
 
     def action_mask(self) -> np.ndarray:
@@ -473,12 +430,14 @@ class WarehouseAecEnv(pettingzoo.AECEnv):
     def feature_names(self) -> list[str]:
         """Name of every entry of the ``"features"`` vector, e.g. ``"amr1_held"``, ``"task7_age"``.
 
-        AMR blocks are named by position (``amr0`` is the observing AMR), task blocks by slot.
+        AMR blocks are named by position (``amr0`` is the observing AMR), task blocks by slot;
+        :meth:`feature_slices` gives each block's slice.
         """
-        names = list(GLOBAL_FEATURES)
-        names += [f"amr{k}_{f}" for k in range(self.num_amrs) for f in AMR_FEATURES]
-        names += [f"task{k}_{f}" for k in range(self.max_tasks) for f in TASK_FEATURES]
-        return names
+        return self._features.names()
+
+    def feature_slices(self) -> dict[str, slice]:
+        """Where each block of the ``"features"`` vector sits: ``"global"``, ``"amr<k>"``, ``"task<k>"``."""
+        return self._features.slices()
 
     def final_metrics(self) -> dict[str, Any]:
         """The replication's metrics as plain numbers (final once the episode ended)."""
@@ -506,8 +465,7 @@ class WarehouseAecEnv(pettingzoo.AECEnv):
             slot = int(action.reshape(()))
         if slot is not None and 0 <= slot < self.num_tasks and self.sim.assigned[slot] < 0:
             return slot, False
-        # STD, exactly as warehouse_marl.policies.ShortestTravelDistance (tests check they agree).
-        return int(request.tasks.ids[np.argmin(request.distances_to_pickups())]), True
+        return std_task(request), True
 
     def _cost_now(self) -> int:
         """The cost accrued from t = 0 to now: flow time so far, or elapsed time."""
@@ -535,89 +493,6 @@ class WarehouseAecEnv(pettingzoo.AECEnv):
                 info["metrics"] = dict(metrics)
             infos[agent] = info
         self.infos = infos
-
-    def _order(self, i: int) -> list[int]:
-        """AMR indices as the observing AMR ``i`` sees them: itself first, then cyclic."""
-        n = self.num_amrs
-        return [(i + k) % n for k in range(n)]
-
-    def _features(self, i: int) -> np.ndarray:
-        sim = self.sim
-        t = sim.time
-        tasks = sim.tasks
-        m = self.num_tasks
-        out = np.zeros(self._feature_size, np.float32)
-        unassigned = sim.assigned < 0 if not sim.done else np.zeros(m, bool)  # (num_tasks,) bool
-        out[0] = t / TIME_SCALE
-        out[1] = unassigned.sum() / m
-        out[2] = sim.num_delivered / m
-        # AMR blocks.
-        rows, cols = self.map.rows, self.map.cols
-        amrs = out[self._amr_start : self._task_start].reshape(self.num_amrs, self._num_amr_features)
-        for k, j in enumerate(self._order(i)):
-            cell = int(sim.pos[j])
-            state = sim.state[j]
-            block = amrs[k]
-            block[0] = rows[cell] * self._row_scale
-            block[1] = cols[cell] * self._col_scale
-            block[2 + int(state)] = 1.0
-            hold_left = sim.hold_until[j] - t
-            base = 2 + len(AmrState)
-            block[base] = hold_left > 0
-            block[base + 1] = min((len(sim.route[j]) - sim.route_idx[j]) * self._dist_scale, 1.0)
-            if state in _HANDLING:
-                block[base + 2] = min((sim.handling_until[j] - t) * self._handling_scale, 1.0)
-            block[base + 3] = min(max(hold_left, 0) * self._hold_scale, 1.0)
-            task = sim.task_of[j]
-            if state == AmrState.TO_PICKUP:
-                target = int(tasks.pickup_cells[task])
-            elif state in _CARRYING_TASK:
-                target = int(tasks.dropoff_cells[task])
-            else:
-                target = cell
-            block[base + 4] = rows[target] * self._row_scale
-            block[base + 5] = cols[target] * self._col_scale
-        # Task blocks: static part per replication, distances and age now.
-        ids = np.flatnonzero(unassigned)
-        if len(ids):
-            slots = out[self._task_start :].reshape(self.max_tasks, self._num_task_features)
-            slots[ids] = self._static_tasks[ids]
-            dist = self.routes.distances(tasks.pickup_cells[ids], int(sim.pos[i]))
-            slots[ids, 6] = np.minimum(dist * self._dist_scale, 1.0)
-            slots[ids, 8] = t / TIME_SCALE
-        return out
-
-    def _task_static(self) -> np.ndarray:
-        """``(num_tasks, len(TASK_FEATURES)) float32``: the task features that never change (once per replication)."""
-        tasks = self.sim.tasks
-        table = self.routes
-        static = np.zeros((self.num_tasks, self._num_task_features), np.float32)
-        static[:, 0] = 1.0
-        static[:, 1] = tasks.kinds == TaskKind.RETRIEVAL
-        static[:, 2] = tasks.pickups[:, 0] * self._row_scale
-        static[:, 3] = tasks.pickups[:, 1] * self._col_scale
-        static[:, 4] = tasks.dropoffs[:, 0] * self._row_scale
-        static[:, 5] = tasks.dropoffs[:, 1] * self._col_scale
-        carry = table.distances(tasks.dropoff_cells, tasks.pickup_cells)
-        static[:, 7] = np.minimum(carry * self._dist_scale, 1.0)
-        return static
-
-    def _image(self, i: int) -> np.ndarray:
-        sim = self.sim
-        image = self._static_image.copy()
-        flat = image.reshape(len(IMAGE_CHANNELS), -1)  # (C, H*W) view
-        if not sim.done:
-            ids = np.flatnonzero(sim.assigned < 0)
-            flat[3, sim.tasks.pickup_cells[ids]] = 255
-            flat[4, sim.tasks.dropoff_cells[ids]] = 255
-        others = [j for j in range(self.num_amrs) if j != i]
-        if others:
-            flat[5, sim.pos[others]] = 255
-            routes = [sim.route[j][sim.route_idx[j] :] for j in others]
-            flat[6, np.concatenate(routes)] = 255
-        flat[7, sim.pos[i]] = 255
-        return image
-
 
 raw_env = WarehouseAecEnv
 """The bare env class (no wrappers), PettingZoo's ``raw_env`` convention."""
@@ -673,37 +548,16 @@ def _resolve_scenario(scenario, map_path, num_amrs) -> Scenario:
 
 
 def env_id(scenario_id: str) -> str:
-    """The PettingZoo registry id of a scenario's env, e.g. ``"S2A4-v0"`` -> ``"warehouse_marl/Warehouse-S2A4-v0"``."""
-    return f"{ENV_NAMESPACE}/Warehouse-{scenario_id}"
+    """Deprecated alias of :func:`warehouse_marl.envs.registration.aec_env_id`; kept for one release."""
+    return aec_env_id(scenario_id)
 
 
 def register_aec_envs() -> list[str]:
-    """Register ``warehouse_marl/Warehouse-<id>`` in PettingZoo's AEC registry for every registered scenario.
+    """Deprecated: :func:`warehouse_marl.envs.registration.register_envs` registers every id; this returns the AEC
+    ids, as before. Kept for one release."""
+    register_envs()
+    return [aec_env_id(sid) for sid in scenario_ids()]
 
-    Called on import of this module; calling it again registers scenarios
-    added since (ids already registered are left alone).
-
-    Returns:
-        The registry ids of every scenario's env.
-    """
-    register = getattr(pettingzoo, "register", None)
-    if register is None:  # PettingZoo < 1.27 has no registry
-        warnings.warn(
-            f"pettingzoo {pettingzoo.__version__} has no env registry; use warehouse_marl.envs.aec.env(...) "
-            "(pettingzoo.make needs pettingzoo >= 1.27)",
-            stacklevel=2,
-        )
-        return []
-    ids = []
-    for sid in scenario_ids():
-        eid = env_id(sid)
-        if eid not in pettingzoo.aec_registry:
-            register("aec", eid, entry_point=f"{__name__}:env", kwargs={"scenario": sid})
-        ids.append(eid)
-    return ids
-
-
-register_aec_envs()
 
 __all__ = [
     "AMR_FEATURES", "ENV_NAMESPACE", "GLOBAL_FEATURES", "IMAGE_CHANNELS", "OBS_TYPES", "RENDER_MODES",

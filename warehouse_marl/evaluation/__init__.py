@@ -6,7 +6,7 @@ the paper's "Diff." with its std and a 95% t confidence interval.
 """
 
 from warehouse_marl.evaluation.runner import MEASURES, evaluate, run_replication
-from warehouse_marl.evaluation.seeds import (
+from warehouse_marl.core.seeds import (
     DEV_SEEDS,
     OFFICIAL_SEEDS,
     SEED_SETS,

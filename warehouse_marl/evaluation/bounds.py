@@ -24,7 +24,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from warehouse_marl.scenarios import Scenario, get_scenario, maps_dir
+from warehouse_marl.core.scenarios import Scenario, get_scenario, maps_dir
 
 BOUNDS_FILE = "bounds.json"
 """The bounds data file's name, in the shipped maps folder."""

@@ -26,10 +26,10 @@ from typing import Iterable, Sequence
 
 from warehouse_marl.core import fork_count
 from warehouse_marl.evaluation import bounds as _bounds
-from warehouse_marl.evaluation.seeds import seeds_for
+from warehouse_marl.core.seeds import seeds_for
 from warehouse_marl.evaluation.stats import summarize
 from warehouse_marl import policies as _policies
-from warehouse_marl.scenarios import Scenario, get_scenario
+from warehouse_marl.core.scenarios import Scenario, get_scenario
 
 MEASURES = ("traffic", "distance", "makespan", "mft")
 """The paper's four performance measures, in the order of its Tables 2-5."""
@@ -130,7 +130,7 @@ def evaluate(
 
     Args:
         scenario_ids: Registered scenario ids or names (``"S2A4-v0"``, ``"S2A4"``)
-            or :class:`~warehouse_marl.scenarios.Scenario` objects (custom ones).
+            or :class:`~warehouse_marl.core.scenarios.Scenario` objects (custom ones).
         policy_names: Registered policy names; the first is the baseline of
             paired comparisons (see :mod:`warehouse_marl.evaluation.stats`).
         replications: Seeds per scenario, ``>= 1`` and at most the seed set's size.
@@ -254,7 +254,7 @@ def lower_bound(scenario_id: str, seeds: Sequence[int], path: str | Path | None 
     Raises:
         ValueError: The bounds file exists but is malformed (names the file).
     """
-    from warehouse_marl.scenarios import scenario_ids
+    from warehouse_marl.core.scenarios import scenario_ids
 
     if scenario_id not in scenario_ids() or not seeds:
         return None

@@ -73,7 +73,7 @@ import numpy as np
 
 from warehouse_marl.core import Decision, InvalidDecision, Simulation, WarehouseMap, fork_count, route_table
 from warehouse_marl.core.routing import RouteTable
-from warehouse_marl.scenarios import Scenario
+from warehouse_marl.core.scenarios import Scenario
 
 FACTORY_NAME = "make_policy"
 """The function a submission file must define: ``make_policy(weights_path) -> policy``."""

@@ -42,12 +42,12 @@ from warehouse_marl.evaluation.sandbox import (
     check_policy_path,
     run_policy_file,
 )
-from warehouse_marl.evaluation.seeds import seeds_for
+from warehouse_marl.core.seeds import seeds_for
 from warehouse_marl.evaluation.stats import mean, paired_difference, summarize
-from warehouse_marl.scenarios import Scenario, get_scenario
+from warehouse_marl.core.scenarios import Scenario, get_scenario, paper_scenario_ids
 
-LEADERBOARD_SCENARIOS = ("S1A2", "S2A3", "S2A4")
-"""The scenarios every entry is scored on (their latest versions)."""
+LEADERBOARD_SCENARIOS = tuple(get_scenario(sid).name for sid in paper_scenario_ids())
+"""The scenarios every entry is scored on (their latest versions): the paper's, ``("S1A2", "S2A3", "S2A4")``."""
 
 OFFICIAL_REPLICATIONS = 100
 """Replications per scenario of an entry: the whole official seed set."""
@@ -171,7 +171,7 @@ def lookahead_block(forks: int, decisions: int) -> dict:
 
 def simulator_block(scenarios: Sequence[Scenario]) -> dict:
     """An entry's ``simulator`` object: the package, and per scenario the map's and the rules' sha256."""
-    from warehouse_marl import __version__
+    from warehouse_marl._version import __version__
 
     return {
         "package_version": __version__,
@@ -216,7 +216,7 @@ def build_entry(
     date: datetime | None = None,
 ) -> dict:
     """The entry (schema: :mod:`warehouse_marl.evaluation.leaderboard`) of a scored policy."""
-    from warehouse_marl import __version__
+    from warehouse_marl._version import __version__
 
     date = date or datetime.now(timezone.utc)
     blocks = {

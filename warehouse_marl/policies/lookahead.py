@@ -27,6 +27,7 @@ from typing import Literal
 import numpy as np
 
 from warehouse_marl.core import DispatchRequest, Metrics, Simulation
+from warehouse_marl.policies.registry import make_policy
 
 OBJECTIVES = ("makespan", "flow")
 
@@ -79,8 +80,6 @@ class Rollout:
         if budget_s is not None and not (isinstance(budget_s, (int, float)) and budget_s > 0):
             raise ValueError(f"rollout budget_s must be a number > 0 or None, got {budget_s!r}")
         if isinstance(base, str):
-            from warehouse_marl.policies import make_policy  # the registry imports this module
-
             self.base_name = base
             self.base = None if base == "std" else make_policy(base)
         else:

@@ -30,8 +30,9 @@ from pathlib import Path
 
 import numpy as np
 
-from warehouse_marl.core import DispatchRequest
-from warehouse_marl.policies.rollout import EnvCache, RolloutDispatch
+from warehouse_marl.core import PAPER_DISPATCH, DispatchRequest
+from warehouse_marl.envs.dispatch import EnvCache, observation_channels
+from warehouse_marl.policies.rollout import RolloutDispatch
 
 
 def models_dir() -> Path:
@@ -74,7 +75,6 @@ class GreedyDQN:
         """
         from gymnasium import spaces
 
-        from warehouse_marl.envs.dispatch import observation_channels
         from warehouse_marl.rl import DQNConfig, build_policy, load_weights
 
         model_dir = Path(model_dir)
@@ -88,7 +88,7 @@ class GreedyDQN:
         distance_channel = bool(config.get("distance_channel", False))
         channels = observation_channels(config["num_frames"], route_horizon, distance_channel)
         obs_space = spaces.Box(0, 255, (channels, height, width), np.uint8)
-        policy = build_policy(obs_space, spaces.Discrete(4), dqn)
+        policy = build_policy(obs_space, spaces.Discrete(PAPER_DISPATCH.num_actions), dqn)
         load_weights(policy, model_dir / "model.pt" if weights is None else weights)
         env_kwargs = {"view": config["view"], "num_frames": config["num_frames"], "max_steps": config["max_steps"],
                       "route_horizon": route_horizon, "distance_channel": distance_channel}

@@ -1,46 +1,18 @@
 """What the dispatchers that drive the paper's dispatching agent share (``paper-dqn``, ``planner``).
 
-Such a dispatcher builds a :class:`~warehouse_marl.envs.dispatch.DispatchEnv`
-episode from the live request, lets something drive the dispatching AMR until
-the episode ends, and turns a success into a ``Decision``: the task whose
-pickup was reached, with the path as waypoints. A failed rollout falls back to
-STD and is counted.
+Such a dispatcher builds a dispatching-agent episode from the live request, lets something drive the
+dispatching AMR until the episode ends, and turns a success into a ``Decision``: the task whose pickup was
+reached, with the path as waypoints. A failed rollout falls back to STD and is counted.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from warehouse_marl.core import Decision, DispatchRequest
+from warehouse_marl.core import Decision, DispatchRequest, std_task
+from warehouse_marl.core.dispatch_state import task_at_agent
 
-
-def task_at_agent(request: DispatchRequest) -> int | None:
-    """The task whose pickup the requesting AMR stands on (no rollout needed), or ``None``."""
-    here = int(request.cells[request.amr])
-    hits = np.flatnonzero(request.tasks.pickup_cells == here)
-    return int(request.tasks.ids[hits[0]]) if len(hits) else None
-
-
-class EnvCache:
-    """Dispatching-agent envs for live requests, one per (map, fleet size), built on first use.
-
-    Args:
-        **env_kwargs: :class:`DispatchEnv` keyword arguments (``view``, ``max_steps``...).
-    """
-
-    def __init__(self, **env_kwargs):
-        self.env_kwargs = env_kwargs
-        self._envs: dict[str, object] = {}
-
-    def __call__(self, request: DispatchRequest):
-        """The env for ``request``'s map and fleet (reset it with ``options={"request": request}``)."""
-        key = request.map.sha256 + f":{len(request.cells)}"
-        env = self._envs.get(key)
-        if env is None:
-            from warehouse_marl.envs.dispatch import DispatchEnv
-
-            env = self._envs[key] = DispatchEnv.from_request(request, **self.env_kwargs)
-        return env
+__all__ = ["RolloutDispatch", "task_at_agent"]
 
 
 class RolloutDispatch:
@@ -76,4 +48,4 @@ class RolloutDispatch:
         if info["outcome"] == "success":
             return Decision(task=int(info["task"]), waypoints=[tuple(map(int, p)) for p in info["path"][1:]])
         self.fallbacks += 1
-        return int(request.tasks.ids[np.argmin(request.distances_to_pickups())])
+        return std_task(request)

@@ -4,21 +4,22 @@ from __future__ import annotations
 
 import numpy as np
 
-from warehouse_marl.core import DispatchRequest
+from warehouse_marl.core import DispatchRequest, std_task
 
 
 class ShortestTravelDistance:
     """STD: the unassigned task whose pickup is the fewest grid steps away.
 
     Distance is the shortest 4-connected route from the requesting AMR's cell
-    to the task's pickup; ties go to the lowest task id. One array lookup in the
-    map's precomputed distance fields.
+    to the task's pickup; ties go to the lowest task id
+    (:func:`~warehouse_marl.core.sim.std_task`, the rule's one definition). One
+    array lookup in the map's precomputed distance fields.
     """
 
     name = "std"
 
     def __call__(self, request: DispatchRequest) -> int:
-        return int(request.tasks.ids[np.argmin(request.distances_to_pickups())])
+        return std_task(request)
 
 
 class RandomDispatch:

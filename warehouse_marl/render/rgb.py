@@ -180,7 +180,7 @@ def render_simulation(sim, canvas: MapCanvas | None = None, scale: int = 4) -> n
     canvas.fill(image, sim.tasks.pickup_cells[waiting], PICKUP_COLOUR, size=1, inset=0)
     for i, state in enumerate(states):
         colour = HOLD_COLOUR if held[i] else AMR_COLOURS[state]
-        canvas.amr(image, int(sim.pos[i]), colour, loaded=state in _LOADED)
+        canvas.amr(image, int(sim.cells[i]), colour, loaded=state in _LOADED)
     status = (
         f"T {sim.time}  DELIVERED {sim.num_delivered}/{len(sim.tasks)}  TRAFFIC {sim.traffic}"
         f"  HOLDING {int(held.sum())}"

@@ -1,0 +1,208 @@
+"""Scenarios: a map, a fleet and the rules, under a versioned id.
+
+``S1A2-v0``, ``S2A3-v0`` and ``S2A4-v0`` are the paper's three (``scenario_ids()``; each marked
+``paper=True``, :func:`paper_scenario_ids`: the leaderboard's scenarios and the dispatching-agent Gymnasium ids
+are derived from that mark).
+``W500A50-v0`` is an example scenario, not from the paper, for scaling studies
+(``example_scenario_ids()``): a 500 x 500 ft map and 50 AMRs; ``get_scenario``
+finds it too, but the benchmark's seed sets, leaderboard and env tests are the
+paper's three. Each carries
+its map file's sha256, so every number reported for it is tied to exact map
+bytes; any change to a map or a rule gets a new version.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+from warehouse_marl.core.config import SimConfig, TrafficRules
+from warehouse_marl.core.grid import MapError, WarehouseMap, load_map
+from warehouse_marl.core.sim import Metrics, Simulation
+
+# The v0 traffic rules, ours, chosen by calibration against the paper's Tables 2-5 (docs/calibration.md):
+# a contact between two travelling AMRs holds both 15 steps; a contact with an AMR that is loading, unloading
+# or parked counts but holds nobody; each AMR in a new contact counts one event.
+V0_TRAFFIC = TrafficRules(
+    radius_ft=4.0,
+    hold_steps=15,
+    holders="all",
+    handling_contacts="count",
+    parked_contacts="count",
+    event_unit="amr",
+)
+
+
+def config_sha256(config: SimConfig) -> str:
+    """The sha256 of a :class:`SimConfig` as canonical JSON (sorted keys): changes with any rule or fleet field."""
+    import dataclasses
+    import json
+
+    text = json.dumps(dataclasses.asdict(config), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def maps_dir() -> Path:
+    """The folder of the shipped maps (inside the installed package, or the checkout's ``maps/``)."""
+    packaged = Path(str(resources.files("warehouse_marl"))) / "maps"
+    if packaged.is_dir():
+        return packaged
+    return Path(__file__).resolve().parent.parent.parent / "maps"
+
+
+@functools.lru_cache(maxsize=32)
+def _load_cached(path: str, sha256: str | None) -> WarehouseMap:
+    wmap = load_map(path)
+    if sha256 is not None and wmap.sha256 != sha256:
+        raise MapError(
+            f"{path}:0:0: sha256 {wmap.sha256[:12]}... does not match the scenario's {sha256[:12]}...; "
+            "a changed map needs a new scenario version"
+        )
+    return wmap
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A map, a fleet and the rules, under a versioned id.
+
+    Attributes:
+        id: Versioned id, e.g. ``"S2A4-v0"``.
+        map_path: The map file: a name in the shipped ``maps/`` folder or a path.
+        map_sha256: The map file's sha256; loading checks it (``None``: unchecked).
+        config: Fleet size, task count and rules.
+        description: One line for listings.
+        paper: One of the paper's scenarios (section 4): on the leaderboard, with published seed sets and a
+            dispatching-agent Gymnasium id.
+    """
+
+    id: str
+    map_path: str
+    map_sha256: str | None
+    config: SimConfig
+    description: str = ""
+    paper: bool = False
+
+    def __post_init__(self) -> None:
+        name, sep, version = self.id.rpartition("-v")
+        if not sep or not name or not version.isdigit():
+            raise ValueError(f"Scenario.id must look like 'NAME-vN', got {self.id!r}")
+
+    @property
+    def name(self) -> str:
+        """The id without its version, e.g. ``"S2A4"``."""
+        return self.id.rpartition("-v")[0]
+
+    def resolved_map_path(self) -> Path:
+        """The map file: ``map_path`` if it exists as given, else that name in :func:`maps_dir`."""
+        path = Path(self.map_path)
+        return path if path.is_absolute() or path.exists() else maps_dir() / self.map_path
+
+    @property
+    def config_sha256(self) -> str:
+        """The sha256 of the rules and fleet (:func:`config_sha256`): an entry is tied to them as to the map."""
+        return config_sha256(self.config)
+
+    def load_map(self) -> WarehouseMap:
+        """The scenario's map (cached per process), checked against ``map_sha256``."""
+        return _load_cached(str(self.resolved_map_path()), self.map_sha256)
+
+    def simulation(self, seed: int) -> Simulation:
+        """A fresh replication with this seed."""
+        return Simulation(self.load_map(), self.config, seed)
+
+    def run(self, policy, seed: int) -> Metrics:
+        """Run one replication under ``policy``; a pure function of (scenario, seed, policy)."""
+        return self.simulation(seed).run(policy)
+
+
+_SCENARIOS: dict[str, Scenario] = {}
+_EXAMPLES: dict[str, Scenario] = {}  # not from the paper: found by get_scenario, not listed by scenario_ids
+
+
+def register_scenario(scenario: Scenario, *, example: bool = False) -> Scenario:
+    """Add a scenario to the registry (an id may be registered once); ``example``: not a benchmark scenario."""
+    registry = _EXAMPLES if example else _SCENARIOS
+    if scenario.id in {**_SCENARIOS, **_EXAMPLES} and registry.get(scenario.id) != scenario:
+        raise ValueError(f"scenario {scenario.id!r} is already registered differently")
+    registry[scenario.id] = scenario
+    return scenario
+
+
+def scenario_ids() -> list[str]:
+    """Registered benchmark scenario ids (the paper's), sorted."""
+    return sorted(_SCENARIOS)
+
+
+def paper_scenario_ids() -> list[str]:
+    """The paper's scenario ids (marked ``paper=True``), sorted: the leaderboard's scenarios."""
+    return sorted(sid for sid, s in _SCENARIOS.items() if s.paper)
+
+
+def example_scenario_ids() -> list[str]:
+    """Registered example scenario ids (not from the paper), sorted."""
+    return sorted(_EXAMPLES)
+
+
+def get_scenario(name: str) -> Scenario:
+    """A registered scenario by id (``"S2A4-v0"``) or bare name (``"S2A4"``: latest version), any case.
+
+    Raises:
+        KeyError: Unknown name; the message lists the registered ids.
+    """
+    every = {**_SCENARIOS, **_EXAMPLES}
+    by_id = {sid.lower(): s for sid, s in every.items()}
+    if name.lower() in by_id:
+        return by_id[name.lower()]
+    versions = [s for s in every.values() if s.name.lower() == name.lower()]
+    if not versions:
+        raise KeyError(f"unknown scenario {name!r}; registered: {', '.join(scenario_ids() + example_scenario_ids())}")
+    return max(versions, key=lambda s: int(s.id.rpartition("-v")[2]))
+
+
+def custom_scenario(map_path: str | Path, num_amrs: int, scenario_id: str | None = None, **config) -> Scenario:
+    """A scenario from a user's map file and fleet size (not registered).
+
+    Args:
+        map_path: The map file (format: ``maps/README.md``); validated now.
+        num_amrs: Fleet size.
+        scenario_id: Defaults to ``"<map name>A<num_amrs>-v0"``.
+        **config: Other :class:`SimConfig` fields (``traffic`` defaults to the v0 rules).
+    """
+    path = Path(map_path).resolve()
+    sha = hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else None
+    wmap = _load_cached(str(path), sha)
+    config.setdefault("traffic", V0_TRAFFIC)
+    return Scenario(
+        id=scenario_id or f"{wmap.name}A{num_amrs}-v0",
+        map_path=str(path),
+        map_sha256=wmap.sha256,
+        config=SimConfig(num_amrs=num_amrs, **config),
+        description=f"custom: {path.name} with {num_amrs} AMRs",
+    )
+
+
+S1_SHA256 = "a67ecf5135cb043c3c1b7f3d20dff1732e4ff2b2f8e209640410a6585a8d1241"
+S2_SHA256 = "67f77be12abd027da01c210ff9851098b7eba92faf0206251cb06b02557fb1b1"
+
+S1A2 = register_scenario(Scenario("S1A2-v0", "S1.txt", S1_SHA256, SimConfig(num_amrs=2, traffic=V0_TRAFFIC),
+                                  "S1 (LiDAR-mapped building), 2 AMRs", paper=True))
+S2A3 = register_scenario(Scenario("S2A3-v0", "S2.txt", S2_SHA256, SimConfig(num_amrs=3, traffic=V0_TRAFFIC),
+                                  "S2 (regular virtual layout), 3 AMRs", paper=True))
+S2A4 = register_scenario(Scenario("S2A4-v0", "S2.txt", S2_SHA256, SimConfig(num_amrs=4, traffic=V0_TRAFFIC),
+                                  "S2 (regular virtual layout), 4 AMRs", paper=True))
+
+W500_SHA256 = "0649a841af158204193abf4d7a90156cb2eb314fafc46695ae72d0f9da5938cf"
+
+W500A50 = register_scenario(
+    Scenario("W500A50-v0", "W500.txt", W500_SHA256, SimConfig(num_amrs=50, num_tasks=200, traffic=V0_TRAFFIC),
+             "example, not from the paper: W500 (500 x 500 ft, 2,000 shelf locations, 40 docks), 50 AMRs, 200 tasks"),
+    example=True,
+)
+
+__all__ = [
+    "S1_SHA256", "S2_SHA256", "V0_TRAFFIC", "W500_SHA256", "Scenario", "config_sha256", "custom_scenario",
+    "example_scenario_ids", "get_scenario", "maps_dir", "paper_scenario_ids", "register_scenario", "scenario_ids",
+]
