@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import copy
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -70,11 +71,18 @@ def real_chart():
     """Request it to draw the real chart (see ``fast_chart``)."""
 
 
+def stub_chart(monkeypatch) -> None:
+    """A stand-in PNG on both ways to the chart: ``submit`` draws with ``lb.render_chart``, ``regenerate`` with
+    ``lb.chart.render_chart``."""
+    monkeypatch.setattr(lb, "render_chart", lambda entries: PNG_STUB)
+    monkeypatch.setattr(lb.chart, "render_chart", lambda entries: PNG_STUB)
+
+
 @pytest.fixture(autouse=True)
 def fast_chart(request, monkeypatch):
     """Matplotlib takes about a second per chart: tests that do not ask for ``real_chart`` get a stand-in PNG."""
     if "real_chart" not in request.fixturenames:
-        monkeypatch.setattr(lb, "render_chart", lambda entries: PNG_STUB)
+        stub_chart(monkeypatch)
 
 
 def policy_file(tmp_path: Path, body: str, name: str = "my_policy.py") -> Path:
@@ -102,7 +110,7 @@ def template_board(tiny_scenario, tmp_path_factory):
     folder.mkdir()
     (folder / "README.md").write_text(f"# My board\n\nHand-written text.\n\n{lb.GENERATED_MARKER}\n\nold tables\n")
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(lb, "render_chart", lambda entries: PNG_STUB)
+        stub_chart(mp)
         submission.submit(STD_FILE, "std", directory=folder, scenarios=[tiny_scenario], replications=3,
                           limits=FAST, progress=False)
     return folder
@@ -417,7 +425,7 @@ def test_failed_rename_leaves_old_file(tmp_path, monkeypatch):
     def refuse(src, dst):
         raise OSError("disk on fire")
 
-    monkeypatch.setattr(lb.os, "replace", refuse)
+    monkeypatch.setattr(os, "replace", refuse)
     with pytest.raises(OSError, match="disk on fire"):
         lb.atomic_write(target, "new")
     assert target.read_text() == "old" and [p.name for p in tmp_path.iterdir()] == ["x.json"]

@@ -47,7 +47,8 @@ def tiny_scenario(tmp_path_factory):
 @pytest.fixture
 def tiny(tiny_scenario, monkeypatch):
     monkeypatch.setitem(scenarios_mod._SCENARIOS, tiny_scenario.id, tiny_scenario)
-    monkeypatch.setattr(lb, "render_chart", lambda entries: b"\x89PNG\r\n\x1a\n(stand-in)")
+    for owner in (lb, lb.chart):  # submit draws through lb.render_chart, leaderboard --write through lb.chart's
+        monkeypatch.setattr(owner, "render_chart", lambda entries: b"\x89PNG\r\n\x1a\n(stand-in)")
     return tiny_scenario
 
 

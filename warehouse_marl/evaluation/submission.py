@@ -44,6 +44,7 @@ from warehouse_marl.evaluation.sandbox import (
 )
 from warehouse_marl.evaluation.seeds import seeds_for
 from warehouse_marl.evaluation.stats import mean, paired_difference, summarize
+from warehouse_marl.evaluation.text_table import text_table
 from warehouse_marl.scenarios import Scenario, get_scenario
 
 LEADERBOARD_SCENARIOS = ("S1A2", "S2A3", "S2A4")
@@ -540,9 +541,7 @@ def format_check(blocks: Sequence[dict]) -> str:
             cells += [_fmt(b["metrics"][m]["mean"]), _fmt(b["vs_std"][m]["std_mean"])]
         cells.append(lb.format_lookahead(b["lookahead"]))
         rows.append(cells)
-    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
-    for row in [header, ["-" * w for w in widths], *rows]:
-        lines.append("  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(row, widths))))
+    lines += text_table(header, rows)
     truncated = sum(b["truncated"] for b in blocks)
     if truncated:
         lines.append(f"warning: {truncated} replication(s) hit max_steps before delivering every task")

@@ -1,0 +1,78 @@
+"""The leaderboard's chart (``leaderboard/chart.png``): each entry's paired difference to STD with its 95% CI.
+
+matplotlib is imported when a chart is drawn, not with the leaderboard, so
+reading and printing a leaderboard does not load it.
+"""
+
+from __future__ import annotations
+
+import io
+from typing import Sequence
+
+from warehouse_marl.evaluation.leaderboard.ranking import rank, scenario_ids_of
+from warehouse_marl.evaluation.leaderboard.tables import MEASURE_TITLES
+from warehouse_marl.evaluation.runner import MEASURES
+
+
+def render_chart(entries: Sequence[dict]) -> bytes:
+    """A PNG: per measure and scenario, each entry's change vs STD in % with its 95% CI.
+
+    The change is ``100 * (entry - STD) / STD``, from the paired difference
+    (negative: the entry has less, which is better for every measure). Drawn
+    with matplotlib's Agg canvas directly (no pyplot, no global backend change).
+    """
+    # Imported here so that loading the leaderboard (and the command line) does not load matplotlib.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    ranked = rank(entries)
+    sids = scenario_ids_of(entries)
+    names = [r["entry"]["name"] for r in ranked]
+    if not entries:
+        fig = Figure(figsize=(6, 1.5), dpi=100)
+        FigureCanvasAgg(fig)
+        fig.text(0.5, 0.5, "No entries yet", ha="center", va="center")
+        buffer = io.BytesIO()
+        fig.savefig(buffer, format="png", metadata={"Software": None})
+        return buffer.getvalue()
+    n_rows, n_cols = len(MEASURES), max(1, len(sids))
+    height = 1.2 + len(MEASURES) * (0.6 + 0.32 * max(1, len(names)))
+    fig = Figure(figsize=(4.2 * n_cols + 1.2, height), dpi=100, layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(n_rows, n_cols, squeeze=False, sharey=True)
+    for i, m in enumerate(MEASURES):
+        for j in range(n_cols):
+            ax = axes[i][j]
+            if j >= len(sids):
+                ax.set_visible(False)
+                continue
+            sid = sids[j]
+            xs, lows, highs, ys = [], [], [], []
+            for y, r in enumerate(ranked):
+                block = r["entry"]["scenarios"].get(sid)
+                if block is None:
+                    continue
+                d = block["vs_std"][m]
+                if not d["std_mean"] or d["mean"] is None:
+                    continue
+                x = -100.0 * d["mean"] / d["std_mean"]
+                lo = -100.0 * d["ci_high"] / d["std_mean"] if d["ci_high"] is not None else x
+                hi = -100.0 * d["ci_low"] / d["std_mean"] if d["ci_low"] is not None else x
+                xs.append(x)
+                lows.append(x - lo)
+                highs.append(hi - x)
+                ys.append(y)
+            ax.axvline(0.0, color="0.6", linewidth=1)
+            if xs:
+                ax.errorbar(xs, ys, xerr=[lows, highs], fmt="o", color="tab:blue", ecolor="tab:blue", capsize=3)
+            ax.set_yticks(range(len(names)), names)
+            ax.set_ylim(len(names) - 0.5, -0.5)
+            title, unit = MEASURE_TITLES[m]
+            ax.set_title(f"{sid}: {title}", fontsize=10)
+            ax.grid(axis="x", color="0.9")
+            if i == n_rows - 1:
+                ax.set_xlabel("change vs STD, % (95% CI)")
+    fig.suptitle("Paired difference to STD on the same seeds (negative = less than STD)", fontsize=11)
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", metadata={"Software": None})
+    return buffer.getvalue()

@@ -1,0 +1,147 @@
+"""Reading and writing a leaderboard folder: entry files, validated on read, and atomic writes.
+
+A leaderboard is a folder (``leaderboard/`` in the repository)::
+
+    README.md          hand-written part, GENERATED_MARKER, then generated tables
+    chart.png          paired differences to STD with 95% confidence intervals
+    entries/NAME.json  one scored submission each (schema: :mod:`.schema`)
+
+Every entry is validated (:func:`~.schema.validate_entry`) when it is read, and
+the entries of a folder must share one seed set and one STD baseline
+(:func:`check_compatible`).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Iterable, Sequence
+
+from warehouse_marl.evaluation.leaderboard.schema import EntryError, _close, _fail, validate_entry
+from warehouse_marl.evaluation.runner import MEASURES
+
+
+class LeaderboardError(ValueError):
+    """The leaderboard folder cannot be read or rendered (e.g. entries that do not share one baseline)."""
+
+
+def atomic_write(path: str | Path, chunks: bytes | str | Iterable[bytes | str]) -> Path:
+    """Write a file so that readers see the old content or the new, never a part.
+
+    The chunks go to a temporary file in the same folder, which is flushed,
+    synced and then renamed over ``path`` (``os.replace`` is atomic on POSIX
+    and Windows). If anything fails, even midway through the chunks, the
+    temporary file is removed and ``path`` is left as it was.
+
+    Args:
+        path: The file to write; its folder must exist.
+        chunks: The content, whole or as an iterable of pieces (``str`` is UTF-8).
+
+    Returns:
+        ``path`` as a :class:`~pathlib.Path`.
+    """
+    path = Path(path)
+    if isinstance(chunks, (bytes, str)):
+        chunks = [chunks]
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            for chunk in chunks:
+                f.write(chunk.encode("utf-8") if isinstance(chunk, str) else chunk)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    return path
+
+
+def entries_dir(directory: str | Path) -> Path:
+    """The ``entries/`` folder of a leaderboard folder."""
+    return Path(directory) / "entries"
+
+
+def entry_path(directory: str | Path, name: str) -> Path:
+    """Where entry ``name`` lives: ``DIRECTORY/entries/NAME.json``."""
+    return entries_dir(directory) / f"{name}.json"
+
+
+def load_entry(path: str | Path, registry_check: bool = True) -> dict:
+    """Read and validate one entry file; its ``name`` must be the file's stem.
+
+    Raises:
+        EntryError: Not valid JSON (with line and column), or not the schema.
+    """
+    path = Path(path)
+    source = str(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"), parse_constant=_no_constant)
+    except json.JSONDecodeError as exc:
+        raise EntryError(f"{source}: not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}") from None
+    except ValueError as exc:
+        raise EntryError(f"{source}: not valid JSON: {exc}") from None
+    validate_entry(data, source, registry_check)
+    if data["name"] != path.stem:
+        raise _fail(source, "name", f"{data['name']!r} is not the file's name ({path.stem!r})")
+    return data
+
+
+def _no_constant(text: str):
+    raise ValueError(f"{text} is not allowed (JSON has no NaN or infinity; use null)")
+
+
+def load_entries(directory: str | Path, registry_check: bool = True) -> list[dict]:
+    """Every entry of a leaderboard folder, validated, sorted by name.
+
+    Also checks that the entries can share a table: the same seed set and
+    number of replications, and, per scenario, the same STD baseline (entries
+    scored by different simulator versions disagree there).
+
+    Raises:
+        EntryError: An entry does not match the schema.
+        LeaderboardError: Entries that cannot share a table.
+    """
+    folder = entries_dir(directory)
+    paths = sorted(folder.glob("*.json")) if folder.is_dir() else []
+    entries = [load_entry(p, registry_check) for p in paths]
+    check_compatible(entries, [str(p) for p in paths])
+    return entries
+
+
+def check_compatible(entries: Sequence[dict], sources: Sequence[str] | None = None) -> None:
+    """Raise :class:`LeaderboardError` if the entries cannot share one table (see :func:`load_entries`)."""
+    sources = list(sources) if sources is not None else [f"entry {e['name']!r}" for e in entries]
+    if not entries:
+        return
+    first, first_src = entries[0], sources[0]
+    for entry, src in zip(entries[1:], sources[1:]):
+        for key in ("seed_set", "replications"):
+            if entry[key] != first[key]:
+                raise LeaderboardError(
+                    f"{src}: field {key}: {entry[key]!r} differs from {first_src}'s {first[key]!r}; "
+                    "entries in one table must be scored on the same seeds"
+                )
+    baseline: dict[tuple[str, str], tuple[float | None, str]] = {}
+    for entry, src in zip(entries, sources):
+        for sid, block in entry["scenarios"].items():
+            for m in MEASURES:
+                value = block["vs_std"][m]["std_mean"]
+                key = (sid, m)
+                if key not in baseline:
+                    baseline[key] = (value, src)
+                    continue
+                other, other_src = baseline[key]
+                same = (value is None and other is None) or (
+                    value is not None and other is not None and _close(value, other)
+                )
+                if not same:
+                    raise LeaderboardError(
+                        f"{src}: field scenarios.{sid}.vs_std.{m}.std_mean: {value!r} differs from {other_src}'s "
+                        f"{other!r}; the entries were scored by different simulator versions: score them again"
+                    )
