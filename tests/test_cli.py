@@ -203,6 +203,54 @@ def test_help_documents_every_flag(capsys):
     assert code == 0 and "evaluate" in out and "scenarios" in out
 
 
+def _subparsers():
+    """``{name: subparser}`` of every ``warehouse-marl`` subcommand, from the parser itself."""
+    import argparse
+
+    from warehouse_marl.cli import build_parser
+
+    (action,) = [a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)]
+    return action.choices
+
+
+SUBCOMMANDS = ("evaluate", "scenarios", "submit", "leaderboard", "verify", "render", "train", "soup", "bounds")
+
+
+def test_the_subcommands_are_the_documented_ones():
+    assert tuple(_subparsers()) == SUBCOMMANDS
+
+
+@pytest.mark.parametrize("command", SUBCOMMANDS)
+def test_every_subcommand_help_works_and_documents_every_option(capsys, command):
+    code, out, err = run_cli(capsys, command, "--help")
+    assert code == 0 and err == ""
+    assert out.startswith(f"usage: warehouse-marl {command}")
+    for action in _subparsers()[command]._actions:
+        assert action.help, f"{command}: {action.option_strings or action.dest} has no help text"
+        for name in action.option_strings or [action.metavar or action.dest]:
+            assert name in out
+
+
+def test_importing_the_cli_and_building_its_parser_loads_no_heavy_module():
+    # A fresh interpreter: this one has long loaded everything. What cli adds is measured over what the package
+    # root loads itself (which, for now, is the environments: gymnasium and pettingzoo).
+    code = (
+        "import json, sys\n"
+        "import warehouse_marl\n"
+        "before = set(sys.modules)\n"
+        "import warehouse_marl.cli\n"
+        "warehouse_marl.cli.build_parser()\n"
+        "top = lambda names: sorted({n.split('.')[0] for n in names})\n"
+        "print(json.dumps({'added': top(set(sys.modules) - before), 'all': top(sys.modules)}))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    loaded = json.loads(proc.stdout)
+    heavy = {"gymnasium", "pettingzoo", "torch", "matplotlib", "pygame"}
+    assert not heavy & set(loaded["added"]), loaded["added"]
+    assert not {"torch", "matplotlib", "pygame"} & set(loaded["all"]), loaded["all"]
+
+
 # --------------------------------------------------------------------------- look-ahead and lower bounds
 class TwoForks:
     """STD's choice, after forking the simulator twice: a stand-in for a look-ahead policy."""
@@ -509,3 +557,32 @@ def test_seconds_flags_still_say_seconds(capsys):
     assert code == 2 and "argument --decision-timeout: must be a number of seconds > 0, got -2" in err
     code, _, err = run_cli(capsys, "train", "--out", "unused", "--seed", "-3")
     assert code == 2 and "argument --seed: must be an integer >= 0, got -3" in err
+
+
+# --------------------------------------------------------------------------- the shared text-table renderer
+def test_text_table_layout_with_a_group_label_wider_than_its_columns():
+    from warehouse_marl.evaluation.text_table import text_table
+
+    header = ["Scenario", "std", "Diff.", "Diff. %", "CI"]
+    rows = [["S1", "1.00", "-2.50", "3.1", "[1, 2]"], ["", "(0.50)", "", "", ""]]
+    groups = [("", 1), ("", 1), ("std - a-much-longer-name", 3)]  # 24 characters over 5 + 7 + 6 + 2 gaps = 22
+    assert text_table(header, rows, groups=groups) == [
+        " " * 18 + "std - a-much-longer-name",
+        "Scenario     std  Diff.  Diff. %        CI",  # the last column widened by 2, to fit the label
+        "--------  ------  -----  -------  --------",
+        "S1          1.00  -2.50      3.1    [1, 2]",
+        " " * 10 + "(0.50)",  # no trailing spaces
+    ]
+
+
+def test_text_table_alignment_and_its_errors():
+    from warehouse_marl.evaluation.text_table import text_table
+
+    assert text_table(["a", "bb", "c"], [["xyz", "1", "2"]], align="lcr") == ["a    bb  c", "---  --  -", "xyz  1   2"]
+    assert text_table(["a", "b"], [["long", "x"]], align="ll") == ["a     b", "----  -", "long  x"]
+    with pytest.raises(ValueError, match="align must be 2 letters"):
+        text_table(["a", "b"], [], align="l")
+    with pytest.raises(ValueError, match="align must be 2 letters"):
+        text_table(["a", "b"], [], align="lx")
+    with pytest.raises(ValueError, match="groups must cover the 2 columns"):
+        text_table(["a", "b"], [], groups=[("g", 3)])

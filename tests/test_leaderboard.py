@@ -775,6 +775,43 @@ def test_board_without_bounds_has_no_row_and_no_gap(tiny, board, capsys, monkeyp
     assert code == 1 and out == "" and err.count("\n") == 1 and "broken.json" in err
 
 
+# --------------------------------------------------------------------------- the package's layout
+def _package_imports() -> dict[str, set[str]]:
+    """``{module: modules of the leaderboard package it imports}``, at the top or inside a function."""
+    import ast
+
+    folder = Path(lb.__file__).parent
+    prefix = "warehouse_marl.evaluation.leaderboard."
+    graph = {}
+    for path in sorted(folder.glob("*.py")):
+        names = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module:
+                names.add(node.module)
+                names.update(f"{node.module}.{a.name}" for a in node.names)
+            elif isinstance(node, ast.Import):
+                names.update(a.name for a in node.names)
+        graph[path.stem] = {n[len(prefix):].split(".")[0] for n in names if n.startswith(prefix)} | (
+            {"matplotlib"} if any(n.split(".")[0] == "matplotlib" for n in names) else set())
+    return graph
+
+
+def test_leaderboard_modules_import_one_way_and_only_chart_imports_matplotlib():
+    graph = _package_imports()
+    assert {m for m, deps in graph.items() if "matplotlib" in deps} == {"chart"}
+    order = ["schema", "store", "ranking", "tables", "chart", "readme"]  # each imports only modules before it
+    assert sorted(graph) == sorted([*order, "__init__"])
+    for i, module in enumerate(order):
+        assert graph[module] - {"matplotlib"} <= set(order[:i]), (module, graph[module])
+    assert graph["__init__"] == set(order)
+
+
+def test_importing_the_leaderboard_does_not_load_matplotlib():
+    code = "import sys; import warehouse_marl.evaluation.leaderboard; print('matplotlib' in sys.modules)"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=60)
+    assert proc.returncode == 0 and proc.stdout.strip() == "False", proc.stderr
+
+
 # --------------------------------------------------------------------------- the committed leaderboard
 def test_committed_entries_are_valid_and_the_readme_is_current():
     entries = lb.load_entries(BOARD)

@@ -1,0 +1,148 @@
+"""What every subcommand shares: the parser class, argparse types, exit statuses, and name resolution.
+
+The standard library only at import; the registries (and with them numpy and
+the simulator) are imported when a ``--scenario`` or ``--policy`` value is
+resolved, which happens once a subcommand runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from typing import Callable
+
+PROG = "warehouse-marl"
+
+EXIT_OK, EXIT_FAILURE, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+class UsageError(Exception):
+    """A command-line value that argparse accepted but is not valid; exits with status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose errors are one line on stderr (status 2), without the usage block."""
+
+    def error(self, message: str) -> None:  # noqa: D102 - argparse hook
+        message = " ".join(message.split())
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def _int_at_least(low: int) -> Callable[[str], int]:
+    """argparse type: an integer >= ``low``."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {low}, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {low}, got {value}")
+        return value
+
+    return parse
+
+
+_positive_int = _int_at_least(1)
+_non_negative_int = _int_at_least(0)
+_seed = _int_at_least(0)  # numpy's SeedSequence takes no negative seed
+
+
+def _positive_number(unit: str) -> Callable[[str], float]:
+    """argparse type: a finite number > 0, of ``unit`` (which its error message names)."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a number of {unit} > 0, got {text!r}") from None
+        if not math.isfinite(value) or value <= 0:
+            raise argparse.ArgumentTypeError(f"must be a number of {unit} > 0, got {text}")
+        return value
+
+    return parse
+
+
+_positive_seconds = _positive_number("seconds")
+_positive_fps = _positive_number("frames per second")
+
+
+def _memory_size(text: str) -> int | None:
+    """argparse type: bytes, or with a K, M or G suffix (powers of 1024); ``none`` for no limit."""
+    if text.strip().lower() == "none":
+        return None
+    units = {"k": 1024, "m": 1024**2, "g": 1024**3}
+    body, scale = (text[:-1], units[text[-1].lower()]) if text and text[-1].lower() in units else (text, 1)
+    try:
+        value = float(body)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"must be bytes, or with a K, M or G suffix (e.g. 4G), or none; got {text!r}"
+        ) from None
+    if not math.isfinite(value) or value * scale < 64 * 1024**2:
+        raise argparse.ArgumentTypeError(f"must be at least 64M, got {text}")
+    return int(value * scale)
+
+
+def resolve_scenarios(spec: str) -> list[str]:
+    """Scenario ids from a ``--scenario`` value.
+
+    Args:
+        spec: Comma-separated names (``S2A4``: its latest version) or ids
+            (``S2A4-v0``), case-insensitive, or ``all``.
+
+    Returns:
+        Registered ids, in the given order without repeats; for ``all``, the
+        latest version of every registered scenario name, sorted by id.
+
+    Raises:
+        UsageError: An empty or unknown name; the message lists the valid ones.
+    """
+    from warehouse_marl.scenarios import get_scenario, scenario_ids  # numpy: loaded only when a command runs
+
+    ids = scenario_ids()
+    latest = {}
+    for sid in ids:
+        scenario = get_scenario(sid)
+        latest[scenario.name.lower()] = get_scenario(scenario.name).id
+    by_id = {sid.lower(): sid for sid in ids}
+    valid = ", ".join(sorted({get_scenario(i).name for i in ids}) + ["all"])
+    chosen: list[str] = []
+    for token in spec.split(","):
+        key = token.strip().lower()
+        if not key:
+            raise UsageError(f"empty scenario name in --scenario {spec!r}; valid: {valid}")
+        if key == "all":
+            found = sorted(set(latest.values()))
+        elif key in by_id:
+            found = [by_id[key]]
+        elif key in latest:
+            found = [latest[key]]
+        else:
+            raise UsageError(
+                f"unknown scenario {token.strip()!r} in --scenario {spec!r}; valid: {valid} "
+                f"(or an id: {', '.join(ids)})"
+            )
+        chosen += [sid for sid in found if sid not in chosen]
+    return chosen
+
+
+def resolve_policies(spec: str) -> list[str]:
+    """Policy names from a ``--policy`` value (comma-separated, case-insensitive).
+
+    Raises:
+        UsageError: An empty or unknown name; the message lists the registered ones.
+    """
+    from warehouse_marl.policies import policy_names  # numpy: loaded only when a command runs
+
+    known = policy_names()
+    chosen: list[str] = []
+    for token in spec.split(","):
+        name = token.strip().lower()
+        if not name:
+            raise UsageError(f"empty policy name in --policy {spec!r}; valid: {', '.join(known)}")
+        if name not in known:
+            raise UsageError(f"unknown policy {token.strip()!r} in --policy {spec!r}; valid: {', '.join(known)}")
+        if name not in chosen:
+            chosen.append(name)
+    return chosen

@@ -1,0 +1,337 @@
+"""``warehouse-marl submit``, ``leaderboard`` and ``verify``: scoring policy files and keeping the leaderboard."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+from warehouse_marl.cli._common import (
+    EXIT_FAILURE,
+    EXIT_OK,
+    PROG,
+    UsageError,
+    _memory_size,
+    _non_negative_int,
+    _positive_int,
+    _positive_seconds,
+)
+
+
+def add_parsers(sub) -> None:
+    """Add the ``submit``, ``leaderboard`` and ``verify`` subcommands to ``sub`` (the parser's subparsers)."""
+    _add_submit_parser(sub)
+    _add_leaderboard_parser(sub)
+    _add_verify_parser(sub)
+
+
+def _add_leaderboard_dir(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--leaderboard-dir",
+        default="leaderboard",
+        metavar="DIR",
+        help=(
+            "the leaderboard folder, holding entries/*.json, README.md and chart.png (default: 'leaderboard' in "
+            "the current directory, i.e. the repository's when run from a checkout)"
+        ),
+    )
+
+
+def _add_submit_parser(sub) -> None:
+    # Here, not at the top, so that `import warehouse_marl.cli` alone stays light; --help shows the sandbox's defaults.
+    from warehouse_marl.evaluation.sandbox import DEFAULT_MEMORY_LIMIT, Limits
+
+    defaults = Limits()
+    su = sub.add_parser(
+        "submit",
+        help="score a policy file on S1A2/S2A3/S2A4 (official seeds) and add it to the leaderboard",
+        description=(
+            "Score a policy file on S1A2, S2A3 and S2A4 with the official seeds (100 replications each), paired "
+            "with STD on the same seeds, and write leaderboard/entries/NAME.json; then regenerate the "
+            "leaderboard's README tables and chart. The file defines make_policy(weights_path) -> policy "
+            "(leaderboard/README.md documents the format). It runs in separate processes with time limits; a "
+            "policy that fails to import, raises, hangs or returns an invalid choice is rejected with one message "
+            "naming the scenario, seed and decision, and nothing is written (exit status 1)."
+        ),
+    )
+    su.add_argument("policy_file", metavar="POLICY_FILE", help="the Python file that defines make_policy(weights_path)")
+    su.add_argument(
+        "--name",
+        metavar="NAME",
+        help=(
+            "the entry's name: 1-64 lowercase letters, digits, '.', '_' or '-' (the file entries/NAME.json); "
+            "required unless --check"
+        ),
+    )
+    su.add_argument(
+        "--weights",
+        metavar="FILE",
+        help="a weights file, passed by absolute path to make_policy (the harness never loads it); its sha256 is "
+        "recorded in the entry",
+    )
+    su.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=1,
+        metavar="K",
+        help="worker processes for the policy (and for STD); the entry's numbers are identical for any K (default: 1)",
+    )
+    su.add_argument("--overwrite", action="store_true", help="replace an existing entry of the same name")
+    su.add_argument(
+        "--check",
+        action="store_true",
+        help="a quick validation instead: run the policy on a few dev seeds per scenario (never the official "
+        "ones) under the same sandbox and limits, print its means next to STD's, and write nothing",
+    )
+    su.add_argument(
+        "--decision-timeout",
+        type=_positive_seconds,
+        default=defaults.decision_s,
+        metavar="SECONDS",
+        help=f"wall-clock limit of one policy(request) call (and of reset(rng)) "
+        f"(default: {defaults.decision_s:g})",
+    )
+    su.add_argument(
+        "--setup-timeout",
+        type=_positive_seconds,
+        default=defaults.setup_s,
+        metavar="SECONDS",
+        help=f"wall-clock limit of importing the file in a worker, and of one make_policy call "
+        f"(default: {defaults.setup_s:g})",
+    )
+    su.add_argument(
+        "--time-limit",
+        type=_positive_seconds,
+        default=defaults.total_s,
+        metavar="SECONDS",
+        help=f"wall-clock limit of the whole run of the policy (default: {defaults.total_s:g})",
+    )
+    su.add_argument(
+        "--memory-limit",
+        type=_memory_size,
+        default=DEFAULT_MEMORY_LIMIT,
+        metavar="BYTES",
+        help="address-space limit of each policy worker (RLIMIT_AS), e.g. 8G, or none; a policy that exceeds it is "
+        f"rejected (default: {DEFAULT_MEMORY_LIMIT // 1024**3}G)",
+    )
+    _add_leaderboard_dir(su)
+    su.add_argument("--no-progress", action="store_true", help="do not show the progress bar (on stderr)")
+    su.set_defaults(handler=_cmd_submit)
+
+
+def _add_leaderboard_parser(sub) -> None:
+    le = sub.add_parser(
+        "leaderboard",
+        help="print the current leaderboard",
+        description=(
+            "Print the leaderboard from its entries: the ranking (score = mean over the scenarios of the entry's "
+            "mean makespan over STD's on the same seeds; lower is better) and a table per scenario in the paper's "
+            "layout. Every entry is validated against the schema first; an invalid one is reported (file and "
+            "field) with exit status 1."
+        ),
+    )
+    _add_leaderboard_dir(le)
+    le.add_argument(
+        "--markdown", action="store_true", help="print the generated Markdown (what README.md holds) instead of text"
+    )
+    le.add_argument(
+        "--write",
+        action="store_true",
+        help="also regenerate README.md (below its generated marker) and chart.png from the entries, atomically",
+    )
+    check = le.add_mutually_exclusive_group()
+    check.add_argument(
+        "--check-sample",
+        type=_non_negative_int,
+        default=None,
+        metavar="N",
+        help="before writing, check that the entries come from the current simulator: re-run STD on the official "
+        "seeds (its means must equal every entry's), and the first N seeds per scenario of each entry whose policy "
+        "file is in baselines/ with the entry's sha256 (every replication must equal the entry's); any difference: "
+        "nothing is written, exit 1",
+    )
+    check.add_argument("--full", action="store_true", help="as --check-sample, with every seed of every entry")
+    le.add_argument("--workers", type=_positive_int, default=1, metavar="K",
+                    help="worker processes for --check-sample and --full (default: 1)")
+    le.set_defaults(handler=_cmd_leaderboard)
+
+
+def _add_verify_parser(sub) -> None:
+    ve = sub.add_parser(
+        "verify",
+        help="score a leaderboard entry again from its files and compare",
+        description=(
+            "Re-score an entry (leaderboard/entries/NAME.json) from its policy file (and weights) on the entry's "
+            "seeds, under the entry's limits, and compare replication by replication, with STD's means. Prints "
+            "every difference (field, scenario, seed, the entry's value and the value now) and exits 1 if there "
+            "is any (a file whose sha256 is not the entry's counts), else prints one line saying it reproduces."
+        ),
+    )
+    ve.add_argument("entry", help="the entry's JSON file")
+    ve.add_argument("--policy", required=True, metavar="FILE", help="the entry's policy file (.py)")
+    ve.add_argument("--weights", default=None, metavar="FILE", help="the entry's weights file, if it has one")
+    ve.add_argument("--workers", type=_positive_int, default=1, metavar="K", help="worker processes (default: 1)")
+    ve.add_argument("--sample", type=_positive_int, default=None, metavar="N",
+                    help="re-run only the first N seeds per scenario (quicker; STD's means are then not compared)")
+    ve.add_argument("--no-progress", action="store_true", help="do not show the progress bar (on stderr)")
+    ve.set_defaults(handler=_cmd_verify)
+
+
+def _cmd_submit(args: argparse.Namespace) -> int:
+    # Imported when the subcommand runs, not with the parser: keeps `warehouse-marl --help` fast.
+    from warehouse_marl.core import MapError
+    from warehouse_marl.evaluation import leaderboard as lb
+    from warehouse_marl.evaluation import submission
+    from warehouse_marl.evaluation.sandbox import Limits, SubmissionRejected
+
+    where = f"{PROG} submit"
+    limits = Limits(args.decision_timeout, args.setup_timeout, args.time_limit)
+    try:
+        if args.name is not None:
+            submission.validate_name(args.name)
+        if args.check:
+            blocks = submission.check(args.policy_file, args.weights, args.workers, limits, not args.no_progress,
+                                      memory_limit=args.memory_limit)
+            sys.stdout.write(submission.format_check(blocks))
+            return EXIT_OK
+        if args.name is None:
+            raise UsageError("--name NAME is required (or pass --check for a quick validation that writes nothing)")
+        result = submission.submit(
+            args.policy_file, args.name, args.weights, args.leaderboard_dir, args.workers, args.overwrite, limits,
+            not args.no_progress, memory_limit=args.memory_limit,
+        )
+    except submission.SubmissionError as exc:
+        raise UsageError(str(exc)) from None
+    except SubmissionRejected as exc:
+        print(f"{where}: rejected: {exc}; nothing was written", file=sys.stderr)
+        return EXIT_FAILURE
+    except (lb.EntryError, lb.LeaderboardError) as exc:
+        print(f"{where}: error: the leaderboard is invalid, nothing was written: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    except MapError as exc:
+        print(f"{where}: error: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    entry = result.entry
+    truncated = sum(b["truncated"] for b in entry["scenarios"].values())
+    if truncated:
+        print(f"{where}: warning: {truncated} replication(s) hit max_steps before delivering every task",
+              file=sys.stderr)
+    print(
+        f"Scored {entry['name']!r} on {', '.join(entry['scenarios'])} ({entry['replications']} {entry['seed_set']} "
+        f"replications each) in {entry['wall_time_s']:.1f} s: score {result.score:.3f}, rank {result.rank} of "
+        f"{result.num_entries}."
+    )
+    print("Wrote " + ", ".join(str(p) for p in result.written) + ".")
+    return EXIT_OK
+
+
+def _cmd_leaderboard(args: argparse.Namespace) -> int:
+    # Imported when the subcommand runs, not with the parser: keeps `warehouse-marl --help` fast.
+    from warehouse_marl.evaluation import leaderboard as lb
+
+    folder = Path(args.leaderboard_dir)
+    if not folder.is_dir():  # a typo must not read as an empty leaderboard
+        what = "is not a folder" if folder.exists() else "no such folder"
+        raise UsageError(f"--leaderboard-dir {args.leaderboard_dir!r}: {what}")
+    try:
+        entries = lb.load_entries(args.leaderboard_dir)
+        text = lb.render_markdown(entries) if args.markdown else lb.render_text(entries)  # reads the bounds file
+        if args.check_sample is not None or args.full:
+            if not _check_board(folder, entries, None if args.full else args.check_sample, args.workers):
+                print(f"{PROG} leaderboard: error: entries differ from the current simulator (above); nothing was "
+                      "written", file=sys.stderr)
+                return EXIT_FAILURE
+        if args.write:
+            written = lb.regenerate(args.leaderboard_dir, entries)
+    except (lb.EntryError, lb.LeaderboardError) as exc:
+        print(f"{PROG} leaderboard: error: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    sys.stdout.write(text)
+    if args.write:
+        print("Wrote " + ", ".join(str(p) for p in written) + ".", file=sys.stderr)
+    return EXIT_OK
+
+
+def _check_board(folder: Path, entries: list[dict], sample: int | None, workers: int) -> bool:
+    """``leaderboard --check-sample N`` / ``--full``: STD's means now, and a re-run of each entry found in baselines/.
+
+    Prints each difference and each entry that could not be re-run on stderr; ``True`` when nothing differs.
+    """
+    from warehouse_marl.evaluation import submission
+    from warehouse_marl.evaluation.sandbox import SubmissionRejected
+
+    ok = True
+    if entries:  # STD's means on the official seeds: one STD for every entry, so one run checks the baseline
+        std = list(_std_differences(entries, workers))
+        for d in std:
+            print(f"{PROG} leaderboard: STD now differs from the entries: {d}", file=sys.stderr)
+        ok = not std
+    for entry in entries:
+        files = submission.baseline_files(folder, entry)
+        if files is None:
+            print(f"{PROG} leaderboard: {entry['name']}: not re-run (no baselines/{entry['policy_file']} with the "
+                  "entry's sha256)", file=sys.stderr)
+            continue
+        try:
+            result = submission.rescore(entry, files[0], files[1], workers, sample)
+        except SubmissionRejected as exc:
+            print(f"{PROG} leaderboard: {entry['name']}: rejected when re-run: {exc}", file=sys.stderr)
+            ok = False
+            continue
+        for d in result.differences:
+            print(f"{PROG} leaderboard: {entry['name']}: {d}", file=sys.stderr)
+        ok = ok and not result.differences
+        print(f"{PROG} leaderboard: {entry['name']}: {result.replications} replications re-run, "
+              f"{len(result.differences)} differences", file=sys.stderr)
+    return ok
+
+
+def _std_differences(entries: list[dict], workers: int):
+    from warehouse_marl.evaluation import submission
+    from warehouse_marl.evaluation.runner import MEASURES
+    from warehouse_marl.evaluation.stats import mean
+    from warehouse_marl.scenarios import get_scenario
+
+    first = entries[0]
+    sids = list(first["scenarios"])
+    rows = submission._std_rows([get_scenario(sid) for sid in sids], "official", first["replications"], workers)
+    for sid, std in zip(sids, rows):
+        for m in MEASURES:
+            values = [r[m] for r in std]
+            now = None if any(v is None or v != v for v in values) else mean(values)
+            was = first["scenarios"][sid]["vs_std"][m]["std_mean"]
+            if (now is None) != (was is None) or (now is not None and not math.isclose(now, was, rel_tol=1e-9)):
+                yield submission.Difference(f"std_mean.{m}", sid, None, was, now)
+
+
+def _cmd_verify(args: argparse.Namespace) -> int:
+    # Imported when the subcommand runs, not with the parser: keeps `warehouse-marl --help` fast.
+    from warehouse_marl.evaluation import leaderboard as lb
+    from warehouse_marl.evaluation import submission
+    from warehouse_marl.evaluation.sandbox import SubmissionRejected
+
+    where = f"{PROG} verify"
+    try:
+        entry = lb.load_entry(args.entry)
+        result = submission.rescore(entry, args.policy, args.weights, args.workers, args.sample,
+                                    not args.no_progress)
+    except submission.SubmissionError as exc:
+        raise UsageError(str(exc)) from None
+    except (lb.EntryError, OSError) as exc:
+        print(f"{where}: error: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    except SubmissionRejected as exc:
+        print(f"{where}: {args.entry}: does not reproduce: the policy was rejected: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    scope = f"{result.replications} replications on {', '.join(result.scenarios)}"
+    if result.differences:
+        for d in result.differences:
+            print(d)
+        print(f"{where}: {args.entry}: does not reproduce: {len(result.differences)} difference(s) in {scope}",
+              file=sys.stderr)
+        return EXIT_FAILURE
+    sampled = "" if args.sample is None else f" (a sample: the first {args.sample} seeds per scenario)"
+    print(f"{entry['name']}: reproduces: {scope}{sampled} equal the entry, with the entry's policy file"
+          f"{' and weights' if entry['weights_file'] else ''} (sha256 {entry['policy_sha256'][:12]})")
+    return EXIT_OK

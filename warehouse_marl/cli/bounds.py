@@ -1,0 +1,93 @@
+"""``warehouse-marl bounds``: per-seed lower bounds on makespan (the exact traffic-free optimum)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from warehouse_marl.cli._common import (
+    EXIT_FAILURE,
+    EXIT_OK,
+    PROG,
+    UsageError,
+    _positive_int,
+    _positive_seconds,
+    resolve_scenarios,
+)
+
+
+def add_parser(sub) -> None:
+    """Add the ``bounds`` subcommand to ``sub`` (the parser's subparsers)."""
+    bo = sub.add_parser(
+        "bounds",
+        help="per-seed lower bounds on makespan (the exact traffic-free optimum)",
+        description="For each seed, solve the scenario's mission without traffic to optimality "
+        "(warehouse_marl.core.mission: every leg at full speed on a shortest route, no holds) and print the "
+        "simple work bound, the optimum and its proven bound next to STD's makespan. No dispatcher can beat the "
+        "bound on that seed. --write stores the rows in the shipped maps/bounds.json, which the leaderboard and "
+        "evaluate read.",
+    )
+    bo.add_argument("--scenario", default="all", metavar="NAME[,NAME...]",
+                    help="scenario(s), as for evaluate (default: all)")
+    bo.add_argument("--seed-set", choices=("official", "dev"), default="official",
+                    help="the published seed set to bound (default: official)")
+    bo.add_argument("--replications", type=_positive_int, default=100, metavar="N",
+                    help="the first N seeds of the set, 1..100 (default: 100)")
+    bo.add_argument("--time-limit", type=_positive_seconds, default=60.0, metavar="S",
+                    help="solver seconds per seed; a seed not solved in time keeps the best proven bound "
+                    "(default: 60)")
+    bo.add_argument("--workers", type=_positive_int, default=1, metavar="K",
+                    help="worker processes; the rows are identical for any K (default: 1)")
+    bo.add_argument("--write", action="store_true",
+                    help="merge the rows into the shipped bounds file (maps/bounds.json), atomically")
+    bo.add_argument("--json", action="store_true", help="print the rows as JSON instead of tables")
+    bo.add_argument("--no-progress", action="store_true", help="do not show the progress bar (on stderr)")
+    bo.set_defaults(handler=_cmd_bounds)
+
+
+def _cmd_bounds(args: argparse.Namespace) -> int:
+    # Imported when the subcommand runs, not with the parser: keeps `warehouse-marl --help` fast.
+    from warehouse_marl.core import MapError
+    from warehouse_marl.evaluation import seeds_for
+    from warehouse_marl.evaluation.bounds import bounds_path, compute_bounds, write_bounds
+    from warehouse_marl.scenarios import get_scenario
+
+    scenarios = [get_scenario(sid) for sid in resolve_scenarios(args.scenario)]
+    try:
+        seeds = {s.id: seeds_for(s.id, args.seed_set, args.replications) for s in scenarios}
+        for scenario in scenarios:
+            scenario.load_map()
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    except (MapError, OSError) as exc:
+        print(f"{PROG} bounds: error: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    solver = {"name": "subset-dp (warehouse_marl.core.mission.solve)", "time_limit_s": args.time_limit}
+    results, lines = {}, []
+    for scenario in scenarios:
+        rows = compute_bounds(scenario, seeds[scenario.id], args.time_limit, args.workers, not args.no_progress)
+        std = [scenario.simulation(seed).run_std().makespan for seed in seeds[scenario.id]]
+        for row, makespan in zip(rows, std):
+            row["std_makespan"] = int(makespan)
+        results[scenario.id] = rows
+        if args.write:
+            write_bounds(scenario, args.seed_set, [{k: v for k, v in r.items() if k != "std_makespan"} for r in rows],
+                         solver)
+        n = len(rows)
+        mean = lambda key: sum(r[key] for r in rows) / n  # noqa: E731
+        lines += [
+            f"{scenario.id} ({args.seed_set} seeds, {n}): work bound {mean('work_bound'):.1f}, "
+            f"traffic-free optimum {mean('optimum'):.1f} (proven bound {mean('bound'):.1f}, "
+            f"{sum(r['optimal'] for r in rows)}/{n} solved to optimality, mean gap "
+            f"{mean('optimum') - mean('bound'):.2f}), STD {mean('std_makespan'):.1f}: "
+            f"STD / bound {mean('std_makespan') / mean('bound'):.3f}; solver {mean('seconds'):.1f} s a seed "
+            f"(max {max(r['seconds'] for r in rows):.1f} s)",
+        ]
+    if args.json:
+        print(json.dumps(results, indent=1))
+    else:
+        print("\n".join(lines))
+    if args.write:
+        print(f"wrote {bounds_path()}", file=sys.stderr)
+    return EXIT_OK

@@ -1,0 +1,167 @@
+"""``warehouse-marl evaluate`` and ``warehouse-marl scenarios``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import warnings
+
+from warehouse_marl.cli._common import (
+    EXIT_FAILURE,
+    EXIT_OK,
+    PROG,
+    UsageError,
+    _positive_int,
+    resolve_policies,
+    resolve_scenarios,
+)
+from warehouse_marl.cli.report import format_report
+
+
+def add_parsers(sub) -> None:
+    """Add the ``evaluate`` and ``scenarios`` subcommands to ``sub`` (the parser's subparsers)."""
+    ev = sub.add_parser(
+        "evaluate",
+        help="run policies on a scenario's published seeds; print the paper's Tables 2-5",
+        description=(
+            "Run each policy on the same seeds of each scenario (paired replications) and print, per measure "
+            "(traffic, distance, makespan, MFT), each policy's mean and sample std, and the paired difference "
+            "of the first policy minus each other one (Diff. = first - other, as the paper's STD - DQN) with "
+            "its std, Diff. % and a 95% Student-t confidence interval."
+        ),
+    )
+    ev.add_argument(
+        "--scenario",
+        default="all",
+        metavar="NAME[,NAME...]",
+        help=(
+            "scenario(s) to evaluate: S1A2, S2A3, S2A4 (latest version) or a versioned id such as S2A4-v0, "
+            "case-insensitive, comma-separated; 'all' for every registered scenario (default: all)"
+        ),
+    )
+    ev.add_argument(
+        "--policy",
+        default="std",
+        metavar="NAME[,NAME...]",
+        help=(
+            "registered dispatch policies, comma-separated, e.g. std,random; the first is the baseline of the "
+            "Diff. columns (default: std)"
+        ),
+    )
+    ev.add_argument(
+        "--replications",
+        type=_positive_int,
+        default=100,
+        metavar="N",
+        help="replications per scenario and policy: the first N seeds of the seed set, 1..100 (default: 100)",
+    )
+    ev.add_argument(
+        "--seed-set",
+        choices=("official", "dev"),
+        default="official",
+        help=(
+            "'official': the published seeds results are reported on (never train or tune on them); "
+            "'dev': the development seeds, for tuning (default: official)"
+        ),
+    )
+    ev.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=1,
+        metavar="K",
+        help="worker processes; results are identical for any K (default: 1)",
+    )
+    ev.add_argument(
+        "--json",
+        action="store_true",
+        help=(
+            "print the results as JSON on stdout (means, stds and every replication) instead of tables; "
+            "an undefined value (the MFT of a replication that delivered nothing) is null"
+        ),
+    )
+    ev.add_argument("--no-progress", action="store_true", help="do not show the progress bar (on stderr)")
+    ev.set_defaults(handler=_cmd_evaluate)
+
+    sc = sub.add_parser(
+        "scenarios",
+        help="list the registered scenarios",
+        description="List the registered scenarios: id, map file, AMRs, tasks, map sha256 prefix, description.",
+    )
+    sc.set_defaults(handler=_cmd_scenarios)
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    # Imported when the subcommand runs, not with the parser: keeps `warehouse-marl --help` fast.
+    from warehouse_marl.core import MapError
+    from warehouse_marl.evaluation import all_seeds, evaluate
+    from warehouse_marl.evaluation.runner import attach_lower_bounds
+
+    scenarios = resolve_scenarios(args.scenario)
+    policies = resolve_policies(args.policy)
+    for sid in scenarios:
+        available = len(all_seeds(sid, args.seed_set))
+        if args.replications > available:
+            raise UsageError(
+                f"--replications {args.replications} exceeds the {available} seeds of the {args.seed_set!r} "
+                f"seed set of {sid}; valid: 1..{available}"
+            )
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            results = evaluate(
+                scenarios, policies, args.replications, args.seed_set, args.workers, progress=not args.no_progress
+            )
+    except MapError as exc:
+        print(f"{PROG} evaluate: error: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    for warning in caught:
+        print(f"{PROG} evaluate: warning: {warning.message}", file=sys.stderr)
+    try:
+        results = attach_lower_bounds(results)
+    except ValueError as exc:  # a malformed bounds file: the results stand without bounds
+        print(f"{PROG} evaluate: warning: no lower bounds shown: {exc}", file=sys.stderr)
+    if args.json:
+        json.dump(_json_safe({"results": results}), sys.stdout, indent=2, allow_nan=False)
+        sys.stdout.write("\n")
+    else:
+        sys.stdout.write(format_report(results))
+    return EXIT_OK
+
+
+def _json_safe(value):
+    """``value`` with every NaN float replaced by ``None`` (JSON has no NaN; it is written as null)."""
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_json_safe(v) for v in value]
+    return value
+
+
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    import hashlib
+
+    # Imported when the subcommand runs, not with the parser: keeps `warehouse-marl --help` fast.
+    from warehouse_marl.evaluation.seeds import OFFICIAL_SEEDS, scenario_name
+    from warehouse_marl.evaluation.text_table import text_table
+    from warehouse_marl.scenarios import get_scenario, scenario_ids
+
+    header = ["id", "map", "AMRs", "tasks", "map sha256", "seeds", "description"]
+    rows = []
+    for sid in scenario_ids():
+        scenario = get_scenario(sid)
+        path = scenario.resolved_map_path()
+        if path.is_file():
+            sha = hashlib.sha256(path.read_bytes()).hexdigest()[:12]
+            if scenario.map_sha256 is not None and not scenario.map_sha256.startswith(sha):
+                sha += " (MISMATCH)"
+        else:
+            sha = "(map missing)"
+        seeds = "published" if scenario_name(sid) in OFFICIAL_SEEDS else "derived"
+        rows.append([sid, scenario.map_path, str(scenario.config.num_amrs), str(scenario.config.num_tasks), sha, seeds,
+                     scenario.description])
+    print("\n".join(text_table(header, rows, align="l" * len(header))))
+    return EXIT_OK
