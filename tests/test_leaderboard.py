@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import copy
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -71,11 +72,18 @@ def real_chart():
     """Request it to draw the real chart (see ``fast_chart``)."""
 
 
+def stub_chart(monkeypatch) -> None:
+    """A stand-in PNG on both ways to the chart: ``submit`` draws with ``lb.render_chart``, ``regenerate`` with
+    ``lb.chart.render_chart``."""
+    monkeypatch.setattr(lb, "render_chart", lambda entries: PNG_STUB)
+    monkeypatch.setattr(lb.chart, "render_chart", lambda entries: PNG_STUB)
+
+
 @pytest.fixture(autouse=True)
 def fast_chart(request, monkeypatch):
     """Matplotlib takes about a second per chart: tests that do not ask for ``real_chart`` get a stand-in PNG."""
     if "real_chart" not in request.fixturenames:
-        monkeypatch.setattr(lb, "render_chart", lambda entries: PNG_STUB)
+        stub_chart(monkeypatch)
 
 
 def policy_file(tmp_path: Path, body: str, name: str = "my_policy.py") -> Path:
@@ -103,7 +111,7 @@ def template_board(tiny_scenario, tmp_path_factory):
     folder.mkdir()
     (folder / "README.md").write_text(f"# My board\n\nHand-written text.\n\n{lb.GENERATED_MARKER}\n\nold tables\n")
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(lb, "render_chart", lambda entries: PNG_STUB)
+        stub_chart(mp)
         submission.submit(STD_FILE, "std", directory=folder, scenarios=[tiny_scenario], replications=3,
                           limits=FAST, progress=False)
     return folder
@@ -418,7 +426,7 @@ def test_failed_rename_leaves_old_file(tmp_path, monkeypatch):
     def refuse(src, dst):
         raise OSError("disk on fire")
 
-    monkeypatch.setattr(lb.os, "replace", refuse)
+    monkeypatch.setattr(os, "replace", refuse)
     with pytest.raises(OSError, match="disk on fire"):
         lb.atomic_write(target, "new")
     assert target.read_text() == "old" and [p.name for p in tmp_path.iterdir()] == ["x.json"]
@@ -766,6 +774,43 @@ def test_board_without_bounds_has_no_row_and_no_gap(tiny, board, capsys, monkeyp
     code = main(["leaderboard", "--leaderboard-dir", str(board)])
     out, err = capsys.readouterr()
     assert code == 1 and out == "" and err.count("\n") == 1 and "broken.json" in err
+
+
+# --------------------------------------------------------------------------- the package's layout
+def _package_imports() -> dict[str, set[str]]:
+    """``{module: modules of the leaderboard package it imports}``, at the top or inside a function."""
+    import ast
+
+    folder = Path(lb.__file__).parent
+    prefix = "warehouse_marl.evaluation.leaderboard."
+    graph = {}
+    for path in sorted(folder.glob("*.py")):
+        names = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module:
+                names.add(node.module)
+                names.update(f"{node.module}.{a.name}" for a in node.names)
+            elif isinstance(node, ast.Import):
+                names.update(a.name for a in node.names)
+        graph[path.stem] = {n[len(prefix):].split(".")[0] for n in names if n.startswith(prefix)} | (
+            {"matplotlib"} if any(n.split(".")[0] == "matplotlib" for n in names) else set())
+    return graph
+
+
+def test_leaderboard_modules_import_one_way_and_only_chart_imports_matplotlib():
+    graph = _package_imports()
+    assert {m for m, deps in graph.items() if "matplotlib" in deps} == {"chart"}
+    order = ["schema", "store", "ranking", "tables", "chart", "readme"]  # each imports only modules before it
+    assert sorted(graph) == sorted([*order, "__init__"])
+    for i, module in enumerate(order):
+        assert graph[module] - {"matplotlib"} <= set(order[:i]), (module, graph[module])
+    assert graph["__init__"] == set(order)
+
+
+def test_importing_the_leaderboard_does_not_load_matplotlib():
+    code = "import sys; import warehouse_marl.evaluation.leaderboard; print('matplotlib' in sys.modules)"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=60)
+    assert proc.returncode == 0 and proc.stdout.strip() == "False", proc.stderr
 
 
 # --------------------------------------------------------------------------- the committed leaderboard

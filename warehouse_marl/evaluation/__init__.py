@@ -5,7 +5,6 @@
 the paper's "Diff." with its std and a 95% t confidence interval.
 """
 
-from warehouse_marl.evaluation.runner import MEASURES, evaluate, run_replication
 from warehouse_marl.core.seeds import (
     DEV_SEEDS,
     OFFICIAL_SEEDS,
@@ -18,6 +17,7 @@ from warehouse_marl.core.seeds import (
     seeds_for,
     training_seeds,
 )
+from warehouse_marl.evaluation.runner import MEASURES, evaluate, run_replication
 from warehouse_marl.evaluation.stats import (
     PairedDifference,
     mean,

@@ -25,6 +25,7 @@ import json
 from pathlib import Path
 
 from warehouse_marl.core.scenarios import Scenario, get_scenario, maps_dir
+from warehouse_marl.evaluation.files import atomic_write
 
 BOUNDS_FILE = "bounds.json"
 """The bounds data file's name, in the shipped maps folder."""
@@ -134,7 +135,6 @@ def write_bounds(scenario: Scenario, seed_set: str, rows: list[dict], solver: di
 
     A block computed on another map sha256 is replaced, not merged.
     """
-    from warehouse_marl.evaluation.leaderboard import atomic_write
 
     path = Path(path) if path is not None else bounds_path()
     data = load_bounds_file(path)

@@ -32,6 +32,8 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Iterator, Sequence
 
+from warehouse_marl.core.scenarios import Scenario, get_scenario, paper_scenario_ids
+from warehouse_marl.core.seeds import seeds_for
 from warehouse_marl.evaluation import leaderboard as lb
 from warehouse_marl.evaluation.runner import MEASURES, evaluate, forks_per_decision
 from warehouse_marl.evaluation.sandbox import (
@@ -42,9 +44,8 @@ from warehouse_marl.evaluation.sandbox import (
     check_policy_path,
     run_policy_file,
 )
-from warehouse_marl.core.seeds import seeds_for
 from warehouse_marl.evaluation.stats import mean, paired_difference, summarize
-from warehouse_marl.core.scenarios import Scenario, get_scenario, paper_scenario_ids
+from warehouse_marl.evaluation.text_table import text_table
 
 LEADERBOARD_SCENARIOS = tuple(get_scenario(sid).name for sid in paper_scenario_ids())
 """The scenarios every entry is scored on (their latest versions): the paper's, ``("S1A2", "S2A3", "S2A4")``."""
@@ -540,9 +541,7 @@ def format_check(blocks: Sequence[dict]) -> str:
             cells += [_fmt(b["metrics"][m]["mean"]), _fmt(b["vs_std"][m]["std_mean"])]
         cells.append(lb.format_lookahead(b["lookahead"]))
         rows.append(cells)
-    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
-    for row in [header, ["-" * w for w in widths], *rows]:
-        lines.append("  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(row, widths))))
+    lines += text_table(header, rows)
     truncated = sum(b["truncated"] for b in blocks)
     if truncated:
         lines.append(f"warning: {truncated} replication(s) hit max_steps before delivering every task")
