@@ -1,7 +1,7 @@
 # Developer shortcuts. Each target makes .venv on first use.
 PY := .venv/bin/python
 
-.PHONY: install test evaluate bench calibrate maps leaderboard bounds headroom clean
+.PHONY: install test evaluate bench calibrate maps leaderboard bounds headroom results clean
 
 .venv:
 	python3 -m venv .venv
@@ -33,12 +33,17 @@ leaderboard: install  ## score the baseline entries again (after any change to t
 	.venv/bin/warehouse-marl submit leaderboard/baselines/rollout.py --name rollout --overwrite --workers 2
 	.venv/bin/warehouse-marl submit leaderboard/baselines/rollout_flow.py --name rollout-flow --overwrite --workers 2
 	.venv/bin/warehouse-marl submit leaderboard/baselines/plan.py --name plan --overwrite --workers 2
+	$(PY) tools/results_doc.py
 
 bounds: install  ## recompute the shipped per-seed lower bounds (maps/bounds.json) on the official seeds
 	.venv/bin/warehouse-marl bounds --scenario all --seed-set official --write --workers 2
+	$(PY) tools/results_doc.py
 
-headroom: install  ## the look-ahead baselines against STD on the official seeds (README, "How much better")
+headroom: install  ## the look-ahead baselines against STD on the official seeds (docs/headroom.md)
 	.venv/bin/warehouse-marl evaluate --scenario all --policy std,rollout,rollout-flow,plan --replications 100 --workers 2
+
+results: install  ## docs/results.md and the README's results table, from leaderboard/entries and maps/bounds.json (seconds)
+	$(PY) tools/results_doc.py
 
 maps: install  ## regenerate maps/S1.txt and maps/S2.txt (then scenario versions need a bump)
 	$(PY) tools/make_maps.py

@@ -1,4 +1,4 @@
-"""The README's DQN-vs-STD table from ``warehouse-marl evaluate --json`` output.
+"""The model card's DQN-vs-STD table (``baselines/paper_dqn/README.md``) from ``evaluate --json`` output.
 
     warehouse-marl evaluate --scenario all --policy std,paper-dqn,planner --replications 100 --json > out.json
     python tools/dqn_table.py out.json

@@ -3,7 +3,7 @@
     warehouse-marl evaluate --scenario all --policy std,rollout,rollout-flow,plan --replications 100 --json > a.json
     warehouse-marl evaluate --scenario all --policy std,paper-dqn,planner-traffic --replications 100 --json > b.json
     python tools/headroom_table.py a.json b.json            # docs/headroom.md's tables, Markdown
-    python tools/headroom_table.py a.json b.json --readme   # the README's short table
+    python tools/headroom_table.py a.json b.json --readme   # one short makespan-only table
 
 Every file must have ``std`` first and the same seeds; their policies are
 merged per scenario. Each policy is compared with STD on the same seeds (paired
@@ -100,7 +100,7 @@ def full_tables(merged: dict[str, dict]) -> str:
 
 
 def readme_table(merged: dict[str, dict]) -> str:
-    """One row per policy: makespan vs STD per scenario (the README's short table)."""
+    """One row per policy: makespan vs STD per scenario (a short table; the README's is tools/results_doc.py's)."""
     sids = list(merged)
     names = list(dict.fromkeys(n for p in merged.values() for n in p))
     lines = ["| policy | look-ahead | " + " | ".join(f"{s.split('-')[0]} makespan vs STD" for s in sids) + " |",
@@ -137,7 +137,7 @@ def readme_table(merged: dict[str, dict]) -> str:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("json_files", nargs="+", help="outputs of warehouse-marl evaluate --json, std first in each")
-    parser.add_argument("--readme", action="store_true", help="print the README's short table instead")
+    parser.add_argument("--readme", action="store_true", help="print one short makespan-only table instead")
     args = parser.parse_args(argv)
     try:
         merged = merge([json.loads(open(path).read()) for path in args.json_files])
