@@ -1,4 +1,4 @@
-"""The documentation: the generated results page is fresh, links resolve, the snippets run, CI runs the README's command."""
+"""The docs: the generated results page is fresh, links resolve, the snippets run, CI runs the README's command."""
 
 import re
 import shutil
