@@ -25,7 +25,7 @@ entry's look-ahead and, where lower bounds are shipped, the gap closed
 The modules, each importing only those before it:
 
 - :mod:`.schema`: :data:`SCHEMA_VERSION`, the field tuples, :class:`EntryError`, :func:`validate_entry`.
-- :mod:`.store`: :func:`atomic_write`, reading entries (:func:`load_entry`, :func:`load_entries`),
+- :mod:`.store`: reading entries (:func:`load_entry`, :func:`load_entries`),
   :func:`check_compatible`, :class:`LeaderboardError`.
 - :mod:`.ranking`: :func:`rank`, :func:`relative_makespan`, :func:`lower_bounds`, :func:`entry_gap_closed`,
   :func:`format_lookahead`.
@@ -34,6 +34,7 @@ The modules, each importing only those before it:
 - :mod:`.readme`: :data:`GENERATED_MARKER`, :func:`readme_text`, :func:`regenerate`.
 """
 
+from warehouse_marl.evaluation.files import atomic_write
 from warehouse_marl.evaluation.leaderboard.chart import render_chart
 from warehouse_marl.evaluation.leaderboard.ranking import (
     entry_gap_closed,
@@ -62,7 +63,6 @@ from warehouse_marl.evaluation.leaderboard.schema import (
 )
 from warehouse_marl.evaluation.leaderboard.store import (
     LeaderboardError,
-    atomic_write,
     check_compatible,
     entries_dir,
     entry_path,
