@@ -12,6 +12,9 @@ from __future__ import annotations
 import numpy as np
 
 from warehouse_marl.core import Decision, DispatchRequest
+from warehouse_marl.rl.greedy import EnvCache  # TODO(arch): EnvCache belongs with the env
+
+__all__ = ["EnvCache", "RolloutDispatch", "task_at_agent"]
 
 
 def task_at_agent(request: DispatchRequest) -> int | None:
@@ -19,28 +22,6 @@ def task_at_agent(request: DispatchRequest) -> int | None:
     here = int(request.cells[request.amr])
     hits = np.flatnonzero(request.tasks.pickup_cells == here)
     return int(request.tasks.ids[hits[0]]) if len(hits) else None
-
-
-class EnvCache:
-    """Dispatching-agent envs for live requests, one per (map, fleet size), built on first use.
-
-    Args:
-        **env_kwargs: :class:`DispatchEnv` keyword arguments (``view``, ``max_steps``...).
-    """
-
-    def __init__(self, **env_kwargs):
-        self.env_kwargs = env_kwargs
-        self._envs: dict[str, object] = {}
-
-    def __call__(self, request: DispatchRequest):
-        """The env for ``request``'s map and fleet (reset it with ``options={"request": request}``)."""
-        key = request.map.sha256 + f":{len(request.cells)}"
-        env = self._envs.get(key)
-        if env is None:
-            from warehouse_marl.envs.dispatch import DispatchEnv
-
-            env = self._envs[key] = DispatchEnv.from_request(request, **self.env_kwargs)
-        return env
 
 
 class RolloutDispatch:

@@ -10,10 +10,17 @@ Needs the ``rl`` extra (torch, stable-baselines3, sb3-contrib). Pieces:
   uniform, n-step returns, kept demonstrations).
 - :mod:`warehouse_marl.rl.qrdqn`: :class:`PaperQRDQN` (double-Q targets,
   importance weights, priority updates, DQfD margin loss), :class:`DQNConfig`,
-  :func:`make_model`, weights-only :func:`save_weights` / :func:`load_weights`
+  :func:`make_model`, :func:`build_policy`, :func:`prefill_demonstrations`.
+- :mod:`warehouse_marl.rl.weights`: weights-only :func:`save_weights` / :func:`load_weights`
   (:func:`read_weights` checks a file: a corrupt one is a one-line ``ValueError``),
-  :func:`build_policy`, :func:`prefill_demonstrations`.
-- :mod:`warehouse_marl.rl.train`: ``warehouse-marl train``, the recipes and the held-out evaluation.
+  :func:`warm_start_weights`.
+- :mod:`warehouse_marl.rl.greedy`: :class:`~warehouse_marl.rl.greedy.GreedyDQN`, a
+  trained net rolled out greedily on live dispatch requests (what ``paper-dqn`` runs).
+- :mod:`warehouse_marl.rl.train`: ``warehouse-marl train``, top to bottom; with
+  :mod:`~warehouse_marl.rl.recipes` (``TrainConfig``, the ``paper`` and ``cpu``
+  recipes), :mod:`~warehouse_marl.rl.wrappers` (the training aids' env wrappers),
+  :mod:`~warehouse_marl.rl.held_out` (the held-out evaluation) and
+  :mod:`~warehouse_marl.rl.logs` (the run's CSV logs and Figure 3).
 - :mod:`warehouse_marl.rl.soup`: ``warehouse-marl soup``, the uniform weight average of fine-tuned runs.
 - :mod:`warehouse_marl.rl.toy`: :class:`GoalGridEnv`, a tiny env with the
   dispatching-agent env's spaces, for tests and benchmarks.
@@ -31,57 +38,36 @@ A dispatcher then rebuilds the greedy net from the JSON config and the weights::
 
     policy = load_weights(build_policy(obs_space, action_space, DQNConfig.from_dict(data)), "model.pt")
     action, _ = policy.predict(obs, deterministic=True)
+
+The names below are imported on first use (:pep:`562`), so ``import
+warehouse_marl.rl.greedy`` does not import torch: the torch-free dispatchers
+(``planner``) reach it for its env cache.
 """
 
-from warehouse_marl.rl.networks import (
-    ARCHITECTURES,
-    Architecture,
-    CompactCNN,
-    DuelingQRDQNPolicy,
-    DuelingQuantileNetwork,
-    PaperCNN,
-    dueling_combine,
-)
-from warehouse_marl.rl.qrdqn import (
-    DQNConfig,
-    PaperQRDQN,
-    build_policy,
-    large_margin_loss,
-    load_weights,
-    make_model,
-    prefill_demonstrations,
-    quantile_huber_loss_per_sample,
-    quantile_td_targets,
-    read_weights,
-    save_weights,
-    warm_start_weights,
-)
-from warehouse_marl.rl.replay import PrioritizedReplayBuffer, PrioritizedReplayBufferSamples, SumTree
-from warehouse_marl.rl.toy import GoalGridEnv, goal_grid_expert
+import importlib
 
-__all__ = [
-    "ARCHITECTURES",
-    "Architecture",
-    "CompactCNN",
-    "DQNConfig",
-    "DuelingQRDQNPolicy",
-    "DuelingQuantileNetwork",
-    "GoalGridEnv",
-    "PaperCNN",
-    "PaperQRDQN",
-    "PrioritizedReplayBuffer",
-    "PrioritizedReplayBufferSamples",
-    "SumTree",
-    "build_policy",
-    "dueling_combine",
-    "goal_grid_expert",
-    "large_margin_loss",
-    "load_weights",
-    "make_model",
-    "prefill_demonstrations",
-    "quantile_huber_loss_per_sample",
-    "quantile_td_targets",
-    "read_weights",
-    "save_weights",
-    "warm_start_weights",
-]
+_HOMES = {  # name -> the module that defines it
+    **dict.fromkeys(("ARCHITECTURES", "Architecture", "CompactCNN", "DuelingQRDQNPolicy", "DuelingQuantileNetwork",
+                     "PaperCNN", "dueling_combine"), "networks"),
+    **dict.fromkeys(("DQNConfig", "PaperQRDQN", "build_policy", "large_margin_loss", "make_model",
+                     "prefill_demonstrations", "quantile_huber_loss_per_sample", "quantile_td_targets"), "qrdqn"),
+    **dict.fromkeys(("load_weights", "read_weights", "save_weights", "warm_start_weights"), "weights"),
+    **dict.fromkeys(("PrioritizedReplayBuffer", "PrioritizedReplayBufferSamples", "SumTree"), "replay"),
+    **dict.fromkeys(("GoalGridEnv", "goal_grid_expert"), "toy"),
+}
+
+__all__ = sorted(_HOMES)
+
+
+def __getattr__(name: str):
+    """Import ``name`` from its module on first use (torch and sb3 load only then)."""
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{home}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})
