@@ -73,10 +73,11 @@ def make_setup(setup: str):
     env; ``shipped`` is the cpu recipe with the route and distance channels, as the shipped models were trained.
     """
     if setup == "shipped":
-        from warehouse_marl.rl.train import TrainConfig, _make_env
+        from warehouse_marl.rl.recipes import TrainConfig
+        from warehouse_marl.rl.wrappers import training_env
 
         config = TrainConfig.for_recipe("cpu", scenario="S2A4", route_horizon=30, distance_channel=True)
-        return _make_env(config, labels=True), config.dqn, {}
+        return training_env(config, labels=True), config.dqn, {}
     env, _ = make_env()
     return env, None, {"arch": setup}
 

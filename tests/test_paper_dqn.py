@@ -179,7 +179,7 @@ def test_shipped_models_evaluate_with_fallback_counts():
 def test_potential_shaping_telescopes():
     from warehouse_marl.envs.dispatch import DispatchEnv
     from warehouse_marl.envs.dispatch_state import nearest_pickup_field
-    from warehouse_marl.rl.train import PotentialShaping
+    from warehouse_marl.rl.wrappers import PotentialShaping
 
     plain = DispatchEnv(scenario="S2A3")
     shaped = PotentialShaping(DispatchEnv(scenario="S2A3"), scale=0.05, gamma=1.0)
@@ -200,7 +200,7 @@ def test_potential_shaping_telescopes():
 
 def test_expert_labels_are_the_experts_action_in_the_state_before_the_step():
     from warehouse_marl.envs.dispatch import DispatchEnv
-    from warehouse_marl.rl.train import ExpertLabels
+    from warehouse_marl.rl.wrappers import ExpertLabels
 
     twin = DispatchEnv(scenario="S2A4", mode="des")
     labelled = ExpertLabels(DispatchEnv(scenario="S2A4", mode="des"), lambda env: env.unwrapped.planner_action())
@@ -288,7 +288,7 @@ def test_soup_refuses_what_cannot_be_averaged(tiny_run, tmp_path):
 
 
 def test_the_shield_keeps_rollouts_out_of_conflicts(tiny_run):
-    from warehouse_marl.rl.train import evaluate_on_requests
+    from warehouse_marl.rl.held_out import evaluate_on_requests
 
     source, _ = tiny_run
     seeds = range(6)

@@ -22,6 +22,11 @@ import json
 from pathlib import Path
 from typing import Sequence
 
+from warehouse_marl import __version__
+from warehouse_marl.rl.greedy import GreedyDQN
+from warehouse_marl.rl.held_out import evaluate_on_requests, rounded_rates
+from warehouse_marl.rl.weights import read_weights, save_weights
+
 # Everything a model folder's config.json must share with the others' for their weights to be averaged.
 SHARED_FIELDS = ("map", "map_sha256", "view", "route_horizon", "distance_channel", "num_frames", "frame_shape",
                  "max_steps")
@@ -76,8 +81,6 @@ def average_weights(paths: Sequence[str | Path]) -> dict:
         ValueError: Fewer than two files, one that is not a weights file (a text file, a truncated one), or
             one whose tensor names or shapes differ from the first's.
     """
-    from warehouse_marl.rl.qrdqn import read_weights
-
     if len(paths) < 2:
         raise ValueError(f"a soup needs at least two weights files, got {len(paths)}")
     states = [read_weights(p) for p in paths]
@@ -111,11 +114,7 @@ def make_soup(sources: Sequence[str | Path], out: str | Path, *, eval_seeds: int
         ValueError: Fewer than two ingredients, one given twice, a missing or unloadable one, one whose
             architecture or observation differs from the first's, or ``out`` already holding a model.
     """
-    from warehouse_marl import __version__
-    from warehouse_marl.evaluation.seeds import seeds_for
-    from warehouse_marl.policies.paper_dqn import GreedyDQN
-    from warehouse_marl.rl.qrdqn import save_weights
-    from warehouse_marl.rl.train import _rounded, evaluate_on_requests
+    from warehouse_marl.evaluation.seeds import seeds_for  # TODO(arch): core.seeds
 
     out = Path(out)
     if len(sources) < 2:
@@ -143,7 +142,7 @@ def make_soup(sources: Sequence[str | Path], out: str | Path, *, eval_seeds: int
     model = GreedyDQN.load(Path(first["weights"]).parent, first["weights"])  # its architecture and env settings
     model.policy.quantile_net.load_state_dict(state)
     scenario = first["config"]["scenario"]
-    result = _rounded(evaluate_on_requests(model, scenario, seeds_for(scenario, "dev", eval_seeds)))
+    result = rounded_rates(evaluate_on_requests(model, scenario, seeds_for(scenario, "dev", eval_seeds)))
     meta = {name: first["config"][name] for name in KEPT_FIELDS if name in first["config"]}
     soup_aid = f"uniform weight average of {len(records)} weights files of fine-tuned runs (a model soup)"
     meta["aids"] = [*meta.get("aids", []), soup_aid]
