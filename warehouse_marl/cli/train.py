@@ -43,9 +43,9 @@ def add_parsers(sub) -> None:
     tr.add_argument("--label-transitions", action=argparse.BooleanOptionalAction, default=None,
                     help="label every agent transition with the expert's action for the margin loss "
                     "(DAgger-style; ours; default: the recipe's)")
-    tr.add_argument("--traffic-penalty", type=float, default=None,
+    tr.add_argument("--near-penalty", "--traffic-penalty", dest="near_penalty", type=float, default=None,
                     help="reward subtracted per step ending within 4 ft of an active AMR (ours; the planner "
-                    "optimises it too; default: the recipe's)")
+                    "optimises it too; default: the recipe's; --traffic-penalty is its old name)")
     tr.add_argument("--route-horizon", type=int, default=None,
                     help="steps of the active AMRs' routes drawn in an extra input channel (ours; 0 = the paper's "
                     "frames only; at most 31; default: the recipe's)")
@@ -96,7 +96,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                "threads": args.threads}
     for name, value in (("view", args.view), ("mode", args.mode), ("demo_transitions", args.demos),
                         ("shaping", args.shaping), ("expert", args.expert),
-                        ("label_transitions", args.label_transitions), ("traffic_penalty", args.traffic_penalty),
+                        ("label_transitions", args.label_transitions), ("near_penalty", args.near_penalty),
                         ("route_horizon", args.route_horizon), ("distance_channel", args.distance_channel)):
         if value is not None:
             changes[name] = value
