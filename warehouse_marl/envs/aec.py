@@ -45,6 +45,7 @@ from warehouse_marl.envs.aec_obs import (  # noqa: F401  the feature names are p
     ImageEncoder,
 )
 from warehouse_marl.envs.registration import ENV_NAMESPACE, aec_env_id, register_envs
+from warehouse_marl.render.rgb import MapCanvas, render_simulation
 
 OBS_TYPES = ("features", "image")
 REWARD_TYPES = ("flow_time", "makespan")
@@ -398,8 +399,6 @@ class WarehouseAecEnv(pettingzoo.AECEnv):
             return None
         if self.sim is None:
             raise RuntimeError("render() needs reset() first")
-        from warehouse_marl.render.rgb import MapCanvas, render_simulation
-
         if self._canvas is None:
             self._canvas = MapCanvas(self.map, self.render_scale)
         frame = render_simulation(self.sim, self._canvas)

@@ -24,6 +24,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from warehouse_marl.core.mission import MAX_SOLVE_TASKS, greedy_plan, makespan_of, mission_at, solve, work_bound
 from warehouse_marl.core.scenarios import Scenario, get_scenario, maps_dir
 from warehouse_marl.evaluation.files import atomic_write
 
@@ -84,8 +85,6 @@ def seed_bound(scenario: Scenario, seed: int, time_limit_s: float) -> dict:
     are equal when ``optimal``. A mission with more tasks than the exact solver
     takes gets the work bound and a greedy plan's makespan (``optimal`` false).
     """
-    from warehouse_marl.core.mission import MAX_SOLVE_TASKS, greedy_plan, makespan_of, mission_at, solve, work_bound
-
     mission, _, _ = mission_at(scenario.simulation(seed).request)
     if mission.num_tasks > MAX_SOLVE_TASKS:  # beyond the exact solver: the work bound, and a greedy plan above it
         bound = work_bound(mission)

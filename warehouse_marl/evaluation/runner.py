@@ -26,7 +26,7 @@ from typing import Iterable, Sequence
 
 from warehouse_marl import policies as _policies
 from warehouse_marl.core import fork_count
-from warehouse_marl.core.scenarios import Scenario, get_scenario
+from warehouse_marl.core.scenarios import Scenario, get_scenario, scenario_ids
 from warehouse_marl.core.seeds import seeds_for
 from warehouse_marl.evaluation import bounds as _bounds
 from warehouse_marl.evaluation.stats import summarize
@@ -254,8 +254,6 @@ def lower_bound(scenario_id: str, seeds: Sequence[int], path: str | Path | None 
     Raises:
         ValueError: The bounds file exists but is malformed (names the file).
     """
-    from warehouse_marl.core.scenarios import scenario_ids
-
     if scenario_id not in scenario_ids() or not seeds:
         return None
     table = _bounds.seed_bounds(scenario_id, path)

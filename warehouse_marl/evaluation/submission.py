@@ -32,6 +32,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Iterator, Sequence
 
+from warehouse_marl._version import __version__
 from warehouse_marl.core.scenarios import Scenario, get_scenario, paper_scenario_ids
 from warehouse_marl.core.seeds import seeds_for
 from warehouse_marl.evaluation import leaderboard as lb
@@ -172,8 +173,6 @@ def lookahead_block(forks: int, decisions: int) -> dict:
 
 def simulator_block(scenarios: Sequence[Scenario]) -> dict:
     """An entry's ``simulator`` object: the package, and per scenario the map's and the rules' sha256."""
-    from warehouse_marl._version import __version__
-
     return {
         "package_version": __version__,
         "scenarios": {
@@ -217,8 +216,6 @@ def build_entry(
     date: datetime | None = None,
 ) -> dict:
     """The entry (schema: :mod:`warehouse_marl.evaluation.leaderboard`) of a scored policy."""
-    from warehouse_marl._version import __version__
-
     date = date or datetime.now(timezone.utc)
     blocks = {
         s.id: scenario_block(s, rows, std, trunc)

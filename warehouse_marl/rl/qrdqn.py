@@ -30,9 +30,9 @@
     save_weights(model, "model.pt")                     # the online net's state dict, tensors only
     Path("config.json").write_text(json.dumps(model.dqn_config.to_dict()))   # the effective config
 
-and :func:`build_policy` plus :func:`load_weights` rebuild a greedy policy from
+and :func:`build_policy` plus :func:`~warehouse_marl.rl.weights.load_weights` rebuild a greedy policy from
 a config and weights without an env or a pickle (``torch.load(weights_only=True)``).
-The weights functions live in :mod:`warehouse_marl.rl.weights` and are re-exported here.
+The weights functions live in :mod:`warehouse_marl.rl.weights` (re-exported by :mod:`warehouse_marl.rl`).
 """
 
 from __future__ import annotations
@@ -51,21 +51,16 @@ from stable_baselines3.common.type_aliases import GymEnv
 
 from warehouse_marl.rl.networks import ARCHITECTURES, DuelingQRDQNPolicy
 from warehouse_marl.rl.replay import PrioritizedReplayBuffer
-from warehouse_marl.rl.weights import load_weights, read_weights, save_weights, warm_start_weights
 
 __all__ = [
     "DQNConfig",
     "PaperQRDQN",
     "build_policy",
     "large_margin_loss",
-    "load_weights",
     "make_model",
     "prefill_demonstrations",
     "quantile_huber_loss_per_sample",
     "quantile_td_targets",
-    "read_weights",
-    "save_weights",
-    "warm_start_weights",
 ]
 
 
