@@ -21,9 +21,10 @@ import time
 
 import numpy as np
 
-from warehouse_marl.envs.aec import OBS_TYPES, env as make_env
-from warehouse_marl.core.seeds import seeds_for
 from warehouse_marl.core.scenarios import get_scenario, scenario_ids
+from warehouse_marl.core.seeds import seeds_for
+from warehouse_marl.envs.aec import OBS_TYPES
+from warehouse_marl.envs.aec import env as make_env
 
 
 def bench_env(scenario: str, obs_type: str, seeds) -> tuple[int, float]:

@@ -17,9 +17,9 @@ import dataclasses
 import numpy as np
 
 from warehouse_marl.core import Simulation, TrafficRules
+from warehouse_marl.core.scenarios import V0_TRAFFIC, get_scenario
 from warehouse_marl.core.seeds import seeds_for
 from warehouse_marl.policies import make_policy
-from warehouse_marl.core.scenarios import V0_TRAFFIC, get_scenario
 
 # The paper's STD means (Tables 2-5): traffic, distance (ft), makespan, MFT (time steps).
 PAPER_STD = {

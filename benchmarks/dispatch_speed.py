@@ -115,11 +115,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     import gymnasium as gym
 
-    from warehouse_marl.envs.dispatch import DISPATCH_ENV_IDS, DispatchEnv, state_from_request
+    from warehouse_marl.core.dispatch_state import state_from_request
     from warehouse_marl.core.scenarios import get_scenario
+    from warehouse_marl.envs.dispatch import DispatchEnv
+    from warehouse_marl.envs.registration import dispatch_env_ids
 
     rows = []
-    ids = DISPATCH_ENV_IDS.items()
+    ids = dispatch_env_ids().items()
     configs = [(env_id, scenario_id, view, "paper", 0, False) for env_id, scenario_id in ids for view in VIEWS]
     configs += [(env_id, scenario_id, "global", "des", 0, False) for env_id, scenario_id in ids]
     configs += [("warehouse_marl/Dispatch-S2A4-v0", "S2A4-v0", "egocentric", "des", h, d)

@@ -33,17 +33,17 @@ from __future__ import annotations
 
 import argparse
 
-from warehouse_marl.envs.dispatch import REWARD_MOVE
-from warehouse_marl.core.seeds import seeds_for
-from warehouse_marl.policies.rollout import EnvCache
-from warehouse_marl.rl.train import evaluate_on_requests
+from warehouse_marl.core import TRAINING_NEAR_PENALTY
 from warehouse_marl.core.scenarios import get_scenario, scenario_ids
+from warehouse_marl.core.seeds import seeds_for
+from warehouse_marl.envs.dispatch import EnvCache
+from warehouse_marl.rl.held_out import evaluate_on_requests
 
 DRIVERS = {
     "shortest": lambda env: env.expert_action(),
     "safe": lambda env: env.safe_expert_action(),
     "planner": lambda env: env.planner_action(),
-    "planner-traffic": lambda env: env.planner_action(0.15 / abs(REWARD_MOVE)),
+    "planner-traffic": lambda env: env.planner_action(near_penalty=TRAINING_NEAR_PENALTY),
 }
 
 

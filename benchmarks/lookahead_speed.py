@@ -65,9 +65,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="smoke test: 1 seed, fork and rollout only")
     args = parser.parse_args(argv)
     from warehouse_marl.core.mission import mission_at, solve
+    from warehouse_marl.core.scenarios import get_scenario
     from warehouse_marl.evaluation import seeds_for
     from warehouse_marl.policies import make_policy
-    from warehouse_marl.core.scenarios import get_scenario
 
     n = 1 if args.quick else args.seeds
     print(f"{'scenario':9} {'fork us':>8} {'req.fork us':>11} {'request us':>10} "

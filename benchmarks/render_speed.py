@@ -8,10 +8,10 @@ from __future__ import annotations
 import argparse
 import time
 
+from warehouse_marl.core.scenarios import get_scenario
 from warehouse_marl.policies import make_policy
 from warehouse_marl.render import MapCanvas, render_simulation
 from warehouse_marl.render.video import step_boundaries
-from warehouse_marl.core.scenarios import get_scenario
 
 
 def main(argv=None) -> None:

@@ -51,9 +51,9 @@ def measure(scenario_id: str, replications: int, built_maps: set[str]) -> dict:
     from legacy_sim import LegacySimulation
 
     from warehouse_marl.core import Simulation, route_table
+    from warehouse_marl.core.scenarios import get_scenario
     from warehouse_marl.evaluation import all_seeds
     from warehouse_marl.policies import ShortestTravelDistance
-    from warehouse_marl.core.scenarios import get_scenario
 
     scenario = get_scenario(scenario_id)
     start = time.perf_counter()

@@ -92,9 +92,9 @@ def main() -> None:
     args = parser.parse_args()
 
     import warehouse_marl
+    from warehouse_marl.core.scenarios import get_scenario
     from warehouse_marl.evaluation import sandbox, seeds_for
     from warehouse_marl.policies import make_policy
-    from warehouse_marl.core.scenarios import get_scenario
 
     scenarios = [get_scenario(name) for name in ("S1A2", "S2A3", "S2A4")]
     seeds = [seeds_for(s.id, "official", args.replications) for s in scenarios]

@@ -58,12 +58,17 @@ from stable_baselines3.common.utils import obs_as_tensor
 from torch import nn
 
 from warehouse_marl.cli import format_report
+from warehouse_marl.core.scenarios import Scenario, custom_scenario, get_scenario
+from warehouse_marl.core.seeds import TRAINING_SEED_BASE
 from warehouse_marl.envs.aec import (
-    AMR_FEATURES, GLOBAL_FEATURES, OBS_TYPES, REWARD_TYPES, TASK_FEATURES, WarehouseAecEnv,
+    AMR_FEATURES,
+    GLOBAL_FEATURES,
+    OBS_TYPES,
+    REWARD_TYPES,
+    TASK_FEATURES,
+    WarehouseAecEnv,
 )
 from warehouse_marl.evaluation import MEASURES, evaluate, seeds_for, summarize
-from warehouse_marl.core.seeds import TRAINING_SEED_BASE
-from warehouse_marl.core.scenarios import Scenario, custom_scenario, get_scenario
 
 TRANSITIONS = ("amr", "fleet")
 POLICIES = ("slots", "mlp")

@@ -178,13 +178,8 @@ def test_shipped_models_evaluate_with_fallback_counts():
 
 def test_potential_shaping_telescopes():
     from warehouse_marl.envs.dispatch import DispatchEnv
-<<<<<<< HEAD
     from warehouse_marl.core.experts import nearest_pickup_field
-    from warehouse_marl.rl.train import PotentialShaping
-=======
-    from warehouse_marl.envs.dispatch_state import nearest_pickup_field
     from warehouse_marl.rl.wrappers import PotentialShaping
->>>>>>> arch-train
 
     plain = DispatchEnv(scenario="S2A3")
     shaped = PotentialShaping(DispatchEnv(scenario="S2A3"), scale=0.05, gamma=1.0)
