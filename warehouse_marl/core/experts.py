@@ -6,6 +6,7 @@ labels come from them, and the ``planner`` dispatchers drive episodes with the p
 
 from __future__ import annotations
 
+import warnings
 from typing import NamedTuple
 
 import numpy as np
@@ -134,10 +135,13 @@ def plan_episode(
         if not near_penalty >= 0:
             raise ValueError(f"plan_episode: near_penalty must be >= 0, got {near_penalty}")
         near_cost = rules.penalty_in_moves(near_penalty)
-    elif near_penalty:
-        raise ValueError("plan_episode takes near_penalty or near_cost (deprecated), not both")
-    elif not near_cost >= 0:
-        raise ValueError(f"plan_episode: near_cost must be >= 0, got {near_cost}")
+    else:
+        warnings.warn("plan_episode(near_cost=...) is deprecated: pass near_penalty (reward units)",
+                      DeprecationWarning, stacklevel=2)
+        if near_penalty:
+            raise ValueError("plan_episode takes near_penalty or near_cost (deprecated), not both")
+        if not near_cost >= 0:
+            raise ValueError(f"plan_episode: near_cost must be >= 0, got {near_cost}")
     if near_radius is None:
         near_radius = rules.traffic_radius_ft
     move_cost, bump_cost = np.float32(1.0), np.float32(rules.in_moves(rules.reward_obstacle))

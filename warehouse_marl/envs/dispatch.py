@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import warnings
 from typing import Any
 
 import gymnasium as gym
@@ -520,6 +521,8 @@ class DispatchEnv(gym.Env):
         if near_cost is not None:
             if near_penalty is not None:
                 raise ValueError("planner_action takes near_penalty or near_cost (deprecated), not both")
+            warnings.warn("DispatchEnv.planner_action(near_cost) is deprecated: pass near_penalty (reward units)",
+                          DeprecationWarning, stacklevel=2)
             near_penalty = near_cost * -episode.rules.reward_move
         return episode.planner_action(0.0 if near_penalty is None else near_penalty)
 
