@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.helpers import TINY_ROWS, map_text
 from warehouse_marl import policies as policies_mod
 from warehouse_marl import scenarios as scenarios_mod
 from warehouse_marl.cli import main, resolve_scenarios
@@ -26,19 +27,8 @@ ROOT = Path(__file__).resolve().parents[1]
 REAL_MAPS = all((ROOT / "maps" / name).is_file() for name in ("S1.txt", "S2.txt"))
 needs_real_maps = pytest.mark.skipif(not REAL_MAPS, reason="maps/S1.txt and maps/S2.txt are not there yet")
 
-TINY_MAP = """\
-name: tiny
-source: tests/test_cli.py
-notes: a tiny map for fast CLI tests
-
-##########
-#S..S..S.#
-#........#
-#.##..##.#
-#........#
-#D......D#
-##########
-"""
+TINY_MAP = map_text(*TINY_ROWS, name="tiny", source="tests/test_cli.py",
+                    notes="a tiny map for fast CLI tests")
 
 
 @pytest.fixture

@@ -15,10 +15,13 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
+from hypothesis import given, settings
 
-from warehouse_marl.core import DOCK, OBSTACLE, SHELF, Decision, MapError, parse_map, route_table
+from tests.helpers import OPEN, env_on, grid
+from tests.reference.bfs import distances_from
+from tests.reference.dispatch import ReferenceDispatch
+from tests.strategies import SETTINGS, examples, scenes
+from warehouse_marl.core import DOCK, OBSTACLE, SHELF, Decision, route_table
 from warehouse_marl.envs.dispatch import (
     ACTIVE_COLOUR,
     AGENT_COLOUR,
@@ -42,13 +45,6 @@ from warehouse_marl.evaluation.seeds import is_training_seed
 from warehouse_marl.scenarios import get_scenario
 
 N, S, W, E = 0, 1, 2, 3
-MOVES = ((-1, 0), (1, 0), (0, -1), (0, 1))
-
-
-def grid(*rows: str):
-    """A map from grid rows (header added)."""
-    return parse_map("name: t\nsource: t\nnotes: t\n\n" + "\n".join(rows) + "\n")
-
 
 CORRIDOR = grid(
     "#########",
@@ -56,25 +52,11 @@ CORRIDOR = grid(
     "#########",
 )  # floor (1,2)..(1,6); shelf (1,1), dock (1,7)
 
-OPEN = grid(
-    ".....",
-    ".S.D.",
-    ".....",
-)  # no walls: the border is the edge of the map
-
 LONG = grid(
     "######################",
     "#S..................D#",
     "######################",
 )
-
-
-def env_on(wmap, agent, pickups, amrs=(), pickup_tasks=None, **kwargs):
-    """A custom-map env reset to a hand-made state (``(row, col)`` cells)."""
-    env = DispatchEnv(wmap=wmap, num_amrs=len(amrs) + 1, **kwargs)
-    state = DispatchState.from_cells(wmap, agent, pickups, amrs, pickup_tasks)
-    obs, info = env.reset(seed=0, options={"state": state})
-    return env, obs, info
 
 
 def rc(env, cell):
@@ -534,21 +516,6 @@ def test_from_request_is_cheap_to_reuse():
 
 
 # --------------------------------------------------------------------------- the expert
-def bfs(wmap, sources):
-    """Plain BFS distances (dict cell -> steps) from a set of (row, col) sources."""
-    height, width = wmap.shape
-    dist = {s: 0 for s in sources}
-    queue = collections.deque(sources)
-    while queue:
-        r, c = queue.popleft()
-        for dr, dc in MOVES:
-            nr, nc = r + dr, c + dc
-            if 0 <= nr < height and 0 <= nc < width and wmap.kinds[nr, nc] != OBSTACLE and (nr, nc) not in dist:
-                dist[(nr, nc)] = dist[(r, c)] + 1
-                queue.append((nr, nc))
-    return dist
-
-
 @pytest.mark.parametrize("scenario", ["S1A2", "S2A3"])
 def test_expert_reaches_the_nearest_pickup_in_the_fewest_moves(scenario):
     env = DispatchEnv(scenario, num_amrs=1, max_steps=400)  # no active AMRs: nothing to run into
@@ -556,7 +523,7 @@ def test_expert_reaches_the_nearest_pickup_in_the_fewest_moves(scenario):
     for _ in range(15):
         _, _ = env.reset()
         wmap, state = env.map, env.state
-        dist = bfs(wmap, [divmod(int(p), wmap.shape[1]) for p in state.pickups])
+        dist = distances_from(wmap, [divmod(int(p), wmap.shape[1]) for p in state.pickups])
         expected = dist[divmod(state.agent, wmap.shape[1])]
         info = {}
         while not info:
@@ -575,113 +542,6 @@ def test_expert_matches_the_simulator_route_to_a_single_pickup():
         pickup = int(rng.choice(wmap.shelf_cells))
         env.reset(options={"state": DispatchState(wmap, agent, np.empty(0, np.int64), (), np.array([pickup]))})
         assert wmap.neighbours[agent, env.expert_action()] == table.route(agent, pickup)[0]
-
-
-# --------------------------------------------------------------------------- reference implementation
-class ReferenceDispatch:
-    """The env's rules re-implemented plainly from its docstring, for checking the fast env."""
-
-    def __init__(self, state, view, frame_shape, num_frames, max_steps, route_horizon=0, distance_channel=False):
-        wmap = state.map
-        self.route_horizon, self.distance_channel = route_horizon, distance_channel
-        self.kinds = wmap.kinds
-        self.height, self.width = wmap.shape
-        self.view, self.frame_shape, self.max_steps = view, frame_shape, max_steps
-        to_rc = lambda cell: divmod(int(cell), self.width)  # noqa: E731
-        self.agent = to_rc(state.agent)
-        self.tracks = [[to_rc(c)] + [to_rc(x) for x in route] for c, route in zip(state.amr_cells, state.amr_routes)]
-        self.pickups = [to_rc(p) for p in state.pickups]
-        self.dist = bfs(wmap, self.pickups)
-        self.t = self.hits = self.passes = 0
-        self.path = [self.agent]
-        self.contact = [self.close(self.amr(i)) for i in range(len(self.tracks))]
-        self.frames = [self.render()] * num_frames
-
-    def amr(self, i, t=None):
-        track = self.tracks[i]
-        return track[min(self.t if t is None else t, len(track) - 1)]
-
-    def close(self, cell):
-        return (cell[0] - self.agent[0]) ** 2 + (cell[1] - self.agent[1]) ** 2 < 16
-
-    def render(self):
-        fh, fw = self.frame_shape
-        frame = np.full((fh, fw), PIXEL_OBSTACLE, dtype=np.uint8)
-        if self.view == "global":
-            oy, ox = 0, 0
-        else:
-            oy, ox = fh // 2 - self.agent[0], fw // 2 - self.agent[1]
-
-        def put(cell, value):
-            y, x = cell[0] + oy, cell[1] + ox
-            if 0 <= y < fh and 0 <= x < fw:
-                frame[y, x] = value
-
-        rows, cols = np.mgrid[0 : self.height, 0 : self.width]
-        ys, xs = rows + oy, cols + ox
-        inside = (ys >= 0) & (ys < fh) & (xs >= 0) & (xs < fw)
-        frame[ys[inside], xs[inside]] = np.where(self.kinds == OBSTACLE, PIXEL_OBSTACLE, PIXEL_EMPTY)[inside]
-        for p in self.pickups:
-            put(p, PIXEL_PICKUP)
-        for i in range(len(self.tracks)):
-            put(self.amr(i), PIXEL_ACTIVE_AMR)
-        put(self.agent, PIXEL_AGENT)
-        return frame
-
-    def route_frame(self):
-        """Each active AMR's cell k = 1..L steps ahead (at most the last step) at 256 - 8k, the brightest kept."""
-        fh, fw = self.frame_shape
-        oy, ox = (0, 0) if self.view == "global" else (fh // 2 - self.agent[0], fw // 2 - self.agent[1])
-        frame = np.zeros((fh, fw), dtype=np.uint8)
-        for k in range(1, self.route_horizon + 1):
-            for i in range(len(self.tracks)):
-                r, c = self.amr(i, min(self.t + k, self.max_steps))
-                if 0 <= r + oy < fh and 0 <= c + ox < fw:
-                    frame[r + oy, c + ox] = max(frame[r + oy, c + ox], 256 - 8 * k)
-        return frame
-
-    def distance_frame(self):
-        """255 - grid steps to the nearest pickup (at least 1) on cells that reach one, else 0."""
-        fh, fw = self.frame_shape
-        oy, ox = (0, 0) if self.view == "global" else (fh // 2 - self.agent[0], fw // 2 - self.agent[1])
-        frame = np.zeros((fh, fw), dtype=np.uint8)
-        for (r, c), d in self.dist.items():
-            if 0 <= r + oy < fh and 0 <= c + ox < fw:
-                frame[r + oy, c + ox] = max(255 - d, 1)
-        return frame
-
-    def observation(self):
-        frames = self.frames + ([self.route_frame()] if self.route_horizon else [])
-        return np.stack(frames + ([self.distance_frame()] if self.distance_channel else []))
-
-    def step(self, action):
-        self.t += 1
-        old = self.agent
-        r, c = old[0] + MOVES[action][0], old[1] + MOVES[action][1]
-        if 0 <= r < self.height and 0 <= c < self.width and self.kinds[r, c] != OBSTACLE:
-            self.agent = (r, c)
-            self.path.append(self.agent)
-            reward = REWARD_MOVE
-        else:
-            self.hits += 1
-            reward = REWARD_OBSTACLE
-        conflict = False
-        for i in range(len(self.tracks)):
-            now, before = self.amr(i), self.amr(i, self.t - 1)
-            if now == self.agent or (self.agent != old and now == old and before == self.agent):
-                conflict = True
-            close = self.close(now)
-            self.passes += close and not self.contact[i]
-            self.contact[i] = close
-        outcome = None
-        if conflict:
-            reward, outcome = REWARD_CONFLICT, "conflict"
-        elif self.agent in self.pickups:
-            reward, outcome = REWARD_PICKUP, "success"
-        elif self.t >= self.max_steps:
-            outcome = "timeout"
-        self.frames = self.frames[1:] + [self.render()]
-        return self.observation(), reward, outcome in ("conflict", "success"), outcome == "timeout", outcome
 
 
 def compare(env, state, actions_rng, expert_share=0.6, max_episode=200):
@@ -725,47 +585,7 @@ def test_fast_env_matches_reference_on_s2(view, frame_shape, route_horizon, dist
     assert sum(outcomes.values()) == 6
 
 
-@st.composite
-def scenes(draw):
-    """A random small valid map and a random episode state on it (routes are random walks)."""
-    height, width = draw(st.integers(2, 7)), draw(st.integers(2, 9))
-    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
-    glyphs = np.where(rng.random((height, width)) < draw(st.sampled_from([0.0, 0.15, 0.3])), "#", ".")
-    cells = rng.permutation(height * width)
-    glyphs.flat[cells[0]], glyphs.flat[cells[1]] = "S", "D"
-    try:
-        wmap = parse_map("name: h\nsource: h\nnotes: h\n\n" + "\n".join("".join(r) for r in glyphs) + "\n")
-    except MapError:
-        return None
-    free = np.flatnonzero(wmap.passable)
-    agent = int(rng.choice(free))
-    others = free[free != agent]
-    if others.size == 0:
-        return None
-    pickups = rng.choice(others, size=int(rng.integers(1, min(4, others.size) + 1)), replace=False)
-    starts, routes = [], []
-    for _ in range(int(rng.integers(0, 4))):  # AMRs anywhere (sharing cells too), random-walk routes
-        cell = int(rng.choice(free))
-        starts.append(cell)
-        route = []
-        for _ in range(int(rng.integers(0, 12))):
-            options = [n for n in wmap.neighbours[cell].tolist() if n >= 0]
-            if not options:
-                break
-            cell = int(rng.choice(options))
-            route.append(cell)
-        routes.append(np.array(route, np.int64))
-    state = DispatchState(wmap, agent, np.array(starts, np.int64), tuple(routes), pickups.astype(np.int64))
-    view = draw(st.sampled_from(["global", "egocentric"]))
-    frame_shape = None if draw(st.booleans()) else (draw(st.integers(1, 12)), draw(st.integers(1, 12)))
-    if view == "global" and frame_shape is not None:
-        frame_shape = (height + frame_shape[0] - 1, width + frame_shape[1] - 1)
-    route_horizon = draw(st.sampled_from([0, 0, 1, 3, 12, 31]))
-    return (state, view, frame_shape, draw(st.integers(1, 4)), draw(st.integers(1, 30)), route_horizon,
-            draw(st.booleans()), int(rng.integers(2**31)))
-
-
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@settings(max_examples=examples(150), **SETTINGS)
 @given(scenes())
 def test_fast_env_matches_reference_on_random_scenes(scene):
     if scene is None:

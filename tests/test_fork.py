@@ -14,27 +14,11 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from warehouse_marl.core import Decision, DispatchRequest, RouteTable, SimConfig, Simulation, TaskSet, WarehouseMap
+from tests.helpers import Deterministic
+from tests.strategies import SETTINGS, configs, examples, fits, seeds, warehouse_maps
+from warehouse_marl.core import DispatchRequest, RouteTable, SimConfig, Simulation, TaskSet, WarehouseMap
 from warehouse_marl.policies import ShortestTravelDistance
 from warehouse_marl.scenarios import get_scenario
-
-try:
-    from test_reference import SETTINGS, configs, fits, seeds, warehouse_maps
-except ImportError:  # tests/ imported as a package
-    from tests.test_reference import SETTINGS, configs, fits, seeds, warehouse_maps
-
-
-class Deterministic:
-    """A deterministic policy that is not STD: a task and sometimes waypoints, from the request alone."""
-
-    def __call__(self, request: DispatchRequest):
-        k = (request.time * 7 + request.amr * 3 + len(request.tasks)) % len(request.tasks)
-        task = int(request.tasks.ids[k])
-        if (request.time + request.amr) % 3 == 0:
-            wmap = request.map
-            cell = wmap.start_cells[(request.time * 13) % len(wmap.start_cells)]
-            return Decision(task, [tuple(int(v) for v in wmap.rc(cell))])
-        return task
 
 
 def policy_for(name: str):
@@ -55,7 +39,7 @@ def same(a: tuple, b: tuple) -> bool:
     return a[0] == b[0] and (a[1] == b[1] or (np.isnan(a[1]) and np.isnan(b[1]))) and a[2:] == b[2:]
 
 
-@settings(max_examples=300, **SETTINGS)
+@settings(max_examples=examples(300), **SETTINGS)
 @given(warehouse_maps(), configs(st.one_of(st.just(20_000), st.integers(1, 80))), seeds,
        st.sampled_from(["std", "other"]), st.integers(0, 30))
 def test_request_fork_has_the_live_future(wmap, config, seed, policy_name, at):
@@ -74,7 +58,7 @@ def test_request_fork_has_the_live_future(wmap, config, seed, policy_name, at):
     assert same(future(rebuilt, policy), live)
 
 
-@settings(max_examples=200, **SETTINGS)
+@settings(max_examples=examples(200), **SETTINGS)
 @given(warehouse_maps(), configs(), seeds, st.sampled_from(["std", "other"]), st.integers(0, 200))
 def test_fork_mid_step_has_the_live_future(wmap, config, seed, policy_name, until):
     """A fork taken at any boundary (paused with ``until``, requests or not) has the live future."""
@@ -87,7 +71,7 @@ def test_fork_mid_step_has_the_live_future(wmap, config, seed, policy_name, unti
     assert same(future(twin, policy), future(sim, policy))
 
 
-@settings(max_examples=100, **SETTINGS)
+@settings(max_examples=examples(100), **SETTINGS)
 @given(warehouse_maps(), configs(), seeds, st.integers(0, 10))
 def test_fork_is_independent(wmap, config, seed, at):
     """Running a fork to its end leaves the original where it was."""
@@ -107,7 +91,7 @@ def test_fork_is_independent(wmap, config, seed, at):
     assert after == before
 
 
-@settings(max_examples=200, **SETTINGS)
+@settings(max_examples=examples(200), **SETTINGS)
 @given(warehouse_maps(), configs(st.one_of(st.just(20_000), st.integers(1, 80))), seeds)
 def test_run_std_matches_std(wmap, config, seed):
     """The request-free STD fast path makes STD's choices exactly."""

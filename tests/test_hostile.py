@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.helpers import TINY_ROWS, map_text, snapshot
 from warehouse_marl import scenarios as scenarios_mod
 from warehouse_marl.evaluation import seeds_for, submission
 from warehouse_marl.evaluation import leaderboard as lb
@@ -36,23 +37,8 @@ STD_FILE = BOARD / "baselines" / "std.py"
 FAST = Limits(decision_s=5.0, setup_s=30.0, total_s=120.0)
 NUM_SEEDS = 3
 
-TINY_MAP = """\
-name: hostiletiny
-source: tests/test_hostile.py
-notes: a tiny map for fast hostile-submission tests
-
-##########
-#S..S..S.#
-#........#
-#.##..##.#
-#........#
-#D......D#
-##########
-"""
-
-
-def snapshot(folder: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+TINY_MAP = map_text(*TINY_ROWS, name="hostiletiny", source="tests/test_hostile.py",
+                    notes="a tiny map for fast hostile-submission tests")
 
 
 @pytest.fixture(scope="module")

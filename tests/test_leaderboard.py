@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.helpers import TINY_ROWS, map_text, snapshot
 from warehouse_marl import policies as policies_mod
 from warehouse_marl import scenarios as scenarios_mod
 from warehouse_marl.cli import main
@@ -32,19 +33,8 @@ RANDOM_FILE = BOARD / "baselines" / "random.py"
 EXAMPLE_FILE = BOARD / "examples" / "nearest_idle_aware.py"
 FAST = Limits(decision_s=5.0, setup_s=30.0, total_s=120.0)
 
-TINY_MAP = """\
-name: lbtiny
-source: tests/test_leaderboard.py
-notes: a tiny map for fast leaderboard tests
-
-##########
-#S..S..S.#
-#........#
-#.##..##.#
-#........#
-#D......D#
-##########
-"""
+TINY_MAP = map_text(*TINY_ROWS, name="lbtiny", source="tests/test_leaderboard.py",
+                    notes="a tiny map for fast leaderboard tests")
 
 
 @pytest.fixture(scope="module")
@@ -82,11 +72,6 @@ def policy_file(tmp_path: Path, body: str, name: str = "my_policy.py") -> Path:
     path = tmp_path / name
     path.write_text(textwrap.dedent(body))
     return path
-
-
-def snapshot(folder: Path) -> dict[str, bytes]:
-    """Every file under ``folder`` (names relative to it, temporary files included) and its bytes."""
-    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 def submit_tiny(tiny, board: Path, path: Path, name: str = "mine", replications: int = 3, **kwargs):

@@ -7,15 +7,11 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
+from tests.strategies import SETTINGS, configs, examples, fits, seeds, warehouse_maps
 from warehouse_marl.core import Simulation, fork_count
 from warehouse_marl.evaluation.seeds import seeds_for
 from warehouse_marl.policies import Rollout, ShortestTravelDistance, make_policy
 from warehouse_marl.scenarios import get_scenario
-
-try:
-    from test_reference import SETTINGS, configs, fits, seeds, warehouse_maps
-except ImportError:  # tests/ imported as a package
-    from tests.test_reference import SETTINGS, configs, fits, seeds, warehouse_maps
 
 
 def flow(metrics) -> int:
@@ -44,7 +40,7 @@ def test_rollout_flow_never_worse_on_flow():
         assert flow(ours) <= flow(base), seed
 
 
-@settings(max_examples=60, **SETTINGS)
+@settings(max_examples=examples(60), **SETTINGS)
 @given(warehouse_maps(), configs(), seeds, st.sampled_from(["makespan", "flow"]), st.sampled_from([None, 1, 2]))
 def test_rollout_never_worse_than_its_base_on_random_warehouses(wmap, config, seed, objective, candidates):
     """The cost-improvement property, on random maps, fleets and traffic rules, with and without a candidate limit."""

@@ -5,6 +5,8 @@ import hashlib
 import numpy as np
 import pytest
 
+from tests.helpers import map_text
+from tests.reference.bfs import distance_field
 from warehouse_marl.core import DOCK, SHELF, MapError, load_map, parse_map
 from warehouse_marl.core.routing import RouteTable
 from warehouse_marl.policies import make_policy
@@ -14,7 +16,8 @@ HEADER = "name: t\nsource: test\nnotes: none\n\n"
 
 
 def grid(*rows: str) -> str:
-    return HEADER + "\n".join(rows) + "\n"
+    """A map file's text (not parsed: the error tests load it from a file)."""
+    return map_text(*rows, notes="none")
 
 
 def test_shipped_maps_match_the_scenarios():
@@ -88,30 +91,12 @@ def test_pockets_are_not_start_cells():
     assert wmap.start_cells.tolist() == [wmap.cell(1, 2)]
 
 
-def bfs_reference(wmap, goal):
-    """Plain BFS distances to ``goal`` (-1 unreachable)."""
-    height, width = wmap.shape
-    dist = np.full(wmap.num_cells, -1)
-    dist[goal] = 0
-    queue = [goal]
-    for cell in queue:
-        r, c = divmod(cell, width)
-        for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
-            rr, cc = r + dr, c + dc
-            if 0 <= rr < height and 0 <= cc < width:
-                nb = rr * width + cc
-                if wmap.passable[nb] and dist[nb] < 0:
-                    dist[nb] = dist[cell] + 1
-                    queue.append(nb)
-    return dist
-
-
 def test_distance_fields_match_plain_bfs_on_s1():
     wmap = get_scenario("S1A2").load_map()
     table = RouteTable(wmap)
     rng = np.random.default_rng(0)
     for goal in rng.choice(np.concatenate([wmap.shelf_cells, wmap.dock_cells]), size=5, replace=False):
-        expected = bfs_reference(wmap, int(goal))
+        expected = distance_field(wmap, int(goal))
         np.testing.assert_array_equal(table.field(int(goal)), expected)
         src = int(rng.choice(wmap.start_cells))
         route = table.route(src, int(goal))

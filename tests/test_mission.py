@@ -16,6 +16,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from tests.reference.mission import brute_force_makespan, sequence_end
+from tests.strategies import examples
 from warehouse_marl.core import mission as mission_module
 from warehouse_marl.core.mission import (
     MAX_SOLVE_TASKS,
@@ -28,7 +30,7 @@ from warehouse_marl.core.mission import (
 )
 
 SPEED = 4  # cells per step, as in the paper
-SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(max_examples=examples(60), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 def steps(cells: np.ndarray) -> np.ndarray:
@@ -80,35 +82,6 @@ def random_grid_mission(seed: int, num_tasks: int, num_amrs: int, size: int = 60
     points = rng.integers(0, size, (num_amrs + 2 * num_tasks, 2))
     return grid_mission(points[:num_amrs], points[num_amrs:num_amrs + num_tasks], points[num_amrs + num_tasks:],
                         np.zeros(num_amrs, dtype=np.int64))
-
-
-def sequence_end(mission: Mission, amr: int, order) -> int:
-    """When ``amr`` delivers the last task of ``order`` (the reference's own timeline arithmetic)."""
-    time, here = int(mission.avail[amr]), None
-    for task in order:
-        time += int(mission.lead[amr, task] if here is None else mission.between[here, task])
-        time += int(mission.service[task])
-        here = task
-    return time
-
-
-def brute_force_makespan(mission: Mission) -> int:
-    """The least makespan over every assignment of tasks to AMRs and every order of each AMR's tasks."""
-    num_amrs, num_tasks = mission.num_amrs, mission.num_tasks
-    best_end = {}  # (amr, tasks) -> least end over the orders of those tasks
-    for amr in range(num_amrs):
-        for size in range(1, num_tasks + 1):
-            for tasks in itertools.combinations(range(num_tasks), size):
-                best_end[amr, tasks] = min(sequence_end(mission, amr, order) for order in itertools.permutations(tasks))
-    best = math.inf
-    for owners in itertools.product(range(num_amrs), repeat=num_tasks):
-        ends = [mission.floor]
-        for amr in range(num_amrs):
-            tasks = tuple(j for j in range(num_tasks) if owners[j] == amr)
-            if tasks:
-                ends.append(best_end[amr, tasks])
-        best = min(best, max(ends))
-    return int(best) if num_tasks else mission.floor
 
 
 def check_solution(mission: Mission, solution: Solution, optimum: int) -> None:
@@ -205,7 +178,7 @@ def down_closed(generators: np.ndarray, num_tasks: int) -> np.ndarray:
     return family
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(st.integers(3, 5), st.integers(1, 20), st.integers(0, 2**32 - 1), st.booleans())
 def test_has_cover_is_exact_with_many_families(num_tasks, num_families, seed, small_capacity):
     # With 17+ families the count passes 2**64 and the primes decide; a small capacity forces merges.
@@ -230,7 +203,7 @@ def test_counting_moduli_are_distinct_primes():
         assert p < 2**31 and np.all(p % divisors != 0)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(st.integers(1, 5), st.integers(0, 3), st.integers(0, 2**32 - 1))
 def test_min_cost_assignment_matches_brute_force(rows, extra_cols, seed):
     cost = np.random.default_rng(seed).integers(0, 50, (rows, rows + extra_cols))

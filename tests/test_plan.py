@@ -13,18 +13,13 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
+from tests.helpers import Deterministic
+from tests.strategies import SETTINGS, configs, examples, fits, seeds, warehouse_maps
 from warehouse_marl.core import SimConfig, Simulation
 from warehouse_marl.core.mission import makespan_of, mission_at, solve, work_bound
 from warehouse_marl.evaluation.seeds import seeds_for
 from warehouse_marl.policies import PlanDispatch, ShortestTravelDistance, make_policy
 from warehouse_marl.scenarios import get_scenario
-
-try:
-    from test_fork import Deterministic
-    from test_reference import SETTINGS, configs, fits, seeds, warehouse_maps
-except ImportError:  # tests/ imported as a package
-    from tests.test_fork import Deterministic
-    from tests.test_reference import SETTINGS, configs, fits, seeds, warehouse_maps
 
 
 def realised_plan(sim: Simulation, amrs, task_ids) -> list[list[int]]:
@@ -37,7 +32,7 @@ def realised_plan(sim: Simulation, amrs, task_ids) -> list[list[int]]:
     return plan
 
 
-@settings(max_examples=150, **SETTINGS)
+@settings(max_examples=examples(150), **SETTINGS)
 @given(warehouse_maps(), configs(), seeds, st.sampled_from(["std", "other"]), st.integers(0, 6))
 def test_no_replication_beats_its_traffic_free_optimum(wmap, config, seed, policy_name, at):
     """From the ``at``-th request on: work bound <= optimum <= the realised plan's traffic-free makespan <= makespan."""
@@ -57,7 +52,7 @@ def test_no_replication_beats_its_traffic_free_optimum(wmap, config, seed, polic
     assert work_bound(mission) <= optimum.bound <= optimum.makespan <= realised <= metrics.makespan
 
 
-@settings(max_examples=100, **SETTINGS)
+@settings(max_examples=examples(100), **SETTINGS)
 @given(warehouse_maps(), configs(), seeds)
 def test_one_amr_has_no_traffic_so_the_model_is_exact(wmap, config, seed):
     """A single AMR meets nobody: on shortest routes, the simulator's makespan is the mission's makespan of its plan."""

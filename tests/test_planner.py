@@ -11,10 +11,11 @@ import itertools
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
-from test_dispatch_env import OPEN, env_on, grid, scenes
 
+from tests.helpers import OPEN, env_on, grid
+from tests.strategies import SETTINGS, examples, scenes
 from warehouse_marl.envs.dispatch import REWARD_MOVE, REWARD_PICKUP, DispatchEnv
 from warehouse_marl.envs.dispatch_state import PLAN_MOVE_COST, plan_episode
 
@@ -49,7 +50,7 @@ def best_by_search(env, state, max_steps):
     return best
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@settings(max_examples=examples(40), **SETTINGS)
 @given(scenes(), st.sampled_from([0.0, 0.15]))
 def test_plan_cost_equals_brute_force_search_and_following_it_achieves_it(scene, near_penalty):
     if scene is None:
@@ -156,7 +157,7 @@ def test_near_penalty_is_charged_for_every_step_ending_within_4_ft():
         DispatchEnv(wmap=wmap, num_amrs=1, near_penalty=-0.1)
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@settings(max_examples=examples(40), **SETTINGS)
 @given(scenes(), st.lists(st.integers(0, 3), max_size=4))
 def test_conflict_free_moves_are_the_moves_that_step_does_not_end_in_conflict(scene, prefix):
     if scene is None:

@@ -9,81 +9,16 @@ sometimes routes through 1..3 random waypoints.
 
 from __future__ import annotations
 
-from collections import deque
-
 import numpy as np
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from warehouse_marl.core import Decision, SimConfig, Simulation, TrafficRules, parse_map
+from tests.reference.sim import ReferenceSim, reference_std
+from tests.strategies import SETTINGS, configs, examples, fits, seeds, warehouse_maps
+from warehouse_marl.core import Decision, Simulation
 from warehouse_marl.core import sim as sim_module
 from warehouse_marl.policies import ShortestTravelDistance
 
-try:
-    from reference_sim import ReferenceSim, reference_std
-except ImportError:  # tests/ imported as a package
-    from tests.reference_sim import ReferenceSim, reference_std
-
-MODES = ("hold", "count", "ignore")
-RADII = (1.0, 1.25, 1.5, 2.0, 2.25, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0)  # exact squares: no float ties
-SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
-
-
-# --------------------------------------------------------------------------- strategies
-@st.composite
-def warehouse_maps(draw):
-    """A random valid map: obstacles, then 1..4 shelves and 1..3 docks in one connected region."""
-    small = st.integers(6, 8)  # half the maps crowded
-    h, w = draw(st.one_of(small, st.integers(6, 16))), draw(st.one_of(small, st.integers(6, 16)))
-    density = draw(st.sampled_from([0.0, 0.1, 0.2, 0.3]))
-    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
-    grid = np.where(rng.random((h, w)) < density, "#", ".")
-    free = [(r, c) for r in range(h) for c in range(w) if grid[r, c] == "."]
-    assume(free)
-    root = free[rng.integers(len(free))]
-    region, frontier = {root}, deque([root])
-    while frontier:
-        r, c = frontier.popleft()
-        for nb in ((r - 1, c), (r + 1, c), (r, c - 1), (r, c + 1)):
-            if 0 <= nb[0] < h and 0 <= nb[1] < w and grid[nb] == "." and nb not in region:
-                region.add(nb)
-                frontier.append(nb)
-    region = sorted(region)
-    shelves, docks = draw(st.one_of(st.just(1), st.integers(1, 4))), draw(st.one_of(st.just(1), st.integers(1, 3)))
-    assume(len(region) >= shelves + docks + 5)
-    picks = rng.choice(len(region), shelves + docks, replace=False)
-    for k, idx in enumerate(picks):
-        grid[region[idx]] = "S" if k < shelves else "D"
-    text = "name: random\nsource: hypothesis\nnotes: test\n\n" + "\n".join("".join(row) for row in grid) + "\n"
-    return parse_map(text)
-
-
-rules_st = st.builds(
-    TrafficRules,
-    radius_ft=st.sampled_from(RADII),
-    hold_steps=st.one_of(st.sampled_from([0, 1, 15]), st.integers(0, 20)),
-    holders=st.sampled_from(["all", "moving"]),
-    handling_contacts=st.sampled_from(MODES),
-    parked_contacts=st.sampled_from(MODES),
-    event_unit=st.sampled_from(["pair", "amr"]),
-)
-
-
-def configs(max_steps=st.just(20_000)):
-    return st.builds(
-        SimConfig,
-        num_amrs=st.one_of(st.integers(3, 5), st.integers(1, 5), st.integers(6, 16)),
-        num_tasks=st.integers(1, 8),
-        speed_cells=st.integers(1, 5),
-        load_steps=st.one_of(st.just(0), st.integers(0, 20)),
-        unload_steps=st.one_of(st.just(0), st.integers(0, 20)),
-        retrieval_prob=st.sampled_from([0.0, 0.5, 1.0]),
-        max_steps=max_steps,
-        traffic=rules_st,
-    )
-
-
-seeds = st.integers(0, 2**31 - 1)
 policy_names = st.sampled_from(["std", "random"])
 
 
@@ -115,10 +50,6 @@ def reference_policy(name):
     return reference_std if name == "std" else RandomWaypoints()
 
 
-def fits(wmap, config) -> bool:
-    return config.num_amrs <= len(wmap.start_cells)
-
-
 def assert_same(sim: Simulation, m, ref) -> None:
     """Every metric and the event list agree."""
     assert sim.events == ref.events
@@ -132,7 +63,7 @@ def assert_same(sim: Simulation, m, ref) -> None:
 
 
 # --------------------------------------------------------------------------- fast == reference
-@settings(max_examples=1000, **SETTINGS)
+@settings(max_examples=examples(1000), **SETTINGS)
 @given(warehouse_maps(), configs(st.one_of(st.just(20_000), st.integers(1, 80))), seeds, policy_names)
 def test_fast_matches_reference(wmap, config, seed, policy):
     """Identical metrics and traffic events, truncated replications included."""
@@ -143,7 +74,7 @@ def test_fast_matches_reference(wmap, config, seed, policy):
     assert_same(sim, m, ref)
 
 
-@settings(max_examples=300, **SETTINGS)
+@settings(max_examples=examples(300), **SETTINGS)
 @given(warehouse_maps(), configs(st.integers(1, 300)), seeds, policy_names)
 def test_boundary_by_boundary_matches_reference(wmap, config, seed, policy):
     """Stepping with ``until`` one boundary at a time: the reference's positions and states at every
@@ -173,7 +104,7 @@ def test_boundary_by_boundary_matches_reference(wmap, config, seed, policy):
     assert_same(sim, sim.metrics(), ref)
 
 
-@settings(max_examples=200, **SETTINGS)
+@settings(max_examples=examples(200), **SETTINGS)
 @given(warehouse_maps(), configs(st.one_of(st.just(20_000), st.integers(1, 80))), seeds, policy_names)
 def test_sweep_matches_reference(wmap, config, seed, policy):
     """The sweep over AMR squares (used for large fleets) gives the reference's events on every fleet size."""
@@ -207,7 +138,7 @@ class Recorder:
         return decision
 
 
-@settings(max_examples=300, **SETTINGS)
+@settings(max_examples=examples(300), **SETTINGS)
 @given(warehouse_maps(), configs(), seeds, policy_names)
 def test_invariants(wmap, config, seed, policy):
     """Each task dispatched and delivered once, times monotone, makespan/MFT from deliveries, sums."""
@@ -239,7 +170,7 @@ def test_invariants(wmap, config, seed, policy):
     assert m2.amr_hold_steps.tolist() == m.amr_hold_steps.tolist()
 
 
-@settings(max_examples=60, **SETTINGS)
+@settings(max_examples=examples(60), **SETTINGS)
 @given(warehouse_maps(), configs(), seeds)
 def test_policies_face_the_same_replication(wmap, config, seed):
     """STD and random see identical tasks and starts for the same seed (and the reference too)."""

@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 from sb3_contrib import QRDQN
 from sb3_contrib.common.utils import quantile_huber_loss
 
+from tests.strategies import examples
 from warehouse_marl.rl import (
     ARCHITECTURES,
     CompactCNN,
@@ -224,7 +225,7 @@ def test_large_margin_loss_hand_computed():
 # --------------------------------------------------------------------------- sum tree
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(60), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     capacity=st.integers(1, 40),
     updates=st.lists(st.tuples(st.integers(0, 39), st.integers(0, 20)), min_size=1, max_size=60),
@@ -311,7 +312,7 @@ def test_buffer_stores_each_observation_once_and_keeps_truncated_terminals():
     assert batch.discounts.view(-1).tolist() == pytest.approx([0.99] * 5)
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(40), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     buffer_size=st.integers(2, 12),
     num_envs=st.integers(1, 2),

@@ -3,7 +3,7 @@
 Each scenario fixes tasks and starts, dispatches with a fixed AMR -> task
 mapping, and checks times, distances, traffic events and holds worked out by
 hand from the rules (see ``warehouse_marl/core/sim.py`` and
-``tests/reference_sim.py``). Every scenario is also run through the reference
+``tests/reference/sim.py``). Every scenario is also run through the reference
 simulator, which must agree.
 """
 
@@ -14,6 +14,8 @@ import math
 import numpy as np
 import pytest
 
+from tests.helpers import grid
+from tests.reference.sim import ReferenceSim
 from warehouse_marl.core import (
     SHELF,
     AmrState,
@@ -24,20 +26,9 @@ from warehouse_marl.core import (
     TaskKind,
     TaskSet,
     TrafficRules,
-    parse_map,
 )
 
-try:
-    from reference_sim import ReferenceSim
-except ImportError:  # tests/ imported as a package
-    from tests.reference_sim import ReferenceSim
-
 P = AmrState
-
-
-def grid(*rows: str):
-    """A map from grid rows (header added)."""
-    return parse_map("name: t\nsource: test\nnotes: test\n\n" + "\n".join(rows) + "\n")
 
 
 def make_tasks(wmap, pairs) -> TaskSet:

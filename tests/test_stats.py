@@ -8,6 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tests.strategies import examples
 from warehouse_marl.evaluation.stats import (
     mean,
     paired_difference,
@@ -64,7 +65,7 @@ def test_incomplete_beta_closed_forms():
         )
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(p=st.floats(0.0005, 0.9995), df=st.integers(1, 300))
 def test_t_quantile_inverts_cdf(p, df):
     assert t_cdf(t_quantile(p, df), df) == pytest.approx(p, abs=1e-10)

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.helpers import TINY_ROWS, map_text, snapshot
 from warehouse_marl import scenarios as scenarios_mod
 from warehouse_marl.cli import main
 from warehouse_marl.evaluation import leaderboard as lb
@@ -22,19 +23,8 @@ RANDOM_FILE = ROOT / "leaderboard" / "baselines" / "random.py"
 FAST = Limits(decision_s=5.0, setup_s=30.0, total_s=120.0)
 N = 3
 
-TINY_MAP = """\
-name: verifytiny
-source: tests/test_verify.py
-notes: a tiny map for fast provenance tests
-
-##########
-#S..S..S.#
-#........#
-#.##..##.#
-#........#
-#D......D#
-##########
-"""
+TINY_MAP = map_text(*TINY_ROWS, name="verifytiny", source="tests/test_verify.py",
+                    notes="a tiny map for fast provenance tests")
 
 
 @pytest.fixture(scope="module")
@@ -62,10 +52,6 @@ def board(tiny, tmp_path):
     for file in (STD_FILE, RANDOM_FILE):
         shutil.copy(file, folder / "baselines" / file.name)
     return folder
-
-
-def snapshot(folder: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 def forge(board: Path, tiny, name: str = "std") -> Path:
