@@ -40,6 +40,7 @@ def tiny_run(tmp_path_factory):
     return out, result
 
 
+@pytest.mark.slow
 def test_training_writes_weights_config_logs_and_plot(tiny_run):
     out, result = tiny_run
     for name in ("model.pt", "config.json", "episodes.csv", "eval.csv", "figure3.png", "checkpoint.pt"):
@@ -59,6 +60,7 @@ def test_training_writes_weights_config_logs_and_plot(tiny_run):
     assert (out / "model.pt").stat().st_size < 20 * 2**20
 
 
+@pytest.mark.slow
 def test_resume_continues_and_refuses_other_arguments(tiny_run, tmp_path):
     out, _ = tiny_run
     before = len(list(csv.DictReader((out / "episodes.csv").open())))
@@ -70,6 +72,7 @@ def test_resume_continues_and_refuses_other_arguments(tiny_run, tmp_path):
         train(tiny_config(timesteps=200), out, resume=True, progress=False)
 
 
+@pytest.mark.slow
 def test_resume_extends_a_finished_run(tmp_path):
     out = tmp_path / "run"
     train(tiny_config(timesteps=200), out, progress=False, command="first")
@@ -81,6 +84,7 @@ def test_resume_extends_a_finished_run(tmp_path):
         train(tiny_config(), tmp_path / "empty", resume=True, progress=False)
 
 
+@pytest.mark.slow
 def test_warm_start_with_the_route_and_distance_channels_and_keep_best(tiny_run, tmp_path):
     source, _ = tiny_run
     out = tmp_path / "routes"
@@ -109,6 +113,7 @@ def test_warm_start_with_the_route_and_distance_channels_and_keep_best(tiny_run,
     assert not (tmp_path / "other").exists()  # nothing half-written
 
 
+@pytest.mark.slow
 def test_training_with_shaping_runs(tmp_path):
     result = train(tiny_config(timesteps=150, shaping=0.05), tmp_path / "shaped", progress=False)
     meta = json.loads((tmp_path / "shaped" / "config.json").read_text())
@@ -128,6 +133,7 @@ def test_train_config_validation_and_recipes():
         TrainConfig.for_recipe("fast")
 
 
+@pytest.mark.slow
 def test_paper_dqn_policy_dispatches_a_replication(tiny_run):
     out, _ = tiny_run
     policy = PaperDQNPolicy(models={"S1": out})
@@ -151,6 +157,7 @@ def test_paper_dqn_policy_dispatches_a_replication(tiny_run):
             assert cells[-1] == tuple(request.tasks.pickups[index])
 
 
+@pytest.mark.slow
 def test_weights_only_reload_gives_identical_actions(tiny_run):
     out, _ = tiny_run
     a, b = GreedyDQN.load(out), GreedyDQN.load(out)
@@ -221,6 +228,7 @@ def test_expert_labels_are_the_experts_action_in_the_state_before_the_step():
     assert checked == 200
 
 
+@pytest.mark.slow
 def test_training_with_labels_uses_them_in_the_margin_loss(tmp_path):
     config = tiny_config(timesteps=150, demo_transitions=0)
     assert config.expert == "planner" and config.label_transitions  # the cpu recipe
@@ -247,6 +255,7 @@ def second_run(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_soup_is_the_mean_of_its_ingredients_and_records_them(tiny_run, second_run, tmp_path):
     from warehouse_marl.rl.soup import make_soup
 
@@ -267,6 +276,7 @@ def test_soup_is_the_mean_of_its_ingredients_and_records_them(tiny_run, second_r
     assert model.rollout(get_scenario("S1A2").simulation(3).request)["outcome"] in ("success", "conflict", "timeout")
 
 
+@pytest.mark.slow
 def test_soup_refuses_what_cannot_be_averaged(tiny_run, tmp_path):
     from warehouse_marl.rl.soup import make_soup
 
@@ -287,6 +297,7 @@ def test_soup_refuses_what_cannot_be_averaged(tiny_run, tmp_path):
         make_soup([source, other], other)
 
 
+@pytest.mark.slow
 def test_the_shield_keeps_rollouts_out_of_conflicts(tiny_run):
     from warehouse_marl.rl.train import evaluate_on_requests
 

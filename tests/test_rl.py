@@ -453,6 +453,7 @@ def test_expert_labels_are_stored_with_transitions():
     assert batch.expert_actions.tolist() == [2, 1, 3, -1, 0]  # demos: their own actions; -1: no label
 
 
+@pytest.mark.slow
 def test_margin_loss_applies_to_labelled_agent_transitions_only():
     class Labelled(GoalGridEnv):
         def step(self, action):
@@ -621,6 +622,7 @@ def test_unloadable_weights_are_a_one_line_error_naming_the_file(tmp_path):
         load_weights(policy, other)  # another architecture: one line too, not torch's multi-line RuntimeError
 
 
+@pytest.mark.slow
 def test_training_smoke_every_extension_on():
     env = GoalGridEnv()
     model = make_model(env, arch="compact", n_quantiles=8, dueling=True, double_q=True, prioritized=True, n_step=3,
@@ -640,6 +642,7 @@ def test_training_smoke_every_extension_on():
     assert any(not th.equal(before[k], after[k]) for k in before)
 
 
+@pytest.mark.slow
 def test_training_smoke_every_extension_off():
     env = GoalGridEnv()
     model = make_model(env, arch="compact", n_quantiles=8, dueling=False, double_q=False, prioritized=False,
