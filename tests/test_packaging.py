@@ -36,6 +36,7 @@ def wheel(tmp_path_factory) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_wheel_contains_maps_and_package(wheel):
     names = set(zipfile.ZipFile(wheel).namelist())
     for name in ("warehouse_marl/maps/S1.txt", "warehouse_marl/maps/S2.txt", "warehouse_marl/core/sim.py"):
@@ -44,6 +45,7 @@ def test_wheel_contains_maps_and_package(wheel):
         assert zipfile.ZipFile(wheel).read(f"warehouse_marl/maps/{path}") == (ROOT / "maps" / path).read_bytes()
 
 
+@pytest.mark.slow
 def test_wheel_ships_each_model_and_nothing_else_of_baselines(wheel):
     archive = zipfile.ZipFile(wheel)
     shipped = [n for n in archive.namelist() if n.startswith("warehouse_marl/baselines/")]
@@ -63,6 +65,7 @@ def test_wheel_ships_each_model_and_nothing_else_of_baselines(wheel):
     assert sorted(large) == sorted(f"warehouse_marl/baselines/paper_dqn/{f.name}/model.pt" for f in folders)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(importlib.util.find_spec("torch") is None, reason="needs the rl extra (torch)")
 def test_paper_dqn_runs_from_the_unpacked_wheel(wheel, tmp_path):
     site = tmp_path / "site"

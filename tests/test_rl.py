@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 from sb3_contrib import QRDQN
 from sb3_contrib.common.utils import quantile_huber_loss
 
+from tests.strategies import examples
 from warehouse_marl.rl import (
     ARCHITECTURES,
     CompactCNN,
@@ -224,7 +225,7 @@ def test_large_margin_loss_hand_computed():
 # --------------------------------------------------------------------------- sum tree
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(60), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     capacity=st.integers(1, 40),
     updates=st.lists(st.tuples(st.integers(0, 39), st.integers(0, 20)), min_size=1, max_size=60),
@@ -311,7 +312,7 @@ def test_buffer_stores_each_observation_once_and_keeps_truncated_terminals():
     assert batch.discounts.view(-1).tolist() == pytest.approx([0.99] * 5)
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(40), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     buffer_size=st.integers(2, 12),
     num_envs=st.integers(1, 2),
@@ -452,6 +453,7 @@ def test_expert_labels_are_stored_with_transitions():
     assert batch.expert_actions.tolist() == [2, 1, 3, -1, 0]  # demos: their own actions; -1: no label
 
 
+@pytest.mark.slow
 def test_margin_loss_applies_to_labelled_agent_transitions_only():
     class Labelled(GoalGridEnv):
         def step(self, action):
@@ -620,6 +622,7 @@ def test_unloadable_weights_are_a_one_line_error_naming_the_file(tmp_path):
         load_weights(policy, other)  # another architecture: one line too, not torch's multi-line RuntimeError
 
 
+@pytest.mark.slow
 def test_training_smoke_every_extension_on():
     env = GoalGridEnv()
     model = make_model(env, arch="compact", n_quantiles=8, dueling=True, double_q=True, prioritized=True, n_step=3,
@@ -639,6 +642,7 @@ def test_training_smoke_every_extension_on():
     assert any(not th.equal(before[k], after[k]) for k in before)
 
 
+@pytest.mark.slow
 def test_training_smoke_every_extension_off():
     env = GoalGridEnv()
     model = make_model(env, arch="compact", n_quantiles=8, dueling=False, double_q=False, prioritized=False,

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from warehouse_marl.core import RouteBudgetError, RouteTable, Simulation, routing
+from warehouse_marl.core import RouteBudgetError, RouteTable, routing
 from warehouse_marl.policies import ShortestTravelDistance
 from warehouse_marl.core.scenarios import example_scenario_ids, get_scenario, maps_dir, scenario_ids
 

@@ -24,7 +24,7 @@ AMRs that cannot come within the radius over the span are ruled out from where
 they are and how far they move (:meth:`Simulation._scan`), and for the rest the
 sub-steps at which their closeness cannot change are skipped. Per-AMR state is
 plain Python lists (a handful of AMRs: scalars beat numpy's call overhead).
-``tests/reference_sim.py`` is the plain sub-step loop; tests check that both
+``tests/reference/sim.py`` is the plain sub-step loop; tests check that both
 give identical results, event for event.
 """
 

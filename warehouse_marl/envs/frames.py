@@ -118,6 +118,20 @@ class FrameEncoder:
         self._orders = [np.array([(h + 1 + j) % num_frames for j in range(num_frames)]) for h in range(num_frames)]
         self._head = 0
 
+    def __getstate__(self) -> dict:
+        """Pickle without the flat views (pickle would copy them as separate arrays, cut off from the ring)."""
+        state = dict(self.__dict__)
+        state.pop("_slots", None)
+        state.pop("_background_flat", None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        """Rebuild the flat views onto the unpickled ring and background."""
+        self.__dict__.update(state)
+        self._slots = [self._ring[k].reshape(-1) for k in range(self.num_frames)]
+        if "_background" in state:
+            self._background_flat = self._background.reshape(-1)
+
     def begin(self, episode: DispatchEpisode) -> None:
         """Start drawing ``episode``: its static pixels (pickups included), and its first frame in every slot."""
         state = episode.state
