@@ -1,0 +1,126 @@
+"""RLlib: PPO with action masking on the Parallel env, one RLModule shared by every AMR.
+
+What it shows: RLlib's own multi-agent path for PettingZoo (new API stack):
+``ray.rllib.env.wrappers.pettingzoo_env.ParallelPettingZooEnv`` over the native Parallel env
+(``warehouse_marl.parallel_env``), registered with ``ray.tune.registry.register_env``, every AMR mapped to
+one policy (``"shared"``), and RLlib's example ``ActionMaskingTorchRLModule``, which masks PPO's action logits
+with the observation's mask. That module reads ``obs["observations"]`` and ``obs["action_mask"]``, RLlib's
+key names, so the env is built with ``obs_format="rllib"`` (the same content as the default
+``{"observation", "action_mask"}``, under RLlib's keys; RLlib's default RLModule has no encoder for a Dict
+observation). An AMR that is not asking for a task has only the "wait" action (the last one) in its mask.
+
+The script checks, on every step that RLlib samples, that each AMR's action is allowed by the mask it was
+chosen on, and counts the env's own ``infos[agent]["invalid_action"]`` flags (:class:`MaskCheck`, an
+``RLlibCallback``). Sampling runs in this process (``num_env_runners=0``), so the counts are this process's.
+
+Install: RLlib pins ``gymnasium==1.2.2`` (our package runs under it; the base install takes 1.4); ``ray[rllib]``
+is not in the package's extras, so its pin never reaches the base install. In its own venv::
+
+    pip install torch==2.13.0 && pip install "warehouse-marl[rl]" "ray[rllib]"
+
+Run::
+
+    python examples/rllib_ppo_masking.py --steps 400
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Sequence
+
+import numpy as np
+import ray
+from ray.rllib.algorithms.ppo import PPOConfig
+from ray.rllib.callbacks.callbacks import RLlibCallback
+from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
+from ray.rllib.core.rl_module.rl_module import RLModuleSpec
+from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
+from ray.rllib.examples.rl_modules.classes.action_masking_rlm import ActionMaskingTorchRLModule
+from ray.tune.registry import register_env
+
+import warehouse_marl
+
+ENV_NAME = "warehouse_marl_parallel"
+"""The name the env is registered under in RLlib."""
+
+COUNTS = {"agent_steps": 0, "decisions": 0, "outside_mask": 0, "invalid": 0}
+"""What :class:`MaskCheck` saw in this process (sampling is local: ``num_env_runners=0``)."""
+
+
+class MaskCheck(RLlibCallback):
+    """After every sampled step: was each AMR's action allowed by its mask, and did the env flag it invalid?"""
+
+    def on_episode_step(self, *, episode, metrics_logger=None, **kwargs) -> None:
+        """Compare the actions just taken with the masks they were chosen on; count ``invalid_action`` flags."""
+        observations = episode.get_observations(-2)  # what the actions were chosen on
+        actions = episode.get_actions(-1)
+        infos = episode.get_infos(-1)
+        outside = invalid = decisions = 0
+        for agent, action in actions.items():
+            mask = np.asarray(observations[agent]["action_mask"])
+            outside += int(mask[int(action)] != 1)
+            decisions += int(mask[:-1].any())
+            invalid += int(bool(infos[agent]["invalid_action"]))
+        COUNTS["agent_steps"] += len(actions)
+        COUNTS["decisions"] += decisions
+        COUNTS["outside_mask"] += outside
+        COUNTS["invalid"] += invalid
+        if metrics_logger is not None:
+            metrics_logger.log_value("invalid_actions", invalid, reduce="sum")
+
+
+def make_env(env_config: dict) -> ParallelPettingZooEnv:
+    """The Parallel env with RLlib's observation keys, in RLlib's PettingZoo wrapper."""
+    return ParallelPettingZooEnv(warehouse_marl.parallel_env(scenario=env_config["scenario"], obs_format="rllib"))
+
+
+def main(argv: Sequence[str] | None = None) -> dict:
+    """Train PPO until ``--steps`` env steps were sampled; returns the counts (the smoke test reads them)."""
+    parser = argparse.ArgumentParser(description="RLlib PPO with action masking on the warehouse_marl Parallel env.")
+    parser.add_argument("--scenario", default="S1A2", help="scenario id or name (default: S1A2, the smallest)")
+    parser.add_argument("--steps", type=int, default=400, help="env steps to sample (PPO iterations of --batch)")
+    parser.add_argument("--batch", type=int, default=200, help="train batch size per learner (agent steps)")
+    parser.add_argument("--seed", type=int, default=0, help="RLlib's seed")
+    args = parser.parse_args(argv)
+
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, ignore_reinit_error=True)
+    register_env(ENV_NAME, make_env)
+    config = (
+        PPOConfig()
+        .environment(ENV_NAME, env_config={"scenario": args.scenario})
+        .env_runners(num_env_runners=0, rollout_fragment_length="auto")
+        .learners(num_learners=0)
+        .callbacks(MaskCheck)
+        .multi_agent(policies={"shared"}, policy_mapping_fn=lambda agent_id, episode, **kwargs: "shared")
+        .rl_module(
+            rl_module_spec=MultiRLModuleSpec(
+                rl_module_specs={
+                    "shared": RLModuleSpec(module_class=ActionMaskingTorchRLModule,
+                                           model_config={"head_fcnet_hiddens": [64, 64]}),
+                }
+            )
+        )
+        .training(train_batch_size_per_learner=args.batch, minibatch_size=64, num_epochs=1, lr=3e-4)
+        .debugging(seed=args.seed)
+    )
+    algo = config.build_algo()
+    iterations = 0
+    try:
+        while COUNTS["agent_steps"] < args.steps:
+            algo.train()
+            iterations += 1
+    finally:
+        algo.stop()
+        ray.shutdown()
+    print(f"RLlib PPO (ActionMaskingTorchRLModule) on {args.scenario}: {iterations} iterations, "
+          f"{COUNTS['agent_steps']} agent steps, {COUNTS['decisions']} AMR decisions; "
+          f"{COUNTS['outside_mask']} actions outside the mask, {COUNTS['invalid']} invalid")
+    assert COUNTS["decisions"] > 0, "no AMR decision was sampled"
+    assert COUNTS["outside_mask"] == 0, f"{COUNTS['outside_mask']} sampled actions were outside their mask"
+    assert COUNTS["invalid"] == 0, f"{COUNTS['invalid']} invalid actions reached the env"
+    return {"iterations": iterations, **COUNTS}
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

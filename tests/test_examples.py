@@ -1,0 +1,113 @@
+"""Smoke tests of the training-library examples in ``examples/``: each loop runs and takes no invalid action.
+
+One test per example (a few hundred steps, ``slow``), each skipped with the install line when its library is
+not installed: the package's own venv has none of them (RLlib pins gymnasium 1.2.2 and AgileRL pettingzoo
+< 1.27, so they live in venvs of their own; ``docs/ecosystem.md`` has the install lines and what each one
+needs). Run one library's in its venv, e.g.::
+
+    /path/to/tianshou-venv/bin/python -m pytest tests/test_examples.py -k tianshou
+
+The examples assert that no invalid action reached the env; the counter tests below check that the counters
+behind those assertions do count an invalid action, so a zero means something.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+import pytest
+
+from tests.helpers import REPO_ROOT
+
+EXAMPLES = REPO_ROOT / "examples"
+
+
+def need(module: str, install: str) -> ModuleType:
+    """``pytest.importorskip`` with a reason that says how to install the library."""
+    return pytest.importorskip(module, reason=f"{module} is not installed (pip install {install}; see docs/ecosystem.md)")
+
+
+def load_example(name: str) -> ModuleType:
+    """Import ``examples/<name>.py`` as a module (the folder is not a package)."""
+    path = EXAMPLES / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"examples_{name}", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses and pickling look modules up by name
+    spec.loader.exec_module(module)
+    return module
+
+
+# --------------------------------------------------------------------------- Tianshou
+@pytest.mark.slow
+def test_tianshou_dqn_runs_without_invalid_actions():
+    need("tianshou", "tianshou")
+    out = load_example("tianshou_dqn").main(["--steps", "300"])
+    assert out["decisions"] >= 300 and out["invalid"] == 0
+    assert out["updates"] > 0 and out["episodes"] > 0  # it trained, across replication ends
+
+
+def test_tianshou_counter_counts_an_invalid_action():
+    need("tianshou", "tianshou")
+    import warehouse_marl
+
+    counter = load_example("tianshou_dqn").InvalidActionCounter(warehouse_marl.env(scenario="S1A2"))
+    counter.reset(seed=0)
+    mask = counter.observe(counter.agent_selection)["action_mask"]
+    counter.step(int(np.flatnonzero(mask)[0]))  # valid
+    counter.step(int(np.flatnonzero(mask)[0]))  # the same task again: taken, so invalid
+    assert (counter.decisions, counter.invalid) == (2, 1)
+
+
+# --------------------------------------------------------------------------- TorchRL
+@pytest.mark.slow
+@pytest.mark.parametrize("api", ["parallel", "aec"])
+def test_torchrl_collector_runs_without_invalid_actions(api):
+    need("torchrl", "torchrl")
+    out = load_example("torchrl_collector").main(["--steps", "300", "--api", api])
+    assert out["frames"] >= 300 and out["decisions"] > 0 and out["invalid"] == 0
+    assert out["episodes"] > 0  # the collector crossed a replication's end (where TorchRL used to fail)
+
+
+# --------------------------------------------------------------------------- SuperSuit + SB3
+@pytest.mark.slow
+def test_supersuit_maskable_ppo_runs_without_invalid_actions():
+    need("supersuit", "supersuit")
+    out = load_example("supersuit_maskable_ppo").main(["--steps", "512"])
+    assert out["timesteps"] >= 512 and out["decisions"] > 0 and out["invalid"] == 0
+
+
+def test_supersuit_counter_counts_an_invalid_action():
+    need("supersuit", "supersuit")
+    import warehouse_marl
+
+    env = warehouse_marl.parallel_env(scenario="S1A2", obs_format="box")
+    counter = load_example("supersuit_maskable_ppo").InvalidActionCounter(env)
+    _, infos = counter.reset(seed=0)
+    wait = env.action_space(env.possible_agents[0]).n - 1
+    actions = {}
+    for agent, info in infos.items():
+        slots = np.flatnonzero(info["action_mask"][:-1])
+        actions[agent] = wait if len(slots) else 0  # an AMR that is asked waits; one that is not asked picks
+    counter.step(actions)
+    assert counter.invalid >= 1
+
+
+# --------------------------------------------------------------------------- RLlib
+@pytest.mark.slow
+def test_rllib_ppo_masking_runs_without_invalid_actions():
+    need("ray.rllib", '"ray[rllib]"')
+    out = load_example("rllib_ppo_masking").main(["--steps", "400"])
+    assert out["iterations"] >= 1 and out["decisions"] > 0
+    assert out["outside_mask"] == 0 and out["invalid"] == 0
+
+
+# --------------------------------------------------------------------------- AgileRL
+@pytest.mark.slow
+def test_agilerl_ippo_runs_without_invalid_actions():
+    need("agilerl", "agilerl==2.58.0 peft (with pettingzoo 1.26; see docs/ecosystem.md)")
+    out = load_example("agilerl_ippo").main(["--steps", "300"])
+    assert out["decisions"] > 0 and out["invalid"] == 0 and out["learn_steps"] > 0
