@@ -215,6 +215,10 @@ def _same(a, b):
         for u, v in zip(x, y):
             if isinstance(u, np.ndarray):
                 assert u.dtype == v.dtype and np.array_equal(u, v)
+            elif isinstance(u, dict):  # infos: the action mask is an array
+                assert set(u) == set(v)
+                for key in u:
+                    assert np.array_equal(u[key], v[key]) if isinstance(u[key], np.ndarray) else u[key] == v[key]
             else:
                 assert u == v
 
@@ -248,10 +252,9 @@ def test_std_through_env_equals_core(scenario, obs_type):
         metrics = core.run(make_policy("std"))
         assert len(decisions) == sc.config.num_tasks
         for info in final.values():
-            assert info["metrics"] == {
-                **metrics.summary(), "contacts": metrics.contacts, "delivered": metrics.delivered,
-                "truncated": False, "fallbacks": 0,
-            }
+            expected = {**metrics.summary(), "contacts": metrics.contacts, "delivered": metrics.delivered,
+                        "truncated": False, "fallbacks": 0}
+            assert {k: info[f"metrics_{k}"] for k in expected} == {k: float(v) for k, v in expected.items()}
         np.testing.assert_array_equal(env.unwrapped.sim.delivery_time, metrics.delivery_times)
         np.testing.assert_array_equal(env.unwrapped.sim.amr_distance, metrics.amr_distance)
         assert env.unwrapped.sim.events == core.events
@@ -374,7 +377,7 @@ def test_truncation_is_not_termination():
     metrics = env.unwrapped.sim.metrics()
     assert metrics.truncated and metrics.delivered < 20 and len(decisions) < 20  # tasks were left unassigned
     assert set(final) == set(env.possible_agents)
-    assert all(info["metrics"]["truncated"] for info in final.values())
+    assert all(info["metrics_truncated"] == 1.0 for info in final.values())
     assert all(info["time"] == 60 for info in final.values())
     scale = env.unwrapped.reward_scale
     for value in returns.values():
@@ -467,7 +470,7 @@ def test_custom_map_through_the_same_constructor(tmp_path, obs_type):
     scenario = custom_scenario(path, 2)
     same = aec.env(scenario, obs_type=obs_type)
     _, _, final = play(same, std_choice, 5)
-    assert final["amr_0"]["metrics"]["makespan"] == scenario.run(make_policy("std"), 5).makespan
+    assert final["amr_0"]["metrics_makespan"] == scenario.run(make_policy("std"), 5).makespan
     with pytest.raises(ValueError, match="either scenario or map_path"):
         aec.env("S1A2", map_path=path, num_amrs=2)
     with pytest.raises(ValueError, match="num_amrs must be an integer fleet size"):
@@ -531,3 +534,42 @@ def test_train_maskable_ppo_smoke(capsys, transitions, policy):
             assert len(first) + len(second) == 20
             assert first.sum() == pytest.approx(second.sum(), rel=1e-5)
             assert -4.5 < first.sum() < -2.0  # -MFT / 100 on S1A2
+
+
+def test_others_see_an_all_zero_mask_and_infos_are_flat_numbers_from_the_reset():
+    env = aec.env("S2A3")
+    env.reset(seed=3)
+    keys = None
+    for agent in env.agent_iter():
+        obs, _, terminated, truncated, info = env.last()
+        for other in env.agents:
+            mask = env.observe(other)["action_mask"]
+            if other == agent and not (terminated or truncated):
+                assert mask.any()
+            else:
+                assert not mask.any()
+            np.testing.assert_array_equal(env.infos[other]["action_mask"], mask)
+        for value in info.values():
+            assert isinstance(value, (int, float, np.integer, np.floating)) or (
+                isinstance(value, np.ndarray) and value.dtype.kind in "iuf"
+            )
+        keys = keys or set(info)
+        assert set(info) == keys  # no key appears only at the end
+        done = terminated or truncated
+        assert (info["metrics_makespan"] == -1.0) != done
+        env.step(None if done else int(np.flatnonzero(obs["action_mask"])[0]))
+
+
+@pytest.mark.parametrize("obs_format", ["box", "rllib"])
+def test_obs_formats_for_box_only_wrappers_and_rllib(obs_format):
+    env = aec.env("S2A4", obs_format=obs_format)
+    env.reset(seed=1)
+    obs = env.observe(env.agent_selection)
+    assert env.observation_space("amr_0").contains(obs)
+    if obs_format == "box":
+        assert isinstance(obs, np.ndarray) and obs.shape == env.observation_space("amr_0").shape
+    else:
+        assert set(obs) == {"observations", "action_mask"}
+    api_test(env, num_cycles=50)
+    with pytest.raises(ValueError, match="obs_format must be one of"):
+        aec.env("S2A4", obs_format="flat")

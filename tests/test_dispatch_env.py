@@ -669,3 +669,13 @@ def test_qrdqn_cnn_policy_runs():
     assert model._n_updates == 8
     action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
     assert env.action_space.contains(int(action))
+
+
+def test_keys_to_action_for_gymnasium_play():
+    env = DispatchEnv(scenario="S1A2", render_mode="rgb_array")
+    keys = env.get_keys_to_action()
+    assert {keys[("w",)], keys[("s",)], keys[("a",)], keys[("d",)]} == {0, 1, 2, 3}
+    pygame = pytest.importorskip("pygame")
+    assert [keys[(k,)] for k in (pygame.K_UP, pygame.K_DOWN, pygame.K_LEFT, pygame.K_RIGHT)] == [0, 1, 2, 3]
+    wrapped = gym.make("warehouse_marl/Dispatch-S1A2-v0", render_mode="rgb_array")
+    assert wrapped.get_wrapper_attr("get_keys_to_action")() == keys  # what gymnasium.utils.play looks up

@@ -12,6 +12,7 @@ Quick use::
 
     import gymnasium, warehouse_marl.envs                       # registers the Gymnasium and PettingZoo ids
     aec = warehouse_marl.env(scenario="S2A4")                   # PettingZoo AEC env, an agent per AMR
+    par = warehouse_marl.parallel_env(scenario="S2A4")          # PettingZoo Parallel env: idle AMRs act at once
     dispatch = gymnasium.make("warehouse_marl/Dispatch-S2A3-v0")  # the paper's dispatching-agent view
 """
 
@@ -30,6 +31,7 @@ _LAZY = {
     "register_scenario": "warehouse_marl.core.scenarios",
     "scenario_ids": "warehouse_marl.core.scenarios",
     "env": "warehouse_marl.envs",
+    "parallel_env": "warehouse_marl.envs",
     "raw_env": "warehouse_marl.envs",
 }
 
@@ -49,6 +51,6 @@ def __dir__() -> list[str]:
 
 
 __all__ = [
-    "__version__", "custom_scenario", "env", "raw_env", "get_scenario", "make_policy", "policy_names",
+    "__version__", "custom_scenario", "env", "parallel_env", "raw_env", "get_scenario", "make_policy", "policy_names",
     "register_policy", "register_scenario", "scenario_ids",
 ]

@@ -22,18 +22,14 @@ in PettingZoo's registry for every registered scenario
 
 from __future__ import annotations
 
-import dataclasses
-import math
 from pathlib import Path
 from typing import Any
 
-import gymnasium
 import numpy as np
 import pettingzoo
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
-from warehouse_marl.core import DispatchRequest, Simulation, route_table, std_task
-from warehouse_marl.core.scenarios import Scenario, custom_scenario, get_scenario, scenario_ids
+from warehouse_marl.core.scenarios import Scenario, scenario_ids
 from warehouse_marl.core.seeds import TRAINING_SEED_BASE
 from warehouse_marl.envs.aec_obs import (  # noqa: F401  the feature names are part of this module's API
     AMR_FEATURES,
@@ -41,18 +37,12 @@ from warehouse_marl.envs.aec_obs import (  # noqa: F401  the feature names are p
     IMAGE_CHANNELS,
     TASK_FEATURES,
     TIME_SCALE,
-    FeatureEncoder,
-    ImageEncoder,
 )
+from warehouse_marl.envs.multiagent import OBS_TYPES, RENDER_MODES, REWARD_TYPES, WarehouseBase
 from warehouse_marl.envs.registration import ENV_NAMESPACE, aec_env_id, register_envs
-from warehouse_marl.render.rgb import MapCanvas, render_simulation
-
-OBS_TYPES = ("features", "image")
-REWARD_TYPES = ("flow_time", "makespan")
-RENDER_MODES = ("rgb_array", "human")
 
 
-class WarehouseAecEnv(pettingzoo.AECEnv):
+class WarehouseAecEnv(WarehouseBase, pettingzoo.AECEnv):
     """AMR dispatching in a warehouse as an AEC game: each AMR asks for a task when idle.
 
     ## Description
@@ -88,7 +78,12 @@ class WarehouseAecEnv(pettingzoo.AECEnv):
     ## Observation Space
 
     A dict ``{"observation": ..., "action_mask": Box(0, 1, (max_tasks,), int8)}``,
-    the same space for every agent, always from the observing AMR's view.
+    the same space for every agent, always from the observing AMR's view. The
+    mask is the unassigned tasks for the agent whose turn it is and all zero for
+    the others (PettingZoo's convention); it is also in ``infos[agent]["action_mask"]``.
+    ``obs_format="box"``: the observation alone (the mask only in ``infos``), for
+    wrappers that take a Box (SuperSuit, PettingZoo's ``FrameStack``...);
+    ``obs_format="rllib"``: the keys ``"observations"`` and ``"action_mask"``.
 
     ``obs_type="features"``: a ``float32`` vector, every entry in ``[0, 1]``
     except the time features, in ``[0, max_steps / 1000]``. Blocks, in order
@@ -161,14 +156,17 @@ class WarehouseAecEnv(pettingzoo.AECEnv):
     * Truncation: the scenario's ``max_steps`` cap (20,000 time steps; or the
       ``max_steps`` argument) reached first. It is never a termination.
 
-    ``infos[agent]`` holds ``time`` (the sim time now), ``elapsed`` (time since
+    ``infos[agent]`` holds numbers only, the same keys from the reset on (what
+    TorchRL and RLlib need): ``time`` (the sim time now), ``elapsed`` (time since
     that AMR's last decision, or since t = 0 before its first), ``task`` (the
     task dispatched at its last decision, -1 before it), ``decisions`` (its
-    decision count), ``invalid_action`` (whether its last action was invalid)
-    and, once the episode has ended, ``metrics``: the replication's
-    ``traffic``, ``distance``, ``makespan``, ``mft``, ``contacts``,
-    ``delivered``, ``truncated`` and ``fallbacks`` (invalid actions replaced by
-    STD, all agents).
+    decision count), ``invalid_action`` (whether its last action was invalid),
+    ``action_mask`` (as in the observation) and ``metrics_<name>`` for each of
+    :data:`~warehouse_marl.envs.multiagent.METRICS` (the replication's
+    ``makespan``, ``mft``, ``distance``, ``traffic``, ``contacts``,
+    ``delivered``, ``truncated`` and ``fallbacks``: invalid actions replaced by
+    STD, all agents): -1.0 until the episode ends, then the final values.
+    :meth:`final_metrics` gives them as a dict at any time.
 
     ## Arguments
 
@@ -194,10 +192,14 @@ class WarehouseAecEnv(pettingzoo.AECEnv):
             different task counts.
         reward_scale: Multiplier of the cost (positive); ``None``: the defaults above.
         invalid_action_penalty: Extra cost of an invalid action (``>= 0``), in reward units.
+        obs_format: ``"dict"`` (default), ``"box"`` or ``"rllib"`` (Observation Space).
 
     ## Version History
 
-    * v0: initial version (scenario rules v0).
+    * v0: initial version (scenario rules v0). 0.1.0 (same id, the rules and
+      numbers unchanged): flat ``metrics_<name>`` infos instead of a nested
+      ``metrics`` dict at the end, ``action_mask`` in ``infos``, all-zero masks
+      for agents whose turn it is not, ``obs_format``.
     """
 
     metadata = {
@@ -221,83 +223,14 @@ class WarehouseAecEnv(pettingzoo.AECEnv):
         reward_scale: float | None = None,
         invalid_action_penalty: float = 1.0,
         render_scale: int = 4,
+        obs_format: str = "dict",
     ):
-        super().__init__()
-        self.scenario = _resolve_scenario(scenario, map_path, num_amrs)
-        if max_steps is not None:
-            if not isinstance(max_steps, (int, np.integer)) or isinstance(max_steps, bool) or max_steps < 1:
-                raise ValueError(f"max_steps must be a positive integer or None, got {max_steps!r}")
-            config = dataclasses.replace(self.scenario.config, max_steps=int(max_steps))
-            self.scenario = dataclasses.replace(self.scenario, config=config)
-        if render_mode is not None and render_mode not in RENDER_MODES:
-            raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
-        if not isinstance(render_scale, (int, np.integer)) or isinstance(render_scale, bool) or not 1 <= render_scale <= 32:
-            raise ValueError(f"render_scale must be an integer in [1, 32], got {render_scale!r}")
-        self.render_scale = int(render_scale)
-        self._viewer = None
-        if obs_type not in OBS_TYPES:
-            raise ValueError(f"obs_type must be one of {OBS_TYPES}, got {obs_type!r}")
-        if reward not in REWARD_TYPES:
-            raise ValueError(f"reward must be one of {REWARD_TYPES}, got {reward!r}")
-        config = self.scenario.config
-        self.num_tasks = config.num_tasks
-        if max_tasks is None:
-            max_tasks = self.num_tasks
-        if not isinstance(max_tasks, (int, np.integer)) or isinstance(max_tasks, bool) or max_tasks < self.num_tasks:
-            raise ValueError(
-                f"max_tasks must be an integer >= the scenario's num_tasks ({self.num_tasks}), got {max_tasks!r}"
-            )
-        if reward_scale is None:
-            reward_scale = 0.01 / self.num_tasks if reward == "flow_time" else 0.01
-        if not _is_number(reward_scale) or not math.isfinite(reward_scale) or reward_scale <= 0:
-            raise ValueError(f"reward_scale must be a positive finite number or None, got {reward_scale!r}")
-        penalty = invalid_action_penalty
-        if not _is_number(penalty) or not math.isfinite(penalty) or penalty < 0:
-            raise ValueError(f"invalid_action_penalty must be a finite number >= 0, got {penalty!r}")
-
-        self.render_mode = render_mode
-        self.obs_type = obs_type
-        self.reward_type = reward
-        self.max_tasks = int(max_tasks)
-        self.reward_scale = float(reward_scale)
-        self.invalid_action_penalty = float(penalty)
-        self.num_amrs = config.num_amrs
-        self.map = self.scenario.load_map()
-        self.routes = route_table(self.map)
-        self.possible_agents = [f"amr_{i}" for i in range(self.num_amrs)]
-        self._index = {agent: i for i, agent in enumerate(self.possible_agents)}
-
-        self._features = FeatureEncoder(self.map, config, self.routes, self.max_tasks)
-        self._images = ImageEncoder(self.map, self.num_amrs)
-        m = self.max_tasks
-        if obs_type == "features":
-            make_obs_space = lambda: gymnasium.spaces.Box(  # noqa: E731
-                0.0, self._features.highs(), (self._features.size,), np.float32
-            )
-        else:
-            make_obs_space = lambda: gymnasium.spaces.Box(0, 255, self._images.shape, np.uint8)  # noqa: E731
-        self.observation_spaces = {
-            agent: gymnasium.spaces.Dict(
-                {"observation": make_obs_space(), "action_mask": gymnasium.spaces.Box(0, 1, (m,), np.int8)}
-            )
-            for agent in self.possible_agents
-        }
-        self.action_spaces = {agent: gymnasium.spaces.Discrete(m) for agent in self.possible_agents}
-
-        self._rng: np.random.Generator | None = None
-        self._canvas = None
-        self.sim: Simulation | None = None
-        self.replication_seed: int | None = None  # the seed of the current replication
+        pettingzoo.AECEnv.__init__(self)
+        self._setup(scenario, render_mode, obs_type, reward, obs_format=obs_format, map_path=map_path,
+                    num_amrs=num_amrs, max_steps=max_steps, max_tasks=max_tasks, reward_scale=reward_scale,
+                    invalid_action_penalty=invalid_action_penalty, render_scale=render_scale, extra_actions=0)
 
     # ----------------------------------------------------------------- PettingZoo API
-    def observation_space(self, agent: str) -> gymnasium.spaces.Dict:
-        """The observation space of ``agent`` (the same object on every call)."""
-        return self.observation_spaces[self._check_agent(agent)]
-
-    def action_space(self, agent: str) -> gymnasium.spaces.Discrete:
-        """The action space of ``agent`` (the same object on every call)."""
-        return self.action_spaces[self._check_agent(agent)]
-
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> None:
         """Start a replication.
 
@@ -307,20 +240,7 @@ class WarehouseAecEnv(pettingzoo.AECEnv):
                 seed from this env's generator, in the training range.
             options: Accepted for API compatibility; unused.
         """
-        if seed is not None:
-            if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
-                raise ValueError(f"seed must be an integer >= 0 or None, got {seed!r}")
-            seed = int(seed)
-            self._rng = np.random.default_rng(seed)
-        else:
-            if self._rng is None:
-                self._rng = np.random.default_rng()
-            seed = int(self._rng.integers(TRAINING_SEED_BASE, 2**63 - 1))
-        self.replication_seed = seed
-        sim = self.sim = Simulation(self.map, self.scenario.config, seed)
-        if sim.request is None:  # cannot happen with num_tasks >= 1 and max_steps >= 1
-            raise RuntimeError(f"replication {seed} ended before its first dispatch request")
-        self._features.begin(sim)
+        sim = self._start_replication(seed)
         n = self.num_amrs
         self.agents = list(self.possible_agents)
         self.rewards = {agent: 0.0 for agent in self.agents}
@@ -332,10 +252,9 @@ class WarehouseAecEnv(pettingzoo.AECEnv):
         self._decisions = [0] * n
         self._last_task = [-1] * n
         self._invalid = [False] * n
-        self._fallbacks = 0
         self._cost = self._cost_now()
-        self._update_infos()
         self.agent_selection = self.possible_agents[sim.request.amr]
+        self._update_infos()
 
     def step(self, action) -> None:
         """Dispatch the selected AMR's task slot and advance to the next request.
@@ -375,123 +294,42 @@ class WarehouseAecEnv(pettingzoo.AECEnv):
             self._update_infos(final=True)
             self._deads_step_first()
         else:
-            self._update_infos()
             self.agent_selection = self.possible_agents[sim.request.amr]
+            self._update_infos()
 
-    def observe(self, agent: str) -> dict[str, np.ndarray]:
-        """``agent``'s observation now: ``{"observation": ..., "action_mask": (max_tasks,) int8}``."""
+    def observe(self, agent: str) -> Any:
+        """``agent``'s observation now, as ``obs_format`` packs it; the mask is all zero unless it is ``agent``'s turn."""
         i = self._index[self._check_agent(agent)]
-        encoder = self._features if self.obs_type == "features" else self._images
-        obs = encoder.encode(self.sim, i)
-        return {"observation": obs, "action_mask": self.action_mask()}
+        return self._pack(i, self._mask_of(agent))
 
     def action_mask(self) -> np.ndarray:
         """``(max_tasks,) int8``: 1 for each slot holding an unassigned task (all 0 once the episode ended)."""
-        mask = np.zeros(self.max_tasks, np.int8)
-        if not self.sim.done:
-            mask[: self.num_tasks] = self.sim.assigned < 0
-        return mask
-
-    def render(self) -> np.ndarray | None:
-        """An ``(H, W, 3) uint8`` frame (``"rgb_array"``), a window update (``"human"``), or ``None`` with a warning."""
-        if self.render_mode is None:
-            gymnasium.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
-            return None
-        if self.sim is None:
-            raise RuntimeError("render() needs reset() first")
-        if self._canvas is None:
-            self._canvas = MapCanvas(self.map, self.render_scale)
-        frame = render_simulation(self.sim, self._canvas)
-        if self.render_mode == "human":
-            if self._viewer is None:
-                from warehouse_marl.render.viewer import Viewer
-
-                self._viewer = Viewer(f"warehouse_marl {self.scenario.id}", self.metadata["render_fps"])
-            self._viewer.show(frame)
-            return None
-        return frame
-
-    def close(self) -> None:
-        """Close the ``"human"`` window, if open."""
-        if self._viewer is not None:
-            self._viewer.close()
-            self._viewer = None
-
-    # ----------------------------------------------------------------- extras
-    @property
-    def request(self) -> DispatchRequest | None:
-        """The pending :class:`~warehouse_marl.core.DispatchRequest` (``None`` once the replication ended).
-
-        Lets any ``warehouse_marl`` policy drive the env: ``env.step(policy(env.unwrapped.request))``.
-        """
-        return None if self.sim is None else self.sim.request
-
-    def feature_names(self) -> list[str]:
-        """Name of every entry of the ``"features"`` vector, e.g. ``"amr1_held"``, ``"task7_age"``.
-
-        AMR blocks are named by position (``amr0`` is the observing AMR), task blocks by slot;
-        :meth:`feature_slices` gives each block's slice.
-        """
-        return self._features.names()
-
-    def feature_slices(self) -> dict[str, slice]:
-        """Where each block of the ``"features"`` vector sits: ``"global"``, ``"amr<k>"``, ``"task<k>"``."""
-        return self._features.slices()
-
-    def final_metrics(self) -> dict[str, Any]:
-        """The replication's metrics as plain numbers (final once the episode ended)."""
-        metrics = self.sim.metrics()
-        return {
-            **metrics.summary(),
-            "contacts": int(metrics.contacts),
-            "delivered": int(metrics.delivered),
-            "truncated": bool(metrics.truncated),
-            "fallbacks": int(self._fallbacks),
-        }
+        return self._task_mask()
 
     # ----------------------------------------------------------------- internals
-    def _check_agent(self, agent: str) -> str:
-        if agent not in self._index:
-            raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
-        return agent
-
-    def _decode(self, action, request: DispatchRequest) -> tuple[int, bool]:
-        """``(task, invalid)``: the slot's task if ``action`` is valid, else the STD choice."""
-        slot = None
-        if isinstance(action, (int, np.integer)) and not isinstance(action, (bool, np.bool_)):
-            slot = int(action)
-        elif isinstance(action, np.ndarray) and action.size == 1 and action.dtype.kind in "iu":
-            slot = int(action.reshape(()))
-        if slot is not None and 0 <= slot < self.num_tasks and self.sim.assigned[slot] < 0:
-            return slot, False
-        return std_task(request), True
-
-    def _cost_now(self) -> int:
-        """The cost accrued from t = 0 to now: flow time so far, or elapsed time."""
-        sim = self.sim
-        t = sim.time
-        if self.reward_type == "makespan":
-            return t
-        delivered = sim.delivery_time[sim.delivery_time >= 0]
-        return int(delivered.sum()) + t * (self.num_tasks - len(delivered))
+    def _mask_of(self, agent: str) -> np.ndarray:
+        """The action mask ``agent`` sees: the task mask on its turn, else all zero (PettingZoo's convention)."""
+        if agent == self.agent_selection and not self.sim.done:
+            return self._task_mask()
+        return np.zeros(self.num_actions, np.int8)
 
     def _update_infos(self, final: bool = False) -> None:
         t = self.sim.time
-        metrics = self.final_metrics() if final else None
+        metrics = self._metrics_info(final)
         infos = {}
         for agent in self.agents:
             i = self._index[agent]
-            info = {
+            infos[agent] = {
                 "time": t,
                 "elapsed": t - self._decision_time[i],
                 "task": self._last_task[i],
                 "decisions": self._decisions[i],
                 "invalid_action": self._invalid[i],
+                "action_mask": self._mask_of(agent),
+                **metrics,
             }
-            if final:
-                info["metrics"] = dict(metrics)
-            infos[agent] = info
         self.infos = infos
+
 
 raw_env = WarehouseAecEnv
 """The bare env class (no wrappers), PettingZoo's ``raw_env`` convention."""
@@ -517,33 +355,11 @@ def env(
         reward: ``"flow_time"`` or ``"makespan"``.
         **kwargs: The other arguments of :class:`WarehouseAecEnv` (``map_path``,
             ``num_amrs``, ``max_steps``, ``max_tasks``, ``reward_scale``,
-            ``invalid_action_penalty``, ``render_scale``).
+            ``invalid_action_penalty``, ``render_scale``, ``obs_format``).
     """
     return OrderEnforcingWrapper(
         WarehouseAecEnv(scenario, render_mode=render_mode, obs_type=obs_type, reward=reward, **kwargs)
     )
-
-
-def _is_number(value) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
-
-
-def _resolve_scenario(scenario, map_path, num_amrs) -> Scenario:
-    if map_path is not None:
-        if scenario is not None:
-            raise ValueError("give either scenario or map_path (with num_amrs), not both")
-        if not isinstance(num_amrs, (int, np.integer)) or isinstance(num_amrs, bool):
-            raise ValueError(f"num_amrs must be an integer fleet size when map_path is given, got {num_amrs!r}")
-        return custom_scenario(map_path, int(num_amrs))
-    if num_amrs is not None:
-        raise ValueError("num_amrs is only used with map_path (a registered scenario fixes its fleet)")
-    if scenario is None:
-        scenario = "S2A4"
-    if isinstance(scenario, Scenario):
-        return scenario
-    if not isinstance(scenario, str):
-        raise ValueError(f"scenario must be a scenario id or name, or a Scenario, got {scenario!r}")
-    return get_scenario(scenario)
 
 
 def env_id(scenario_id: str) -> str:

@@ -464,6 +464,19 @@ class DispatchEnv(gym.Env):
             self._viewer.close()
             self._viewer = None
 
+    def get_keys_to_action(self) -> dict[tuple, int]:
+        """Keys for ``gymnasium.utils.play.play(env)``: the arrow keys (and W, S, A, D) move N, S, W, E.
+
+        Play it with ``render_mode="rgb_array"``; the arrow keys need pygame (the render extra).
+        """
+        keys: dict[tuple, int] = {("w",): 0, ("s",): 1, ("a",): 2, ("d",): 3}
+        try:
+            import pygame  # the render extra; only its key codes are needed here
+        except ImportError:
+            return keys
+        keys.update({(pygame.K_UP,): 0, (pygame.K_DOWN,): 1, (pygame.K_LEFT,): 2, (pygame.K_RIGHT,): 3})
+        return keys
+
     # ----------------------------------------------------------------- extras
     @property
     def state(self) -> DispatchState | None:

@@ -5,9 +5,10 @@
 * Gymnasium: ``warehouse_marl/Dispatch-<scenario>`` (the paper's dispatching-agent view,
   :class:`~warehouse_marl.envs.dispatch.DispatchEnv`) for each of the paper's scenarios
   (:func:`~warehouse_marl.core.scenarios.paper_scenario_ids`);
-* PettingZoo (>= 1.27, which has a registry): ``warehouse_marl/Warehouse-<scenario>`` (the AEC env,
-  :func:`~warehouse_marl.envs.aec.env`) for every registered benchmark scenario
-  (:func:`~warehouse_marl.core.scenarios.scenario_ids`).
+* PettingZoo (>= 1.27, which has a registry): ``warehouse_marl/Warehouse-<scenario>`` for every registered
+  benchmark scenario (:func:`~warehouse_marl.core.scenarios.scenario_ids`), twice: the AEC env
+  (:func:`~warehouse_marl.envs.aec.env`, ``pettingzoo.make("aec", id)``) and the Parallel env
+  (:func:`~warehouse_marl.envs.parallel.parallel_env`, ``pettingzoo.make("parallel", id)``).
 
 ``gymnasium.make("warehouse_marl.envs:warehouse_marl/Dispatch-S2A3-v0")`` imports this package itself (handy in
 subprocess vector envs).
@@ -29,6 +30,8 @@ DISPATCH_ENTRY_POINT = "warehouse_marl.envs.dispatch:DispatchEnv"
 """What the Gymnasium ids build."""
 AEC_ENTRY_POINT = "warehouse_marl.envs.aec:env"
 """What the PettingZoo AEC ids build."""
+PARALLEL_ENTRY_POINT = "warehouse_marl.envs.parallel:parallel_env"
+"""What the PettingZoo Parallel ids build."""
 
 
 def dispatch_env_id(scenario_id: str) -> str:
@@ -50,7 +53,8 @@ def register_envs() -> list[str]:
     """Register every id (idempotent; scenarios registered since the last call get theirs too).
 
     Returns:
-        The Gymnasium ids, then the PettingZoo ids (none on PettingZoo < 1.27, with a warning).
+        The Gymnasium ids, then the PettingZoo ids, each once (they name an AEC and a Parallel env; none on
+        PettingZoo < 1.27, with a warning).
     """
     ids = []
     for env_id, scenario_id in dispatch_env_ids().items():
@@ -69,11 +73,13 @@ def register_envs() -> list[str]:
         env_id = aec_env_id(sid)
         if env_id not in pettingzoo.aec_registry:
             register("aec", env_id, entry_point=AEC_ENTRY_POINT, kwargs={"scenario": sid})
+        if env_id not in pettingzoo.parallel_registry:
+            register("parallel", env_id, entry_point=PARALLEL_ENTRY_POINT, kwargs={"scenario": sid})
         ids.append(env_id)
     return ids
 
 
 __all__ = [
-    "AEC_ENTRY_POINT", "DISPATCH_ENTRY_POINT", "ENV_NAMESPACE", "aec_env_id", "dispatch_env_id", "dispatch_env_ids",
+    "AEC_ENTRY_POINT", "DISPATCH_ENTRY_POINT", "PARALLEL_ENTRY_POINT", "ENV_NAMESPACE", "aec_env_id", "dispatch_env_id", "dispatch_env_ids",
     "register_envs",
 ]
