@@ -24,8 +24,11 @@ What AgileRL 2.58 needs, and what this script does about it:
 * IPPO's ``learn`` recomputes the log-probabilities without the mask (AgileRL's choice), so its PPO ratio is
   not that of the masked policy that acted; acting is masked, which is what keeps actions valid.
 
-:class:`AgileRLInfos` also counts the env's own ``infos[agent]["invalid_action"]`` flags, so the script can
-assert that no invalid action reached the env.
+:class:`AgileRLInfos` also checks every action against the mask it was chosen on and reads the env's own
+``infos[agent]["invalid_action"]`` flags. The script asserts that no action fell outside its mask and that
+every invalid action was a *clash*: AMRs that ask at the same epoch choose together, so two can pick the same
+task, and the Parallel env gives the later one (in AMR order) STD's choice, flagged invalid and penalised;
+masks cannot rule that out, so the count is printed.
 
 Install (its own venv; AgileRL imports ``peft`` without declaring it)::
 
@@ -53,22 +56,47 @@ from warehouse_marl.core.seeds import TRAINING_SEED_BASE
 
 
 class AgileRLInfos(BaseParallelWrapper):
-    """Gives AgileRL each mask as a list of Python ints and counts decisions and ``invalid_action`` flags."""
+    """Gives AgileRL each mask as a list of Python ints; checks every action against its mask and counts.
+
+    The env flags an acting agent ``invalid_action`` when its action was outside its mask or when an AMR
+    served earlier at the same epoch took that task (a *clash*), counted apart (see the module docstring).
+    """
 
     def __init__(self, env):
         super().__init__(env)
-        self.decisions = 0
-        self.invalid = 0
+        self.decisions = 0  # actions of acting agents
+        self.outside_mask = 0  # actions (of any agent) that their own mask did not allow
+        self.invalid = 0  # acting agents the env flagged invalid_action (replaced by STD's choice)
+        self.clashes = 0  # ... of which the action was in the agent's mask: an earlier AMR took that task
+        self._masks: dict = {}
+        self._acting: list[str] = []
+
+    def _note(self, infos) -> None:
+        self._masks = {agent: np.asarray(info["action_mask"]) for agent, info in infos.items()}
+        self._acting = [agent for agent, info in infos.items() if info["acting"]]
+
+    def _count(self, actions, infos) -> None:
+        for agent, mask in self._masks.items():
+            action = actions.get(agent)
+            inside = action is not None and bool(mask[int(action)])
+            self.outside_mask += not inside
+            if agent in self._acting:
+                self.decisions += 1
+                if infos[agent]["invalid_action"]:  # it stays up until the agent acts again: read only now
+                    self.invalid += 1
+                    self.clashes += inside
 
     def reset(self, seed=None, options=None):
         """Reset the env; infos with list masks."""
         obs, infos = self.env.reset(seed=seed, options=options)
+        self._note(infos)
         return obs, self._convert(infos)
 
     def step(self, actions):
-        """Step the env, count, and hand back infos with list masks."""
+        """Step the env, count against the previous masks, and hand back infos with list masks."""
         obs, rewards, terminations, truncations, infos = self.env.step(actions)
-        self.invalid += sum(bool(info["invalid_action"]) for info in infos.values())
+        self._count(actions, infos)
+        self._note(infos)
         return obs, rewards, terminations, truncations, self._convert(infos)
 
     @staticmethod
@@ -111,8 +139,6 @@ def main(argv: Sequence[str] | None = None) -> dict:
         rollout = {field: {a: [] for a in agents} for field in ("states", "actions", "log_probs", "rewards",
                                                                  "dones", "values")}
         for _ in range(args.learn_step):
-            for a, info in infos.items():  # a decision: an AMR asked for a task (more than "wait" allowed)
-                env.decisions += int(any(info["action_mask"][:-1]))
             action, log_prob, _, value = agent.get_action(obs=batched(obs), infos=infos)
             next_obs, rewards, terminations, truncations, infos = env.step(
                 {a: int(np.asarray(action[a]).reshape(-1)[0]) for a in agents}
@@ -134,12 +160,14 @@ def main(argv: Sequence[str] | None = None) -> dict:
                      rollout["dones"], rollout["values"], batched(obs), done))
         learn_steps += 1
     env.close()
+    counts = {key: getattr(env, key) for key in ("decisions", "outside_mask", "invalid", "clashes")}
     print(f"AgileRL IPPO on {args.scenario}: {steps} env steps, {episodes} replications finished, "
-          f"{learn_steps} learn calls; {env.decisions} AMR decisions, {env.invalid} invalid")
-    assert env.decisions > 0, "no AMR decision was taken"
-    assert env.invalid == 0, f"{env.invalid} invalid actions reached the env"
-    return {"steps": steps, "episodes": episodes, "learn_steps": learn_steps, "decisions": env.decisions,
-            "invalid": env.invalid}
+          f"{learn_steps} learn calls; {counts['decisions']} AMR decisions, {counts['outside_mask']} actions "
+          f"outside their mask, {counts['invalid']} invalid, all clashes: {counts['invalid'] == counts['clashes']}")
+    assert counts["decisions"] > 0, "no AMR decision was taken"
+    assert counts["outside_mask"] == 0, f"{counts['outside_mask']} actions outside their mask"
+    assert counts["invalid"] == counts["clashes"], "an invalid action that was not a clash"
+    return {"steps": steps, "episodes": episodes, "learn_steps": learn_steps, **counts}
 
 
 if __name__ == "__main__":

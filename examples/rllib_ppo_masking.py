@@ -10,8 +10,11 @@ key names, so the env is built with ``obs_format="rllib"`` (the same content as 
 observation). An AMR that is not asking for a task has only the "wait" action (the last one) in its mask.
 
 The script checks, on every step that RLlib samples, that each AMR's action is allowed by the mask it was
-chosen on, and counts the env's own ``infos[agent]["invalid_action"]`` flags (:class:`MaskCheck`, an
-``RLlibCallback``). Sampling runs in this process (``num_env_runners=0``), so the counts are this process's.
+chosen on, and reads the env's own ``infos[agent]["invalid_action"]`` flags (:class:`MaskCheck`, an
+``RLlibCallback``). Every invalid action must be a *clash*: AMRs that ask at the same epoch choose together,
+so two can pick the same task, and the Parallel env gives the later one (in AMR order) STD's choice, flagged
+invalid and penalised; masks cannot rule that out, so the count is printed. Sampling runs in this process
+(``num_env_runners=0``), so the counts are this process's.
 
 Install: RLlib pins ``gymnasium==1.2.2`` (our package runs under it; the base install takes 1.4); ``ray[rllib]``
 is not in the package's extras, so its pin never reaches the base install. In its own venv::
@@ -44,7 +47,7 @@ import warehouse_marl
 ENV_NAME = "warehouse_marl_parallel"
 """The name the env is registered under in RLlib."""
 
-COUNTS = {"agent_steps": 0, "decisions": 0, "outside_mask": 0, "invalid": 0}
+COUNTS = {"agent_steps": 0, "decisions": 0, "outside_mask": 0, "invalid": 0, "clashes": 0}
 """What :class:`MaskCheck` saw in this process (sampling is local: ``num_env_runners=0``)."""
 
 
@@ -56,18 +59,21 @@ class MaskCheck(RLlibCallback):
         observations = episode.get_observations(-2)  # what the actions were chosen on
         actions = episode.get_actions(-1)
         infos = episode.get_infos(-1)
-        outside = invalid = decisions = 0
+        counts = dict.fromkeys(COUNTS, 0)
         for agent, action in actions.items():
             mask = np.asarray(observations[agent]["action_mask"])
-            outside += int(mask[int(action)] != 1)
-            decisions += int(mask[:-1].any())
-            invalid += int(bool(infos[agent]["invalid_action"]))
-        COUNTS["agent_steps"] += len(actions)
-        COUNTS["decisions"] += decisions
-        COUNTS["outside_mask"] += outside
-        COUNTS["invalid"] += invalid
+            acting = bool(mask[:-1].any())  # asked for a task (more than "wait" allowed)
+            inside = bool(mask[int(action)])
+            counts["agent_steps"] += 1
+            counts["outside_mask"] += not inside
+            counts["decisions"] += acting
+            if acting and infos[agent]["invalid_action"]:  # the flag stays up until the agent acts again
+                counts["invalid"] += 1
+                counts["clashes"] += inside  # a valid slot, but an AMR served earlier took it
+        for key, value in counts.items():
+            COUNTS[key] += int(value)
         if metrics_logger is not None:
-            metrics_logger.log_value("invalid_actions", invalid, reduce="sum")
+            metrics_logger.log_value("invalid_actions", counts["invalid"], reduce="sum")
 
 
 def make_env(env_config: dict) -> ParallelPettingZooEnv:
@@ -83,6 +89,7 @@ def main(argv: Sequence[str] | None = None) -> dict:
     parser.add_argument("--batch", type=int, default=200, help="train batch size per learner (agent steps)")
     parser.add_argument("--seed", type=int, default=0, help="RLlib's seed")
     args = parser.parse_args(argv)
+    COUNTS.update(dict.fromkeys(COUNTS, 0))
 
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, ignore_reinit_error=True)
     register_env(ENV_NAME, make_env)
@@ -115,10 +122,11 @@ def main(argv: Sequence[str] | None = None) -> dict:
         ray.shutdown()
     print(f"RLlib PPO (ActionMaskingTorchRLModule) on {args.scenario}: {iterations} iterations, "
           f"{COUNTS['agent_steps']} agent steps, {COUNTS['decisions']} AMR decisions; "
-          f"{COUNTS['outside_mask']} actions outside the mask, {COUNTS['invalid']} invalid")
+          f"{COUNTS['outside_mask']} actions outside their mask, {COUNTS['invalid']} invalid "
+          f"({COUNTS['clashes']} clashes)")
     assert COUNTS["decisions"] > 0, "no AMR decision was sampled"
     assert COUNTS["outside_mask"] == 0, f"{COUNTS['outside_mask']} sampled actions were outside their mask"
-    assert COUNTS["invalid"] == 0, f"{COUNTS['invalid']} invalid actions reached the env"
+    assert COUNTS["invalid"] == COUNTS["clashes"], "an invalid action that was not a clash"
     return {"iterations": iterations, **COUNTS}
 
 

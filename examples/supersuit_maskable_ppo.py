@@ -11,9 +11,13 @@ mask sits in ``infos[agent]["action_mask"]``. MaskablePPO asks the ``VecEnv`` fo
 at a replication's end, the infos are the new replication's, so the mask is too). An AMR that is not asking
 for a task has only the "wait" action (the last one) in its mask.
 
-:class:`InvalidActionCounter` (a PettingZoo ``BaseParallelWrapper`` under SuperSuit) counts the env's own
-``infos[agent]["invalid_action"]`` flags, so the script can assert that no invalid action reached the env.
-It counts in this process, so the script keeps SuperSuit's concatenation in-process (``num_cpus=0``).
+:class:`InvalidActionCounter` (a PettingZoo ``BaseParallelWrapper`` under SuperSuit) checks every action
+against the mask it was chosen on and reads the env's own ``infos[agent]["invalid_action"]`` flags. The
+script asserts that no action fell outside its mask and that every invalid action was a *clash*: the AMRs
+that ask at the same epoch choose together, so two of them can pick the same task; the Parallel env gives
+the later one (in AMR order) STD's choice, flagged invalid and penalised. Masks cannot rule that out; the
+count is printed. It counts in this process, so the script keeps SuperSuit's concatenation in-process
+(``num_cpus=0``).
 
 Install (SuperSuit installs beside the package's pins in about half a minute; SB3 and sb3-contrib come with
 the ``rl`` extra)::
@@ -42,30 +46,50 @@ from warehouse_marl.core.seeds import TRAINING_SEED_BASE
 
 
 class InvalidActionCounter(BaseParallelWrapper):
-    """Counts the AMR decisions taken (an action other than "wait" was asked for) and the invalid ones."""
+    """Checks every action against the mask it was chosen on, and counts the env's invalid actions.
+
+    The env flags an acting agent ``invalid_action`` when its action was not a valid slot (outside its mask)
+    or when an AMR served earlier at the same epoch took that task (a *clash*: the agents choose together,
+    and the Parallel env gives the later one STD's choice). A policy that honours the masks takes no action
+    outside them; clashes are what remains, and they are counted apart.
+    """
 
     def __init__(self, env):
         super().__init__(env)
-        self.decisions = 0
-        self.invalid = 0
+        self.decisions = 0  # actions of acting agents
+        self.outside_mask = 0  # actions (of any agent) that their own mask did not allow
+        self.invalid = 0  # acting agents the env flagged invalid_action (replaced by STD's choice)
+        self.clashes = 0  # ... of which the action was in the agent's mask: an earlier AMR took that task
+        self._masks: dict = {}
         self._acting: list[str] = []
 
+    def _note(self, infos) -> None:
+        self._masks = {agent: np.asarray(info["action_mask"]) for agent, info in infos.items()}
+        self._acting = [agent for agent, info in infos.items() if info["acting"]]
+
+    def _count(self, actions, infos) -> None:
+        for agent, mask in self._masks.items():
+            action = actions.get(agent)
+            inside = action is not None and bool(mask[int(action)])
+            self.outside_mask += not inside
+            if agent in self._acting:
+                self.decisions += 1
+                if infos[agent]["invalid_action"]:  # it stays up until the agent acts again: read only now
+                    self.invalid += 1
+                    self.clashes += inside
+
     def reset(self, seed=None, options=None):
-        """Reset the env and note which AMRs act first."""
+        """Reset the env; note the masks and the acting agents."""
         obs, infos = self.env.reset(seed=seed, options=options)
-        self._note_acting(infos)
+        self._note(infos)
         return obs, infos
 
     def step(self, actions):
-        """Step the env; count the decisions of the AMRs that were asked, and every ``invalid_action`` flag."""
+        """Step the env; count against the masks of the previous step's infos."""
         obs, rewards, terminations, truncations, infos = self.env.step(actions)
-        self.decisions += len(self._acting)
-        self.invalid += sum(bool(info["invalid_action"]) for info in infos.values())
-        self._note_acting(infos)
+        self._count(actions, infos)
+        self._note(infos)
         return obs, rewards, terminations, truncations, infos
-
-    def _note_acting(self, infos) -> None:
-        self._acting = [agent for agent, info in infos.items() if info["action_mask"][:-1].any()]
 
 
 class VecActionMasks(VecEnvWrapper):
@@ -140,15 +164,16 @@ def main(argv: Sequence[str] | None = None) -> dict:
                         seed=TRAINING_SEED_BASE + 1000 * args.seed, device="cpu", verbose=0)
     model.learn(total_timesteps=args.steps, progress_bar=False)
     venv.close()
-    decisions = sum(c.decisions for c in copies)
-    invalid = sum(c.invalid for c in copies)
+    counts = {key: sum(getattr(c, key) for c in copies) for key in ("decisions", "outside_mask", "invalid", "clashes")}
     print(f"SuperSuit + MaskablePPO on {args.scenario}: {model.num_timesteps} transitions "
           f"({venv.num_envs} vector slots: {args.num_envs} envs x {len(parallel.possible_agents)} AMRs); "
-          f"{decisions} AMR decisions, {invalid} invalid")
+          f"{counts['decisions']} AMR decisions, {counts['outside_mask']} actions outside their mask, "
+          f"{counts['invalid']} invalid, all clashes: {counts['invalid'] == counts['clashes']}")
     assert model.num_timesteps >= args.steps, f"trained on {model.num_timesteps} transitions, fewer than --steps"
-    assert decisions > 0, "no AMR decision was taken"
-    assert invalid == 0, f"{invalid} invalid actions reached the env"
-    return {"timesteps": int(model.num_timesteps), "decisions": decisions, "invalid": invalid}
+    assert counts["decisions"] > 0, "no AMR decision was taken"
+    assert counts["outside_mask"] == 0, f"{counts['outside_mask']} actions outside their mask"
+    assert counts["invalid"] == counts["clashes"], "an invalid action that was not a clash"
+    return {"timesteps": int(model.num_timesteps), **counts}
 
 
 if __name__ == "__main__":

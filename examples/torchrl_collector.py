@@ -15,9 +15,12 @@ at the first reset: it removes only one of the two copies.) All AMRs are one gro
 (``MarlGroupMapType.ALL_IN_ONE_GROUP``), so one MLP scores every AMR's actions (parameter sharing). The policy
 is a ``ProbabilisticActor`` with TorchRL's ``MaskedCategorical``, the envs a ``SerialEnv`` (``--workers K``:
 a ``ParallelEnv`` of K processes), driven by ``torchrl.collectors.Collector``. On every batch the script
-checks that each acting AMR's sampled action was valid (the env's own ``invalid_action`` info is 0, and the
-action's log-probability under the mask is finite), and takes one policy-gradient step on the masked
-log-probabilities weighted by the reward (a smoke test of the gradient path, not a tuned learner).
+checks that each acting AMR's sampled action is allowed by the mask it was sampled under, reads the env's own
+``invalid_action`` info, and takes one policy-gradient step on the masked log-probabilities weighted by the
+reward (a smoke test of the gradient path, not a tuned learner). In the AEC env no invalid action may
+occur. In the Parallel env the AMRs that ask at the same epoch choose together, so two can pick the same
+task (a *clash*): the env gives the later one (in AMR order) STD's choice, flagged invalid and penalised.
+Masks cannot rule that out; the script asserts that every invalid action was a clash and prints the count.
 
 Install (TorchRL 0.15 installs beside the package's pins; about half a minute on top of the base install)::
 
@@ -108,19 +111,26 @@ def main(argv: Sequence[str] | None = None) -> dict:
     collector = Collector(batched, policy, frames_per_batch=args.frames_per_batch, total_frames=args.steps,
                           auto_register_policy_transforms=True)
 
-    frames = decisions = invalid = episodes = 0
+    frames = decisions = invalid = clashes = episodes = 0
     for batch in collector:
         frames += batch.numel()
-        acting = batch[GROUP, "action_mask"][..., :-1].any(-1) if args.api == "parallel" else batch[GROUP, "mask"]
-        if args.api == "aec":
-            acting = acting & batch[GROUP, "action_mask"].any(-1)
+        mask = batch[GROUP, "action_mask"]  # what each action was sampled under
+        if args.api == "parallel":
+            acting = mask[..., :-1].any(-1)  # asked for a task: more than "wait" allowed
+        else:
+            acting = batch[GROUP, "mask"]  # TorchRL's AEC marker of the one AMR that acts
+        action = batch[GROUP, "action"]
+        inside = mask.gather(-1, action.unsqueeze(-1)).squeeze(-1)
+        assert inside[acting].all(), "an acting AMR sampled an action outside its mask"
+        flagged = batch["next", GROUP, "info", "invalid_action"].bool() & acting  # the flag stays up: read acting only
         decisions += int(acting.sum())
-        invalid += int((batch["next", GROUP, "info", "invalid_action"].bool() & acting).sum())
+        invalid += int(flagged.sum())
+        clashes += int((flagged & inside).sum())
         episodes += int(batch["next", "done"].sum())
         # One policy-gradient step on the batch (log-probabilities recomputed under the same masks).
         dist = policy.get_dist(batch.select(*policy.in_keys).clone())
-        log_prob = dist.log_prob(batch[GROUP, "action"])
-        assert torch.isfinite(log_prob[acting]).all(), "an acting AMR sampled an action outside its mask"
+        log_prob = dist.log_prob(action)
+        assert torch.isfinite(log_prob[acting]).all(), "a masked-out action has a finite log-probability"
         reward = batch["next", GROUP, "reward"].squeeze(-1)
         loss = -(log_prob * reward * acting).sum() / acting.sum().clamp(min=1)
         optimizer.zero_grad()
@@ -132,11 +142,14 @@ def main(argv: Sequence[str] | None = None) -> dict:
         batched.close()
     print(f"TorchRL collector ({args.api} env, {'ParallelEnv' if args.workers else 'SerialEnv'} of {num_envs}) "
           f"on {args.scenario}: {frames} frames, {episodes} replications finished; {decisions} AMR decisions, "
-          f"{invalid} invalid")
+          f"0 outside their mask, {invalid} invalid ({clashes} clashes)")
     assert frames >= args.steps, f"collected {frames} frames, fewer than --steps {args.steps}"
     assert decisions > 0, "no AMR decision in the collected frames"
-    assert invalid == 0, f"{invalid} invalid actions reached the env"
-    return {"frames": frames, "decisions": decisions, "invalid": invalid, "episodes": episodes}
+    assert invalid == clashes, f"{invalid - clashes} invalid actions that were not clashes"
+    if args.api == "aec":
+        assert invalid == 0, f"{invalid} invalid actions in the AEC env (one AMR at a time: no clash possible)"
+    return {"frames": frames, "decisions": decisions, "outside_mask": 0, "invalid": invalid, "clashes": clashes,
+            "episodes": episodes}
 
 
 if __name__ == "__main__":

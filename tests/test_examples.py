@@ -68,7 +68,10 @@ def test_tianshou_counter_counts_an_invalid_action():
 def test_torchrl_collector_runs_without_invalid_actions(api):
     need("torchrl", "torchrl")
     out = load_example("torchrl_collector").main(["--steps", "300", "--api", api])
-    assert out["frames"] >= 300 and out["decisions"] > 0 and out["invalid"] == 0
+    assert out["frames"] >= 300 and out["decisions"] > 0 and out["outside_mask"] == 0
+    assert out["invalid"] == out["clashes"]  # Parallel env: AMRs asking together may pick one task
+    if api == "aec":
+        assert out["invalid"] == 0  # one AMR at a time: nothing to clash with
     assert out["episodes"] > 0  # the collector crossed a replication's end (where TorchRL used to fail)
 
 
@@ -77,23 +80,33 @@ def test_torchrl_collector_runs_without_invalid_actions(api):
 def test_supersuit_maskable_ppo_runs_without_invalid_actions():
     need("supersuit", "supersuit")
     out = load_example("supersuit_maskable_ppo").main(["--steps", "512"])
-    assert out["timesteps"] >= 512 and out["decisions"] > 0 and out["invalid"] == 0
+    assert out["timesteps"] >= 512 and out["decisions"] > 0
+    assert out["outside_mask"] == 0 and out["invalid"] == out["clashes"]
 
 
-def test_supersuit_counter_counts_an_invalid_action():
-    need("supersuit", "supersuit")
+@pytest.mark.parametrize(
+    "library, install, example, wrapper",
+    [
+        ("supersuit", "supersuit", "supersuit_maskable_ppo", "InvalidActionCounter"),
+        ("agilerl", "agilerl==2.58.0 peft", "agilerl_ippo", "AgileRLInfos"),
+    ],
+)
+def test_parallel_counters_tell_outside_mask_from_clash(library, install, example, wrapper):
+    need(library, install)
     import warehouse_marl
 
     env = warehouse_marl.parallel_env(scenario="S1A2", obs_format="box")
-    counter = load_example("supersuit_maskable_ppo").InvalidActionCounter(env)
+    counter = getattr(load_example(example), wrapper)(env)
     _, infos = counter.reset(seed=0)
+    acting = [agent for agent, info in infos.items() if info["acting"]]
+    assert len(acting) == 2  # at t = 0 both AMRs are idle and ask together
+    slot = int(np.flatnonzero(np.asarray(infos[acting[0]]["action_mask"])[:-1])[0])
+    counter.step({agent: slot for agent in env.agents})  # both pick one task: the later AMR clashes
+    assert (counter.decisions, counter.outside_mask, counter.invalid, counter.clashes) == (2, 0, 1, 1)
     wait = env.action_space(env.possible_agents[0]).n - 1
-    actions = {}
-    for agent, info in infos.items():
-        slots = np.flatnonzero(info["action_mask"][:-1])
-        actions[agent] = wait if len(slots) else 0  # an AMR that is asked waits; one that is not asked picks
-    counter.step(actions)
-    assert counter.invalid >= 1
+    _, infos = counter.reset(seed=0)
+    counter.step({agent: wait for agent in env.agents})  # acting AMRs that wait: outside their masks, invalid
+    assert (counter.outside_mask, counter.invalid, counter.clashes) == (2, 3, 1)
 
 
 # --------------------------------------------------------------------------- RLlib
@@ -102,7 +115,7 @@ def test_rllib_ppo_masking_runs_without_invalid_actions():
     need("ray.rllib", '"ray[rllib]"')
     out = load_example("rllib_ppo_masking").main(["--steps", "400"])
     assert out["iterations"] >= 1 and out["decisions"] > 0
-    assert out["outside_mask"] == 0 and out["invalid"] == 0
+    assert out["outside_mask"] == 0 and out["invalid"] == out["clashes"]
 
 
 # --------------------------------------------------------------------------- AgileRL
@@ -110,4 +123,5 @@ def test_rllib_ppo_masking_runs_without_invalid_actions():
 def test_agilerl_ippo_runs_without_invalid_actions():
     need("agilerl", "agilerl==2.58.0 peft (with pettingzoo 1.26; see docs/ecosystem.md)")
     out = load_example("agilerl_ippo").main(["--steps", "300"])
-    assert out["decisions"] > 0 and out["invalid"] == 0 and out["learn_steps"] > 0
+    assert out["decisions"] > 0 and out["learn_steps"] > 0 and out["episodes"] > 0
+    assert out["outside_mask"] == 0 and out["invalid"] == out["clashes"]
