@@ -7,7 +7,10 @@ holds the envs, and ``MultiAgentOffPolicyAlgorithm`` (Tianshou 2's name for ``Mu
 routes each transition to the algorithm of the agent that acted) trains a DQN. Every AMR maps to the *same*
 DQN (parameter sharing: the AMRs are identical), which Tianshou allows. The DQN masks its Q-values and its
 epsilon-greedy exploration with ``obs.mask``, so no invalid action should ever reach the env; the script
-counts the env's own ``infos[agent]["invalid_action"]`` flags to check it.
+checks it two ways: :class:`InvalidActionCounter` reads the acting AMR's ``infos[agent]["invalid_action"]``
+after each step (in this process), and at the end of every replication the env's own count,
+``infos[agent]["metrics_fallbacks"]``, is read from the transitions in the replay buffer (which works for a
+``SubprocVectorEnv`` too).
 
 A caveat of Tianshou's AEC path (not of this env): the stored ``obs_next`` of a transition is the observation
 of the *next agent to act*, not of the same AMR at its next decision. It runs; for learning per-AMR values,
@@ -20,6 +23,7 @@ Install (Tianshou 2.1 installs beside the package's pins; about half a minute on
 Run::
 
     python examples/tianshou_dqn.py --steps 300
+    python examples/tianshou_dqn.py --steps 300 --subproc --render   # SubprocVectorEnv; a rendered replication
 """
 
 from __future__ import annotations
@@ -36,7 +40,7 @@ from tianshou.algorithm.modelfree.dqn import DiscreteQLearningPolicy
 from tianshou.algorithm.multiagent.marl import MultiAgentOffPolicyAlgorithm
 from tianshou.algorithm.optim import AdamOptimizerFactory
 from tianshou.data import Collector, VectorReplayBuffer
-from tianshou.env import DummyVectorEnv, PettingZooEnv
+from tianshou.env import DummyVectorEnv, PettingZooEnv, SubprocVectorEnv
 from tianshou.trainer import OffPolicyTrainerParams
 from tianshou.utils.net.common import Net
 
@@ -62,9 +66,21 @@ class InvalidActionCounter(BaseWrapper):
             self.invalid += bool(self.env.infos[agent]["invalid_action"])
 
 
-def make_env(scenario: str) -> PettingZooEnv:
+def make_env(scenario: str, render_mode: str | None = None) -> PettingZooEnv:
     """The AEC env with the counter, in Tianshou's PettingZoo adapter."""
-    return PettingZooEnv(InvalidActionCounter(warehouse_marl.env(scenario=scenario)))
+    return PettingZooEnv(InvalidActionCounter(warehouse_marl.env(scenario=scenario, render_mode=render_mode)))
+
+
+def fallbacks_in(buffer) -> tuple[int, int]:
+    """``(replications, invalid actions)`` of the replications that ended in ``buffer``.
+
+    Read from the env's own count, ``infos[agent]["metrics_fallbacks"]``, at each episode's last transition
+    (-1 before the end); it works for envs in other processes too.
+    """
+    data = buffer[buffer.sample_indices(0)]  # every stored transition, of every env's sub-buffer
+    ended = np.asarray(data.done, bool)
+    counts = np.asarray(data.info["metrics_fallbacks"])[ended]
+    return int(ended.sum()), int(counts.sum())
 
 
 def main(argv: Sequence[str] | None = None) -> dict:
@@ -72,14 +88,20 @@ def main(argv: Sequence[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description="Tianshou DQN (one shared by all AMRs) on the warehouse_marl AEC env.")
     parser.add_argument("--scenario", default="S1A2", help="scenario id or name (default: S1A2, the smallest)")
     parser.add_argument("--steps", type=int, default=300, help="env steps (AMR decisions) to train for")
-    parser.add_argument("--num-envs", type=int, default=2, help="envs in the DummyVectorEnv")
+    parser.add_argument("--num-envs", type=int, default=2, help="envs in the vector env")
+    parser.add_argument("--subproc", action="store_true", help="a SubprocVectorEnv (one process per env)")
+    parser.add_argument("--render", action="store_true",
+                        help="after training, one greedy replication rendered (rgb_array) through a test collector")
     parser.add_argument("--seed", type=int, default=0, help="torch/numpy seed; training replication seeds from it")
     args = parser.parse_args(argv)
     torch.manual_seed(args.seed)
     np.random.seed(args.seed)  # Tianshou's epsilon-greedy draws from NumPy's global generator
 
     envs = [make_env(args.scenario) for _ in range(args.num_envs)]
-    train_envs = DummyVectorEnv([lambda e=e: e for e in envs])
+    if args.subproc:  # each process builds its own env; the counters then live there
+        train_envs = SubprocVectorEnv([lambda s=args.scenario: make_env(s) for _ in range(args.num_envs)])
+    else:
+        train_envs = DummyVectorEnv([lambda e=e: e for e in envs])
     train_envs.seed(list(training_seeds(args.num_envs, start=1000 * args.seed)))  # training range, never eval seeds
     spec = envs[0]
     obs_space = spec.observation_space["observation"]
@@ -103,15 +125,29 @@ def main(argv: Sequence[str] | None = None) -> dict:
             verbose=False,
         )
     )
-    decisions = sum(e.env.decisions for e in envs)
+    replications, fallbacks = fallbacks_in(collector.buffer)
+    frames = 0
+    if args.render:
+        test_envs = DummyVectorEnv([lambda: make_env(args.scenario, render_mode="rgb_array")])
+        test_envs.seed(list(training_seeds(1, start=1000 * args.seed + 999)))
+        test = Collector(algorithm, test_envs).collect(n_episode=1, reset_before_collect=True, render=1e-6)
+        frames = int(test.n_collected_steps)
+        frame = test_envs.render()[0]
+        print(f"rendered {frames} frames of {frame.shape} {frame.dtype}")
+    train_envs.close()
+    decisions = sum(e.env.decisions for e in envs)  # in-process counters (zero with --subproc)
     invalid = sum(e.env.invalid for e in envs)
-    print(f"Tianshou DQN on {args.scenario}: {stats.train_step} env steps ({stats.train_episode} replications "
-          f"finished), {stats.update_step} updates; {decisions} AMR decisions, {invalid} invalid")
-    assert decisions >= args.steps, f"the loop took {decisions} decisions, fewer than --steps {args.steps}"
-    assert invalid == 0, f"{invalid} invalid actions reached the env"
-    return {"decisions": decisions, "invalid": invalid, "updates": int(stats.update_step),
-            "episodes": int(stats.train_episode)}
-
+    print(f"Tianshou DQN on {args.scenario} ({type(train_envs).__name__} of {args.num_envs}): {stats.train_step} "
+          f"env steps, {replications} replications finished, {stats.update_step} updates; invalid actions in the "
+          f"finished replications (the env's metrics_fallbacks): {fallbacks}"
+          + ("" if args.subproc else f"; counted here: {decisions} AMR decisions, {invalid} invalid"))
+    assert stats.train_step >= args.steps, f"the loop took {stats.train_step} steps, fewer than --steps {args.steps}"
+    assert replications > 0, "no replication finished"
+    assert fallbacks == 0 and invalid == 0, "an invalid action reached the env"
+    if not args.subproc:
+        assert decisions >= args.steps, f"counted {decisions} decisions, fewer than --steps {args.steps}"
+    return {"decisions": decisions, "invalid": invalid, "fallbacks": fallbacks, "updates": int(stats.update_step),
+            "episodes": int(stats.train_episode), "replications": replications, "frames": frames}
 
 if __name__ == "__main__":
     main(sys.argv[1:])

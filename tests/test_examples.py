@@ -43,11 +43,16 @@ def load_example(name: str) -> ModuleType:
 
 # --------------------------------------------------------------------------- Tianshou
 @pytest.mark.slow
-def test_tianshou_dqn_runs_without_invalid_actions():
+@pytest.mark.parametrize("flags", [[], ["--subproc", "--render"]], ids=["dummy", "subproc-render"])
+def test_tianshou_dqn_runs_without_invalid_actions(flags):
     need("tianshou", "tianshou")
-    out = load_example("tianshou_dqn").main(["--steps", "300"])
-    assert out["decisions"] >= 300 and out["invalid"] == 0
-    assert out["updates"] > 0 and out["episodes"] > 0  # it trained, across replication ends
+    out = load_example("tianshou_dqn").main(["--steps", "300", *flags])
+    assert out["replications"] > 0 and out["fallbacks"] == 0 and out["invalid"] == 0
+    assert out["updates"] > 0  # it trained, across replication ends
+    if "--subproc" in flags:
+        assert out["frames"] > 0  # a rendered replication
+    else:
+        assert out["decisions"] >= 300
 
 
 def test_tianshou_counter_counts_an_invalid_action():
@@ -64,10 +69,11 @@ def test_tianshou_counter_counts_an_invalid_action():
 
 # --------------------------------------------------------------------------- TorchRL
 @pytest.mark.slow
-@pytest.mark.parametrize("api", ["parallel", "aec"])
-def test_torchrl_collector_runs_without_invalid_actions(api):
+@pytest.mark.parametrize("api, workers", [("parallel", "0"), ("aec", "0"), ("aec", "2")],
+                         ids=["parallel-serial", "aec-serial", "aec-parallelenv"])
+def test_torchrl_collector_runs_without_invalid_actions(api, workers):
     need("torchrl", "torchrl")
-    out = load_example("torchrl_collector").main(["--steps", "300", "--api", api])
+    out = load_example("torchrl_collector").main(["--steps", "300", "--api", api, "--workers", workers])
     assert out["frames"] >= 300 and out["decisions"] > 0 and out["outside_mask"] == 0
     assert out["invalid"] == out["clashes"]  # Parallel env: AMRs asking together may pick one task
     if api == "aec":
@@ -111,11 +117,14 @@ def test_parallel_counters_tell_outside_mask_from_clash(library, install, exampl
 
 # --------------------------------------------------------------------------- RLlib
 @pytest.mark.slow
-def test_rllib_ppo_masking_runs_without_invalid_actions():
+@pytest.mark.parametrize("api", ["parallel", "aec"])
+def test_rllib_ppo_masking_runs_without_invalid_actions(api):
     need("ray.rllib", '"ray[rllib]"')
-    out = load_example("rllib_ppo_masking").main(["--steps", "400"])
-    assert out["iterations"] >= 1 and out["decisions"] > 0
+    out = load_example("rllib_ppo_masking").main(["--steps", "400", "--api", api])
+    assert out["iterations"] >= 1 and out["decisions"] > 0 and out["episodes"] > 0
     assert out["outside_mask"] == 0 and out["invalid"] == out["clashes"]
+    if api == "aec":
+        assert out["fallbacks"] == 0  # one AMR at a time: nothing to clash with
 
 
 # --------------------------------------------------------------------------- AgileRL
