@@ -115,6 +115,31 @@ def test_parallel_counters_tell_outside_mask_from_clash(library, install, exampl
     assert (counter.outside_mask, counter.invalid, counter.clashes) == (2, 3, 1)
 
 
+# --------------------------------------------------------------------------- Box-only wrappers
+def test_pettingzoo_box_wrappers_pass_the_api_tests():
+    pytest.importorskip("pettingzoo.utils.wrappers.frame_stack", reason="PettingZoo's Box wrappers need pettingzoo 1.28")
+    out = load_example("box_wrappers").main(["--library", "pettingzoo", "--steps", "100"])
+    assert {"FrameStackV3", "AgentIndicatorV1", "BlackDeathParallelV4"} <= set(out)
+    assert all(decisions > 0 and invalid == 0 for decisions, invalid in out.values())
+
+
+@pytest.mark.slow
+def test_supersuit_box_wrappers_pass_the_api_tests():
+    need("supersuit", "supersuit")
+    out = load_example("box_wrappers").main(["--library", "supersuit", "--steps", "100"])
+    assert len(out) == 13 and all(decisions > 0 and invalid == 0 for decisions, invalid in out.values())
+
+
+def test_box_wrappers_refuse_the_dict_observation():
+    """The reason for ``obs_format="box"``: the wrappers check for a Box and refuse the default Dict."""
+    pytest.importorskip("pettingzoo.utils.wrappers.frame_stack", reason="PettingZoo's Box wrappers need pettingzoo 1.28")
+    import warehouse_marl
+    from pettingzoo.utils.wrappers import FrameStackV3
+
+    with pytest.raises((AssertionError, TypeError, ValueError)):
+        FrameStackV3(warehouse_marl.env(scenario="S1A2"), stack_size=3)
+
+
 # --------------------------------------------------------------------------- RLlib
 @pytest.mark.slow
 @pytest.mark.parametrize("api", ["parallel", "aec"])
@@ -130,7 +155,7 @@ def test_rllib_ppo_masking_runs_without_invalid_actions(api):
 # --------------------------------------------------------------------------- AgileRL
 @pytest.mark.slow
 def test_agilerl_ippo_runs_without_invalid_actions():
-    need("agilerl", "agilerl==2.58.0 peft (with pettingzoo 1.26; see docs/ecosystem.md)")
+    need("agilerl", "agilerl==2.58.0 peft, then the package with --no-deps")
     out = load_example("agilerl_ippo").main(["--steps", "300"])
     assert out["decisions"] > 0 and out["learn_steps"] > 0 and out["episodes"] > 0
     assert out["outside_mask"] == 0 and out["invalid"] == out["clashes"]
