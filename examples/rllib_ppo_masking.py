@@ -23,7 +23,7 @@ runs in this process (``num_env_runners=0``), so the counts are this process's. 
 Install: RLlib pins ``gymnasium==1.2.2`` (our package runs under it; the base install takes 1.4); ``ray[rllib]``
 is not in the package's extras, so its pin never reaches the base install. In its own venv::
 
-    pip install torch==2.13.0 && pip install "warehouse-marl[rl]" "ray[rllib]"
+    pip install torch==2.13.0 && pip install ".[rl]" "ray[rllib]"
 
 Run::
 

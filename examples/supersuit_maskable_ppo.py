@@ -19,10 +19,10 @@ the later one (in AMR order) STD's choice, flagged invalid and penalised. Masks 
 count is printed. It counts in this process, so the script keeps SuperSuit's concatenation in-process
 (``num_cpus=0``).
 
-Install (SuperSuit installs beside the package's pins in about half a minute; SB3 and sb3-contrib come with
-the ``rl`` extra)::
+Install (beside the package's pins; the ``ecosystem`` extra, ``pip install ".[ecosystem]"``, has it, and CI
+installs that)::
 
-    pip install torch==2.13.0 && pip install "warehouse-marl[rl]" supersuit
+    pip install torch==2.13.0 && pip install ".[rl]" supersuit
 
 Run::
 

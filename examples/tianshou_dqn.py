@@ -16,9 +16,10 @@ A caveat of Tianshou's AEC path (not of this env): the stored ``obs_next`` of a 
 of the *next agent to act*, not of the same AMR at its next decision. It runs; for learning per-AMR values,
 the semi-MDP transitions of ``examples/train_maskable_ppo.py`` are the better model.
 
-Install (Tianshou 2.1 installs beside the package's pins; about half a minute on top of the base install)::
+Install (beside the package's pins; the ``ecosystem`` extra, ``pip install ".[ecosystem]"``, has it, and CI
+installs that)::
 
-    pip install torch==2.13.0 && pip install "warehouse-marl[rl]" tianshou
+    pip install torch==2.13.0 && pip install ".[rl]" tianshou
 
 Run::
 

@@ -22,9 +22,10 @@ occur. In the Parallel env the AMRs that ask at the same epoch choose together, 
 task (a *clash*): the env gives the later one (in AMR order) STD's choice, flagged invalid and penalised.
 Masks cannot rule that out; the script asserts that every invalid action was a clash and prints the count.
 
-Install (TorchRL 0.15 installs beside the package's pins; about half a minute on top of the base install)::
+Install (beside the package's pins; the ``ecosystem`` extra, ``pip install ".[ecosystem]"``, has it, and CI
+installs that)::
 
-    pip install torch==2.13.0 && pip install "warehouse-marl[rl]" torchrl
+    pip install torch==2.13.0 && pip install ".[rl]" torchrl
 
 Run::
 

@@ -115,6 +115,22 @@ def test_parallel_counters_tell_outside_mask_from_clash(library, install, exampl
     assert (counter.outside_mask, counter.invalid, counter.clashes) == (2, 3, 1)
 
 
+# --------------------------------------------------------------------------- the rows that need no trainer
+@pytest.mark.slow
+@pytest.mark.parametrize("row", ["pettingzoo", "sb3", "play"])
+def test_check_ecosystem_rows(row):
+    need({"pettingzoo": "pettingzoo", "sb3": "sb3_contrib", "play": "pygame"}[row], "'.[rl,render]'")
+    out = load_example("check_ecosystem").main(["--rows", row])
+    assert not out[row].startswith("skipped")
+
+
+@pytest.mark.slow
+def test_check_ecosystem_ray_row():
+    need("ray", "ray")
+    out = load_example("check_ecosystem").main(["--rows", "ray"])
+    assert "== evaluate(workers=1)" in out["ray"]
+
+
 # --------------------------------------------------------------------------- Box-only wrappers
 def test_pettingzoo_box_wrappers_pass_the_api_tests():
     pytest.importorskip("pettingzoo.utils.wrappers.frame_stack", reason="PettingZoo's Box wrappers need pettingzoo 1.28")
