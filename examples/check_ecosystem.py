@@ -6,7 +6,7 @@ What it shows, one row each (``--rows`` picks; a row whose library is missing is
   ``parallel_seed_test`` on the Parallel env, ``ClipRewardV1`` / ``ClipRewardParallelV1`` over them, and the
   ``OrderEnforcingWrapper`` that ``warehouse_marl.env`` returns (a step before the reset is refused).
 * ``sb3``: Stable-Baselines3 on the dispatching-agent Gymnasium env: ``make_vec_env`` with a
-  ``SubprocVecEnv``, a few hundred steps of sb3-contrib's ``QRDQN`` and of ``PPO``, and a short video from
+  ``SubprocVecEnv``, a hundred steps of sb3-contrib's ``QRDQN`` and of ``PPO``, and a short video from
   ``VecVideoRecorder`` (needs the render extra's moviepy).
 * ``play``: ``gymnasium.utils.play.play`` on the dispatching-agent env with its ``get_keys_to_action`` (arrow
   keys), on SDL's dummy video driver; a callback closes the window after a few frames.
@@ -34,6 +34,7 @@ from typing import Sequence
 import numpy as np
 
 import warehouse_marl
+import warehouse_marl.envs  # noqa: F401  registers the Gymnasium ids
 
 ROWS = ("pettingzoo", "sb3", "play", "ray")
 NEEDS = {"pettingzoo": "pettingzoo", "sb3": "sb3_contrib", "play": "pygame", "ray": "ray"}
@@ -65,7 +66,7 @@ def check_pettingzoo(scenario: str) -> str:
 
 
 def check_sb3(scenario: str) -> str:
-    """make_vec_env + SubprocVecEnv, QRDQN and PPO for a few hundred steps, and VecVideoRecorder."""
+    """``make_vec_env`` + SubprocVecEnv, QRDQN and PPO for a hundred steps or so, and VecVideoRecorder."""
     from sb3_contrib import QRDQN
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
@@ -73,11 +74,11 @@ def check_sb3(scenario: str) -> str:
 
     env_id = f"warehouse_marl.envs:warehouse_marl/Dispatch-{scenario}-v0"  # imports the package in each process
     venv = make_vec_env(env_id, n_envs=2, seed=2**31, vec_env_cls=SubprocVecEnv, env_kwargs={"view": "egocentric"})
-    qrdqn = QRDQN("CnnPolicy", venv, buffer_size=1000, learning_starts=100, batch_size=32,
+    qrdqn = QRDQN("CnnPolicy", venv, buffer_size=500, learning_starts=64, batch_size=16, train_freq=8,
                   policy_kwargs={"n_quantiles": 10}, device="cpu", seed=0)
-    qrdqn.learn(300)
-    ppo = PPO("CnnPolicy", venv, n_steps=64, batch_size=64, n_epochs=1, device="cpu", seed=0)
-    ppo.learn(128)
+    qrdqn.learn(128)
+    ppo = PPO("CnnPolicy", venv, n_steps=32, batch_size=32, n_epochs=1, device="cpu", seed=0)
+    ppo.learn(64)
     venv.close()
     with tempfile.TemporaryDirectory() as folder:
         video = make_vec_env(env_id, n_envs=1, seed=2**31, env_kwargs={"view": "egocentric", "render_mode": "rgb_array"})
@@ -88,8 +89,9 @@ def check_sb3(scenario: str) -> str:
         video.close()
         files = sorted(Path(folder).glob("*.mp4"))
         assert files and files[0].stat().st_size > 0, "VecVideoRecorder wrote no video"
+        name, size = files[0].name, files[0].stat().st_size
     return f"make_vec_env(SubprocVecEnv x2); QRDQN {qrdqn.num_timesteps} steps, PPO {ppo.num_timesteps} steps; " \
-           f"VecVideoRecorder wrote {files[0].name} ({files[0].stat().st_size} bytes)"
+           f"VecVideoRecorder wrote {name} ({size} bytes)"
 
 
 def check_play(scenario: str) -> str:
