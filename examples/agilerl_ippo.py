@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import torch
@@ -101,7 +101,8 @@ class AgileRLInfos(BaseParallelWrapper):
 
     @staticmethod
     def _convert(infos):
-        return {agent: {**info, "action_mask": np.asarray(info["action_mask"]).tolist()} for agent, info in infos.items()}
+        return {agent: {**info, "action_mask": np.asarray(info["action_mask"]).tolist()}
+                for agent, info in infos.items()}
 
 
 def batched(values: dict) -> dict:

@@ -28,13 +28,13 @@ import importlib.util
 import os
 import sys
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
 import warehouse_marl
-import warehouse_marl.envs  # noqa: F401  registers the Gymnasium ids
+import warehouse_marl.envs  # registers the Gymnasium ids (gymnasium.make in the play row)
 
 ROWS = ("pettingzoo", "sb3", "play", "ray")
 NEEDS = {"pettingzoo": "pettingzoo", "sb3": "sb3_contrib", "play": "pygame", "ray": "ray"}
@@ -81,7 +81,8 @@ def check_sb3(scenario: str) -> str:
     ppo.learn(64)
     venv.close()
     with tempfile.TemporaryDirectory() as folder:
-        video = make_vec_env(env_id, n_envs=1, seed=2**31, env_kwargs={"view": "egocentric", "render_mode": "rgb_array"})
+        video = make_vec_env(env_id, n_envs=1, seed=2**31,
+                             env_kwargs={"view": "egocentric", "render_mode": "rgb_array"})
         video = VecVideoRecorder(video, folder, record_video_trigger=lambda step: step == 0, video_length=20)
         video.reset()
         for _ in range(25):

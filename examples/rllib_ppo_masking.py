@@ -36,7 +36,7 @@ from __future__ import annotations
 import argparse
 import functools
 import sys
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import ray

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import supersuit as ss
@@ -145,11 +145,13 @@ class VecActionMasks(VecEnvWrapper):
 
 def main(argv: Sequence[str] | None = None) -> dict:
     """Train for ``--steps`` transitions; returns the counts (the smoke test reads them)."""
-    parser = argparse.ArgumentParser(description="MaskablePPO on SuperSuit's vector env of the warehouse_marl Parallel env.")
+    parser = argparse.ArgumentParser(
+        description="MaskablePPO on SuperSuit's vector env of the warehouse_marl Parallel env.")
     parser.add_argument("--scenario", default="S1A2", help="scenario id or name (default: S1A2, the smallest)")
     parser.add_argument("--steps", type=int, default=512,
                         help="transitions to train on (SB3 timesteps: one per AMR slot per vector step)")
-    parser.add_argument("--num-envs", type=int, default=2, help="copies of the Parallel env that SuperSuit concatenates")
+    parser.add_argument("--num-envs", type=int, default=2,
+                        help="copies of the Parallel env that SuperSuit concatenates")
     parser.add_argument("--n-steps", type=int, default=64, help="PPO rollout length per slot")
     parser.add_argument("--seed", type=int, default=0, help="SB3 seed; the training replication seeds start from it")
     args = parser.parse_args(argv)

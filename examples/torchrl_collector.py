@@ -39,7 +39,7 @@ from __future__ import annotations
 import argparse
 import functools
 import sys
-from typing import Sequence
+from collections.abc import Sequence
 
 import torch
 from tensordict.nn import TensorDictModule
@@ -91,7 +91,8 @@ def make_policy(env) -> ProbabilisticActor:
 
 def main(argv: Sequence[str] | None = None) -> dict:
     """Collect ``--steps`` frames; returns the counts (the smoke test reads them)."""
-    parser = argparse.ArgumentParser(description="TorchRL collector with a masked categorical policy on warehouse_marl.")
+    parser = argparse.ArgumentParser(
+        description="TorchRL collector with a masked categorical policy on warehouse_marl.")
     parser.add_argument("--scenario", default="S1A2", help="scenario id or name (default: S1A2, the smallest)")
     parser.add_argument("--api", choices=("parallel", "aec"), default="parallel", help="which PettingZoo env to wrap")
     parser.add_argument("--steps", type=int, default=300, help="frames (env steps, all envs together) to collect")

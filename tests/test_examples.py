@@ -1,21 +1,22 @@
-"""Smoke tests of the training-library examples in ``examples/``: each loop runs and takes no invalid action.
+"""Smoke tests of the training-library examples in ``examples/``: each loop runs and honours the action masks.
 
-One test per example (a few hundred steps, ``slow``), each skipped with the install line when its library is
-not installed: the package's own venv has none of them (RLlib pins gymnasium 1.2.2 and AgileRL pettingzoo
-< 1.27, so they live in venvs of their own; ``docs/ecosystem.md`` has the install lines and what each one
-needs). Run one library's in its venv, e.g.::
+One test per example and path (a few hundred steps, ``slow``), each skipped with the install line when its
+library is not installed. CI's venv (``.[test,ecosystem]``) has Tianshou, TorchRL and SuperSuit; RLlib pins
+gymnasium 1.2.2 and AgileRL pettingzoo < 1.27, so theirs run in venvs of their own (``docs/ecosystem.md`` has
+the install lines and what each library needed). Run one library's in its venv, e.g.::
 
-    /path/to/tianshou-venv/bin/python -m pytest tests/test_examples.py -k tianshou
+    /path/to/rllib-venv/bin/python -m pytest tests/test_examples.py -k rllib
 
-The examples assert that no invalid action reached the env; the counter tests below check that the counters
-behind those assertions do count an invalid action, so a zero means something.
+The examples assert that no action fell outside the mask it was chosen on; in the AEC env, that no action was
+invalid; in the Parallel env, that every invalid action was a clash (two AMRs asking together picked one task;
+the env serves them in AMR order). The counter tests check that the counters behind those assertions do count
+an invalid action and tell a clash from an action outside the mask, so a zero means something.
 """
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
 import sys
-from pathlib import Path
 from types import ModuleType
 
 import numpy as np
@@ -24,21 +25,24 @@ import pytest
 from tests.helpers import REPO_ROOT
 
 EXAMPLES = REPO_ROOT / "examples"
+PZ_WRAPPERS = "PettingZoo's own Box wrappers (FrameStackV3, ...) need pettingzoo 1.28"
 
 
 def need(module: str, install: str) -> ModuleType:
     """``pytest.importorskip`` with a reason that says how to install the library."""
-    return pytest.importorskip(module, reason=f"{module} is not installed (pip install {install}; see docs/ecosystem.md)")
+    reason = f"{module} is not installed (pip install {install}; see docs/ecosystem.md)"
+    return pytest.importorskip(module, reason=reason)
 
 
 def load_example(name: str) -> ModuleType:
-    """Import ``examples/<name>.py`` as a module (the folder is not a package)."""
-    path = EXAMPLES / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(f"examples_{name}", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses and pickling look modules up by name
-    spec.loader.exec_module(module)
-    return module
+    """Import ``examples/<name>.py`` as the top-level module ``<name>``.
+
+    The folder is not a package; it goes on ``sys.path`` (which spawned worker processes inherit), so a worker
+    can unpickle the example's functions by name (TorchRL's ``ParallelEnv`` sends its env factories that way).
+    """
+    if str(EXAMPLES) not in sys.path:
+        sys.path.insert(0, str(EXAMPLES))
+    return importlib.import_module(name)
 
 
 # --------------------------------------------------------------------------- Tianshou
@@ -133,7 +137,7 @@ def test_check_ecosystem_ray_row():
 
 # --------------------------------------------------------------------------- Box-only wrappers
 def test_pettingzoo_box_wrappers_pass_the_api_tests():
-    pytest.importorskip("pettingzoo.utils.wrappers.frame_stack", reason="PettingZoo's Box wrappers need pettingzoo 1.28")
+    pytest.importorskip("pettingzoo.utils.wrappers.frame_stack", reason=PZ_WRAPPERS)
     out = load_example("box_wrappers").main(["--library", "pettingzoo", "--steps", "100"])
     assert {"FrameStackV3", "AgentIndicatorV1", "BlackDeathParallelV4"} <= set(out)
     assert all(decisions > 0 and invalid == 0 for decisions, invalid in out.values())
@@ -148,9 +152,10 @@ def test_supersuit_box_wrappers_pass_the_api_tests():
 
 def test_box_wrappers_refuse_the_dict_observation():
     """The reason for ``obs_format="box"``: the wrappers check for a Box and refuse the default Dict."""
-    pytest.importorskip("pettingzoo.utils.wrappers.frame_stack", reason="PettingZoo's Box wrappers need pettingzoo 1.28")
-    import warehouse_marl
+    pytest.importorskip("pettingzoo.utils.wrappers.frame_stack", reason=PZ_WRAPPERS)
     from pettingzoo.utils.wrappers import FrameStackV3
+
+    import warehouse_marl
 
     with pytest.raises((AssertionError, TypeError, ValueError)):
         FrameStackV3(warehouse_marl.env(scenario="S1A2"), stack_size=3)
