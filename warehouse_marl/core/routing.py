@@ -167,7 +167,8 @@ class RouteTable:
             self._dist: dict[int, np.ndarray] = {}
             self._hop: dict[int, np.ndarray] = {}
             self.target_index = _frozen(np.full(wmap.num_cells, -1, dtype=np.int32))
-            self.target_dist = None
+            self.target_dist = self.target_hop = None
+            self.max_target_distance = -1
             return
         dist, hop = bfs_fields(wmap, targets)
         # Read-only before any view is taken, so the per-goal views handed out are read-only too:
@@ -182,6 +183,8 @@ class RouteTable:
         target_index.setflags(write=False)
         self.target_index = target_index
         self.target_dist = dist  # (num_targets, num_cells) int32
+        self.target_hop = hop  # (num_targets, num_cells) int32 next hops, rows as in target_dist
+        self.max_target_distance = int(dist.max())  # the longest route to a shelf or dock (-1: none)
         self._pinned = len(self._dist)  # the dense table's fields are never evicted
 
     def field(self, goal: int) -> np.ndarray:

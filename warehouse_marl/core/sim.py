@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import enum
 import math
+import os
 import warnings
 from dataclasses import dataclass
 from typing import Sequence
@@ -81,6 +82,7 @@ class TaskKind(enum.IntEnum):
     STORAGE = 1  # dock -> shelf
 
 
+_STATES = tuple(AmrState)  # by value
 _TRAVELLING = (AmrState.TO_PICKUP, AmrState.CARRYING)
 _HANDLING = (AmrState.LOADING, AmrState.UNLOADING)
 
@@ -92,6 +94,37 @@ _SWEEP_FROM = 12  # fleets larger than this find the pairs that can meet by a sw
 _PENDING = object()  # a request is pending but not built yet (built when read: run_std never reads it)
 
 _forks_made = 0  # this process's forks, for the harness's look-ahead count (fork_count)
+
+_MODE_CODES = {"hold": 0, "count": 1, "ignore": 2}  # contact modes as the compiled kernel codes them
+_kernel: object = None  # the compiled kernel module once imported; False where numba is missing
+
+
+def jit_enabled() -> bool:
+    """Whether the compiled path may run: unless the environment variable ``WAREHOUSE_MARL_JIT`` is ``0``.
+
+    Read at every call (so a test or a user can switch it at run time). The compiled path also needs numba
+    (:func:`compiled_kernel`); without it the pure-Python path runs, with the same results.
+    """
+    return os.environ.get("WAREHOUSE_MARL_JIT", "1").strip() != "0"
+
+
+def compiled_kernel():
+    """The compiled :meth:`Simulation.run_std` kernel module (:mod:`warehouse_marl.core.std_kernel`), or ``None``.
+
+    ``None`` if :func:`jit_enabled` is false or numba cannot be imported. The module (and numba) is imported
+    on the first call only, so importing the core never imports numba; its first run compiles the kernel, or
+    loads it from numba's on-disk cache.
+    """
+    global _kernel
+    if not jit_enabled():
+        return None
+    if _kernel is None:
+        try:
+            from warehouse_marl.core import std_kernel as module
+        except ImportError:
+            module = False
+        _kernel = module
+    return _kernel or None
 
 
 def fork_count() -> int:
@@ -479,11 +512,75 @@ class Simulation:
         The same choices as ``run(ShortestTravelDistance())`` (tested), made from
         the simulation's own arrays without building a :class:`DispatchRequest`
         per decision: the fast path of look-ahead dispatchers whose base policy is STD.
+
+        Which path runs: the compiled kernel (:mod:`warehouse_marl.core.std_kernel`, numba) where numba is
+        installed, the compiled path is on (:func:`jit_enabled`: not ``WAREHOUSE_MARL_JIT=0``) and the route
+        table is dense (the paper's maps); otherwise, or if a goal is outside the dense table or unreachable,
+        the pure-Python loop. Both give identical metrics, events and final state (tested).
         """
+        if not self.done and self.route_table.dense:
+            kernel = compiled_kernel()
+            if kernel is not None and self._run_std_compiled(kernel):
+                return self.metrics()
         self._advance(None)
         while self._request is not None:
             self._dispatch(self.std_choice(), None)
         return self.metrics()
+
+    def _run_std_compiled(self, kernel) -> bool:
+        """:meth:`run_std` by the compiled kernel; False (and nothing changed) where it falls back to Python."""
+        k = kernel
+        n, table, rules, config = self._n, self.route_table, self.config.traffic, self.config
+        lengths = [len(r) for r in self._rows]
+        capacity = max(table.max_target_distance, *lengths, 1)
+        routes = np.empty((n, capacity), np.int64)
+        for i in range(n):
+            if lengths[i]:
+                routes[i, : lengths[i]] = self.route[i]
+        a = np.array([self._cells, self.state, self.task_of, self.route_idx, self.handling_until, self.hold_until,
+                      self.parked_at, self._moved, self._held_steps, lengths, [0] * n], dtype=np.int64)
+        queue = np.zeros(n, np.int64)
+        queue[: len(self._queue)] = self._queue
+        close = np.zeros((n, n), dtype=np.bool_)
+        for i, j in self._contact:
+            close[i, j] = True
+        codes = _MODE_CODES
+        p = np.array([self.substep, self._boundary_done, self._speed, config.load_steps, config.unload_steps,
+                      config.max_steps, rules.hold_steps, rules.holders == "all", codes[rules.handling_contacts],
+                      codes[rules.parked_contacts], rules.event_unit == "amr", self._width, self.traffic,
+                      self.contacts, self.num_delivered, self._num_unassigned, len(self._queue), 0, 0, 0],
+                     dtype=np.int64)
+        assigned, delivery = self.assigned.copy(), self.delivery_time.copy()
+        events, num_events = k.run_std(p, float(self._radius2), a, routes, queue, close, assigned, delivery,
+                                       self.tasks.pickup_cells, self.tasks.dropoff_cells, table.target_index,
+                                       table.target_hop, table.target_dist)
+        if p[k.P_STATUS] != k.STATUS_DONE:
+            return False
+        # Write the end state back.
+        (self._cells, state, self.task_of, self.route_idx, self.handling_until, self.hold_until, self.parked_at,
+         self._moved, self._held_steps, lengths, new_route) = a.tolist()
+        self.state = [_STATES[s] for s in state]
+        width = self._width
+        for i in range(n):
+            if new_route[i]:
+                cells = _frozen(routes[i, : lengths[i]].copy())
+                rows, cols = divmod(cells, width)
+                self.route[i], self._rows[i], self._cols[i] = cells, rows.tolist(), cols.tolist()
+                self._route_rc[i] = None
+        self.assigned, self.delivery_time = assigned, delivery
+        rows_i, cols_j = np.nonzero(close)
+        self._contact = set(zip(rows_i.tolist(), cols_j.tolist()))
+        modes = k.MODES
+        self.events.extend([(u, i, j, modes[c]) for u, i, j, c in events[:num_events].tolist()])
+        (self.substep, self._boundary_done, self.traffic, self.contacts, self.num_delivered, self._num_unassigned,
+         queue_len, self.truncated) = (int(p[s]) for s in (k.P_SUBSTEP, k.P_BOUNDARY_DONE, k.P_TRAFFIC, k.P_CONTACTS,
+                                                           k.P_DELIVERED, k.P_UNASSIGNED, k.P_QUEUE_LEN,
+                                                           k.P_TRUNCATED))
+        self.truncated = bool(self.truncated)
+        self._queue = queue[:queue_len].tolist()
+        self.done = True
+        self._request = None
+        return True
 
     def std_choice(self) -> int:
         """STD's task for the pending request: the nearest pickup by grid steps, ties to the lowest id."""
