@@ -127,6 +127,7 @@ def run_std(p, radius2, a, routes, queue, close, assigned, delivery, pickup_cell
     events = np.empty((64, 4), np.int64)
     num_events = 0
     moved = np.zeros(n, np.bool_)
+    steps = np.zeros(n, np.int64)
     u = p[P_SUBSTEP]
     while True:
         t = u // speed
@@ -202,8 +203,10 @@ def run_std(p, radius2, a, routes, queue, close, assigned, delivery, pickup_cell
                                    target_hop, target_dist):
                         p[P_STATUS] = STATUS_FALLBACK
                         return events, num_events
-        # One motion sub-step of step t; if nobody can move, a jump to the next boundary at which something
-        # changes (an arrival, the end of a handling or a hold, the cap): nothing happens before it.
+        # Motion in step t. Nobody can move: a jump to the next boundary at which something changes (an
+        # arrival, the end of a handling or a hold, the cap); nothing happens before it. No pair with a mover
+        # can come within the radius in the rest of the step (each coordinate gap shrinks by at most the
+        # cells the two move): the rest of the step at once. Otherwise one sub-step.
         any_moved = False
         horizon = max_steps
         for i in range(n):
@@ -215,9 +218,6 @@ def run_std(p, radius2, a, routes, queue, close, assigned, delivery, pickup_cell
                 elif a[HOLD, i] > t:
                     change = a[HOLD, i]
                 else:
-                    a[CELL, i] = routes[i, a[IDX, i]]
-                    a[IDX, i] += 1
-                    a[MOVED, i] += 1
                     moved[i] = True
                     any_moved = True
                     continue
@@ -230,6 +230,43 @@ def run_std(p, radius2, a, routes, queue, close, assigned, delivery, pickup_cell
         if not any_moved:
             u = (horizon if horizon > t + 1 else t + 1) * speed
             continue
+        rest = (t + 1) * speed - u
+        for i in range(n):
+            steps[i] = 0
+            if moved[i]:
+                left = a[LENGTH, i] - a[IDX, i]
+                steps[i] = rest if rest < left else left
+        far = True
+        for i in range(n):
+            ri = a[CELL, i] // width
+            ci = a[CELL, i] - ri * width
+            for j in range(i + 1, n):
+                e = steps[i] + steps[j]
+                if e == 0:
+                    continue
+                rj = a[CELL, j] // width
+                gap_r = abs(ri - rj) - e
+                gap_c = abs(ci - (a[CELL, j] - rj * width)) - e
+                gap_r = gap_r if gap_r > 0 else 0
+                gap_c = gap_c if gap_c > 0 else 0
+                if gap_r * gap_r + gap_c * gap_c < radius2:
+                    far = False
+                    break
+            if not far:
+                break
+        if far:
+            for i in range(n):
+                if steps[i]:
+                    a[IDX, i] += steps[i]
+                    a[CELL, i] = routes[i, a[IDX, i] - 1]
+                    a[MOVED, i] += steps[i]
+            u = (t + 1) * speed
+            continue
+        for i in range(n):
+            if moved[i]:
+                a[CELL, i] = routes[i, a[IDX, i]]
+                a[IDX, i] += 1
+                a[MOVED, i] += 1
         u += 1
         counted = 0
         involved = 0
