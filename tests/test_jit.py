@@ -61,6 +61,7 @@ def test_the_switch(monkeypatch):
 
 def test_the_compiled_path_runs_when_on(monkeypatch):
     """On: the kernel runs (a spy sees it); off: it does not."""
+    monkeypatch.setenv("WAREHOUSE_MARL_JIT", "1")
     kernel = sim_module.compiled_kernel()
     calls = []
 

@@ -128,8 +128,10 @@ class RouteTable:
     ``table.distance(src, goal)`` is one array lookup; ``table.route(src, goal)``
     follows the next-hop table; ``table.distances(goals, sources)`` works on any
     map. On a small map (``dense``) shelf and dock locations are precomputed in
-    one batch at construction and stacked in ``target_dist``; on a large map
-    ``target_dist`` is ``None`` and fields are computed on first use and cached
+    one batch at construction and stacked in ``target_dist`` (their next hops in
+    ``target_hop``, the longest of those routes in ``max_target_distance``: the
+    compiled ``run_std`` walks them); on a large map ``target_dist`` and
+    ``target_hop`` are ``None`` and fields are computed on first use and cached
     within the budget.
 
     Args:
