@@ -128,8 +128,10 @@ class RouteTable:
     ``table.distance(src, goal)`` is one array lookup; ``table.route(src, goal)``
     follows the next-hop table; ``table.distances(goals, sources)`` works on any
     map. On a small map (``dense``) shelf and dock locations are precomputed in
-    one batch at construction and stacked in ``target_dist``; on a large map
-    ``target_dist`` is ``None`` and fields are computed on first use and cached
+    one batch at construction and stacked in ``target_dist`` (their next hops in
+    ``target_hop``, the longest of those routes in ``max_target_distance``: the
+    compiled ``run_std`` walks them); on a large map ``target_dist`` and
+    ``target_hop`` are ``None`` and fields are computed on first use and cached
     within the budget.
 
     Args:
@@ -167,7 +169,8 @@ class RouteTable:
             self._dist: dict[int, np.ndarray] = {}
             self._hop: dict[int, np.ndarray] = {}
             self.target_index = _frozen(np.full(wmap.num_cells, -1, dtype=np.int32))
-            self.target_dist = None
+            self.target_dist = self.target_hop = None
+            self.max_target_distance = -1
             return
         dist, hop = bfs_fields(wmap, targets)
         # Read-only before any view is taken, so the per-goal views handed out are read-only too:
@@ -182,6 +185,8 @@ class RouteTable:
         target_index.setflags(write=False)
         self.target_index = target_index
         self.target_dist = dist  # (num_targets, num_cells) int32
+        self.target_hop = hop  # (num_targets, num_cells) int32 next hops, rows as in target_dist
+        self.max_target_distance = int(dist.max())  # the longest route to a shelf or dock (-1: none)
         self._pinned = len(self._dist)  # the dense table's fields are never evicted
 
     def field(self, goal: int) -> np.ndarray:
