@@ -133,6 +133,8 @@ def test_custom_tasks_outside_the_table_fall_back(monkeypatch):
     tasks.pickup_cells[0] = floor  # a copy: the frozen original is untouched
     make = lambda: Simulation(wmap, config, 3, tasks=tasks)  # noqa: E731
     assert run_std(make, True, monkeypatch) == run_std(make, False, monkeypatch)
+    # and both are STD: the same choices as the request-based rule, which measures the floor cell's distances
+    assert make().run_std().summary() == make().run(ShortestTravelDistance()).summary()
 
 
 @settings(max_examples=examples(300), **SETTINGS)

@@ -586,12 +586,12 @@ class Simulation:
         """STD's task for the pending request: the nearest pickup by grid steps, ties to the lowest id."""
         ids = np.flatnonzero(self.assigned < 0)
         table = self.route_table
-        if table.dense:  # one gather from the dense table (pickups are shelf or dock locations: all in it)
-            rows = self._pickup_rows
-            if rows is None:
-                rows = self._pickup_rows = table.target_index[self.tasks.pickup_cells]
+        rows = self._pickup_rows
+        if rows is None and table.dense:
+            rows = self._pickup_rows = table.target_index[self.tasks.pickup_cells]
+        if rows is not None and rows.min() >= 0:  # one gather from the dense table (every pickup is a target in it)
             dist = table.target_dist[rows[ids], self._cells[self._queue[0]]]
-        else:
+        else:  # a sparse table, or a custom task's pickup off the shelf and dock cells
             dist = table.distances(self.tasks.pickup_cells[ids], self._cells[self._queue[0]])
         return int(ids[dist.argmin()])
 
