@@ -675,6 +675,8 @@ class _Worker:
     t: int = -1
     amr: int = -1
     finished: bool = False  # sent the stop message
+    booted: bool = False  # sent "booted" (accepted once)
+    ready: bool = False  # imported the file: can take a replication
 
 
 def _kill_group(process) -> None:
@@ -707,6 +709,308 @@ def _write_copy(data: bytes, folder: Path, name: str) -> Path:
     return path
 
 
+class PolicyHarness:
+    """The parent's side of a sandboxed run: contained workers that hold the policy; the simulation, the measures
+    and the clock here.
+
+    :func:`run_policy_file` makes one, runs every replication through it and closes it. The Ray backend
+    (:mod:`warehouse_marl.evaluation.backends`) keeps one per Ray actor and runs one replication per Ray task
+    through it, so a worker's start (a fresh interpreter, the maps, the route tables, the file's import) is paid
+    once per actor, not once per replication. Either way it is the same code: the same containment, the same
+    wire, the same checks of every choice and the same clock.
+
+    Args:
+        policy_name: The file name the workers' copies get (and the messages name).
+        policy_bytes: The file's bytes, read once by the caller: hashed here, and what every worker runs.
+        weights_name: The weights file's name, ``None`` without one.
+        weights_bytes: Its bytes.
+        scenarios: The scenarios (registered or custom) whose maps the workers load; jobs name them by index.
+        workers: Worker processes to start, ``>= 1``.
+        limits: Time limits, measured by this process's clock and enforced by killing the worker.
+        memory_limit: Each worker's address-space limit in bytes (``RLIMIT_AS``), ``None`` for none.
+
+    Attributes:
+        policy_sha256: The sha256 of ``policy_bytes``.
+        weights_sha256: The sha256 of ``weights_bytes``, ``None`` without weights.
+        start: This process's ``time.monotonic()`` when the harness was made (the total limit counts from it).
+    """
+
+    def __init__(
+        self,
+        policy_name: str,
+        policy_bytes: bytes,
+        weights_name: str | None,
+        weights_bytes: bytes | None,
+        scenarios: Sequence[Scenario],
+        workers: int = 1,
+        limits: Limits = Limits(),
+        memory_limit: int | None = DEFAULT_MEMORY_LIMIT,
+    ) -> None:
+        if workers < 1:
+            raise ValueError(f"workers must be >= 1, got {workers}")
+        if memory_limit is not None and memory_limit <= 0:
+            raise ValueError(f"memory_limit must be > 0 bytes or None, got {memory_limit}")
+        if (weights_name is None) != (weights_bytes is None):
+            raise ValueError("weights_name and weights_bytes go together")
+        self.name = policy_name
+        self.scenarios = list(scenarios)
+        self.limits = limits
+        self.memory_limit = memory_limit
+        self.policy_sha256 = hashlib.sha256(policy_bytes).hexdigest()
+        self.weights_sha256 = None if weights_bytes is None else hashlib.sha256(weights_bytes).hexdigest()
+        self.start = time.monotonic()
+        self._pool: list[_Worker] = []
+        self._logs: list[Path] = []
+        self._rejected = False
+        self._closed = False
+        self._scratch = Path(tempfile.mkdtemp(prefix="warehouse-marl-submit-"))
+        ctx = multiprocessing.get_context("spawn")
+        try:
+            for i in range(workers):
+                home = self._scratch / f"worker-{i}"
+                copy = _write_copy(policy_bytes, home / "policy", policy_name)
+                weights_copy = None if weights_bytes is None else str(
+                    _write_copy(weights_bytes, home / "weights", weights_name))
+                workdir = home / "cwd"
+                workdir.mkdir()
+                self._logs.append(self._scratch / f"worker-{i}.log")
+                parent_conn, child_conn = ctx.Pipe()
+                process = ctx.Process(
+                    target=_worker_main,
+                    args=(child_conn, str(copy), weights_copy, self.scenarios, str(workdir), str(self._logs[-1]),
+                          memory_limit),
+                    daemon=True,
+                )
+                process.start()
+                child_conn.close()  # so the parent sees EOF when the worker dies
+                self._pool.append(_Worker(process, parent_conn))
+        except BaseException:
+            self.close()
+            raise
+
+    @property
+    def alive(self) -> bool:
+        """Whether more replications can be run (not closed, nothing rejected)."""
+        return not (self._closed or self._rejected)
+
+    def run(
+        self,
+        jobs: Sequence[tuple[int, int]],
+        progress: bool = False,
+        label: str = "replications",
+        stop_when_done: bool = False,
+    ) -> tuple[list[dict], list[bool]]:
+        """Run replications through the workers, each worker one at a time, as they come free.
+
+        Args:
+            jobs: ``(scenario index, seed)`` pairs.
+            progress: Show a tqdm progress bar on stderr.
+            label: Its description.
+            stop_when_done: Tell each worker to exit once no job is left for it (the last run of a harness);
+                otherwise the workers wait, idle and off the clock, for the next :meth:`run`.
+
+        Returns:
+            ``(rows, truncated flags)`` in the order of ``jobs``: ``{"seed", "traffic", "distance", "makespan",
+            "mft", "forks", "decisions"}`` as :func:`warehouse_marl.evaluation.run_replication` gives them.
+
+        Raises:
+            SubmissionRejected: The policy failed; every worker and its children have been stopped and the
+                harness can run nothing more.
+            RuntimeError: The harness was closed, or an earlier run was rejected.
+        """
+        if not self.alive:
+            raise RuntimeError("this policy harness was closed or has rejected the policy; make a new one")
+        scenarios, limits, name, pool = self.scenarios, self.limits, self.name, self._pool
+        jobs = [(int(k), int(seed)) for k, seed in jobs]
+        rows: list = [None] * len(jobs)
+        flags: list = [False] * len(jobs)
+        queue = deque(range(len(jobs)))
+
+        def job_where(worker: _Worker) -> str:
+            if worker.job is None:
+                return "while importing the file (before any replication)" if worker.phase == PHASE_IMPORT \
+                    else "while starting"
+            _, k, seed = worker.job
+            return where(scenarios[k].id, seed, worker.decision, worker.t, worker.amr, worker.phase or PHASE_DECIDE)
+
+        def reject(worker: _Worker, what: str) -> SubmissionRejected:
+            return SubmissionRejected(f"{name}: {job_where(worker)}: {_cut(what)}")
+
+        def send(worker: _Worker, message, phase: int) -> None:
+            data = _dumps_request(message)
+            worker.phase, worker.started = phase, time.monotonic()
+            try:
+                worker.conn.send_bytes(data)
+            except OSError:  # the worker died just now: its pipe reports EOF at the next wait, with the details
+                pass
+
+        def give_job(worker: _Worker) -> None:
+            if queue:
+                job_id = queue.popleft()
+                k, seed = jobs[job_id]
+                sim = scenarios[k].simulation(seed)
+                worker.job, worker.sim = (job_id, k, seed), sim
+                worker.decision, worker.forks = 1, 0
+                request = sim.request  # every replication asks at t = 0; the worker answers after make and reset
+                worker.t, worker.amr = int(request.time), int(request.amr)
+                send(worker, ("start", seed, sim.policy_seed, request), PHASE_MAKE)
+            elif stop_when_done:
+                worker.job, worker.sim, worker.finished = None, None, True
+                send(worker, None, PHASE_IDLE)
+            else:  # idle until the next run: off the clock (phase idle), ready for a "start"
+                worker.job, worker.sim, worker.phase = None, None, PHASE_IDLE
+
+        def next_request(worker: _Worker) -> bool:
+            """Send the next request; ``False`` when the replication is over."""
+            request = worker.sim.request
+            if request is None:
+                return False
+            worker.decision += 1
+            worker.t, worker.amr = int(request.time), int(request.amr)
+            send(worker, ("decide", request), PHASE_DECIDE)
+            return True
+
+        def handle(worker: _Worker, message) -> bool:
+            """Act on one message; ``True`` when a replication finished."""
+            if not isinstance(message, tuple) or not message or not isinstance(message[0], str):
+                raise reject(worker, f"the worker sent a malformed message {short_repr(message)}")
+            kind = message[0]
+            if kind == "error" and len(message) == 2:
+                raise reject(worker, str(message[1])) if worker.job is not None or worker.phase != PHASE_IMPORT \
+                    else SubmissionRejected(_cut(str(message[1])))
+            if kind == "booted" and worker.phase == PHASE_IDLE and worker.job is None and not worker.finished \
+                    and not worker.booted:
+                worker.booted = True
+                worker.phase, worker.started = PHASE_IMPORT, time.monotonic()
+                return False
+            if kind != _EXPECTED.get(worker.phase):
+                raise reject(worker, f"the worker sent an unexpected message {short_repr(kind)}")
+            if kind == "ready":
+                worker.phase, worker.ready = PHASE_IDLE, True
+                give_job(worker)
+                return False
+            if kind in ("made", "reset"):  # the worker goes on by itself: the next call's clock starts now
+                has_reset = kind == "made" and len(message) == 2 and message[1] is True
+                worker.phase, worker.started = (PHASE_RESET if has_reset else PHASE_DECIDE), time.monotonic()
+                return False
+            if kind == "choice":
+                if len(message) != 4 or type(message[3]) is not int or message[3] < 0 \
+                        or not isinstance(message[2], str):
+                    raise reject(worker, f"the worker sent a malformed choice {short_repr(message)}")
+                _, plain, text, forks = message
+                worker.forks += forks
+                try:
+                    choice = choice_from_plain(plain)
+                except ValueError:
+                    raise reject(worker, f"the worker sent a malformed choice {short_repr(plain)}") from None
+                try:
+                    worker.sim.dispatch(choice)
+                except InvalidDecision as exc:
+                    raise reject(worker, f"the policy returned {_cut(text, _REPR_LIMIT + 40)}, which is not a "
+                                         f"valid choice: {_cut(exc)}") from None
+            if next_request(worker):
+                return False
+            metrics = worker.sim.metrics()
+            job_id = worker.job[0]
+            rows[job_id] = {"seed": int(worker.job[2]), **metrics.summary(), "forks": worker.forks,
+                            "decisions": worker.decision}
+            flags[job_id] = bool(metrics.truncated)
+            worker.phase = PHASE_IDLE
+            give_job(worker)
+            return True
+
+        from tqdm import tqdm
+
+        try:
+            for worker in pool:  # workers left idle by an earlier run start now; the others on their "ready"
+                if worker.ready and worker.job is None and not worker.finished:
+                    give_job(worker)
+            with tqdm(total=len(jobs), desc=label, unit="rep", file=sys.stderr, disable=not progress,
+                      dynamic_ncols=True) as bar:
+                done = 0
+                while done < len(jobs):
+                    active = [w for w in pool if not w.finished]
+                    for conn in wait([w.conn for w in active], timeout=_POLL_S):
+                        worker = next(w for w in active if w.conn is conn)
+                        try:
+                            data = conn.recv_bytes()
+                        except (EOFError, OSError):
+                            worker.process.join(5)
+                            raise reject(worker, f"the worker process died (exit code {worker.process.exitcode}); "
+                                                 "did the policy exit or crash the interpreter?") from None
+                        try:
+                            message = _loads_plain(data)
+                        except Exception as exc:
+                            raise reject(worker, f"the worker sent a message that is not plain data: {exc}") \
+                                from None
+                        if handle(worker, message):
+                            done += 1
+                            bar.update(1)
+                    now = time.monotonic()
+                    for worker in pool:
+                        phase = worker.phase
+                        if phase and not worker.finished and now - worker.started > limits.for_phase(phase):
+                            _kill_group(worker.process)
+                            raise reject(worker, f"{_PHASE_WORDS[phase]} ran past its time limit of "
+                                                 f"{limits.for_phase(phase):g} s; the worker was stopped")
+                    if now - self.start > limits.total_s:
+                        raise SubmissionRejected(
+                            f"{name}: the run passed its total time limit of {limits.total_s:g} s after "
+                            f"{done} of {len(jobs)} replications; stopped"
+                        )
+        except SubmissionRejected as exc:
+            self._rejected = True
+            for worker in pool:
+                _kill_group(worker.process)
+            kept = _keep_log(self._logs)
+            if kept is not None:
+                raise SubmissionRejected(f"{exc} (the policy's output: {kept})") from None
+            raise
+        except BaseException:  # Ctrl-C, or our own error: the workers are in an unknown state, stop them
+            self._rejected = True
+            for worker in pool:
+                _kill_group(worker.process)
+            raise
+        return rows, flags
+
+    def close(self) -> None:
+        """Stop every worker (a clean exit first where one was told to stop) and remove the scratch folder."""
+        if self._closed:
+            return
+        self._closed = True
+        for worker in self._pool:
+            if worker.finished and worker.job is None and not self._rejected:
+                worker.process.join(2)  # a clean exit first
+            _kill_group(worker.process)  # then whatever it left behind
+            worker.process.join(5)
+            worker.conn.close()
+        shutil.rmtree(self._scratch, ignore_errors=True)
+
+    def __enter__(self) -> "PolicyHarness":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def read_policy_files(policy_file: str | Path, weights_path: str | Path | None = None
+                      ) -> tuple[Path, bytes, Path | None, bytes | None]:
+    """The policy file (checked: :func:`check_policy_path`) and the weights, each read once.
+
+    Returns:
+        ``(policy path, its bytes, weights path or None, its bytes or None)``: hashed and run are these bytes.
+
+    Raises:
+        ValueError: A bad policy path (the message names it).
+        OSError: A file that cannot be read.
+    """
+    path = check_policy_path(policy_file)
+    policy_bytes = path.read_bytes()  # read once: hashed and run are the same bytes
+    weights = None if weights_path is None else Path(weights_path).resolve()
+    weights_bytes = None if weights is None else weights.read_bytes()
+    return path, policy_bytes, weights, weights_bytes
+
+
 def run_policy_file(
     policy_file: str | Path,
     scenarios: Sequence[Scenario],
@@ -724,7 +1028,8 @@ def run_policy_file(
     worker holds only the policy and answers one request at a time. The file
     and the weights are read and hashed once, before the run, and each worker
     runs its own copy of those bytes from a scratch folder (so a file that
-    changes itself, or the original, changes nothing).
+    changes itself, or the original, changes nothing). The parent's side is a
+    :class:`PolicyHarness`.
 
     Args:
         policy_file: The ``.py`` file defining ``make_policy(weights_path)``.
@@ -744,199 +1049,36 @@ def run_policy_file(
         ValueError: Bad arguments (missing file, ``workers < 1``, unequal lengths).
         SubmissionRejected: The policy failed; every worker and its children have been stopped.
     """
-    path = check_policy_path(policy_file)
+    check_policy_path(policy_file)
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     if memory_limit is not None and memory_limit <= 0:
         raise ValueError(f"memory_limit must be > 0 bytes or None, got {memory_limit}")
     if len(seeds) != len(scenarios) or not scenarios or not all(len(s) for s in seeds):
         raise ValueError(f"need one non-empty seed list per scenario, got {len(seeds)} for {len(scenarios)} scenarios")
-    policy_bytes = path.read_bytes()  # read once: hashed and run are the same bytes
-    weights = None if weights_path is None else Path(weights_path).resolve()
-    weights_bytes = None if weights is None else weights.read_bytes()
-    policy_sha = hashlib.sha256(policy_bytes).hexdigest()
-    weights_sha = None if weights_bytes is None else hashlib.sha256(weights_bytes).hexdigest()
+    path, policy_bytes, weights, weights_bytes = read_policy_files(policy_file, weights_path)
     scenarios = list(scenarios)
     for scenario in scenarios:
         scenario.load_map()  # a missing or changed map is our error, raised here (MapError), not the policy's
     jobs = [(k, int(seed)) for k, scenario_seeds in enumerate(seeds) for seed in scenario_seeds]
-    rows: list = [None] * len(jobs)
-    flags: list = [False] * len(jobs)
-    queue = deque(range(len(jobs)))
-    ctx = multiprocessing.get_context("spawn")
-    pool: list[_Worker] = []
-    scratch = Path(tempfile.mkdtemp(prefix="warehouse-marl-submit-"))
-    logs: list[Path] = []
-    rejected = False
-    start = time.monotonic()
-    name = path.name
-
-    def job_where(worker: _Worker) -> str:
-        if worker.job is None:
-            return "while importing the file (before any replication)" if worker.phase == PHASE_IMPORT \
-                else "while starting"
-        _, k, seed = worker.job
-        return where(scenarios[k].id, seed, worker.decision, worker.t, worker.amr, worker.phase or PHASE_DECIDE)
-
-    def reject(worker: _Worker, what: str) -> SubmissionRejected:
-        return SubmissionRejected(f"{name}: {job_where(worker)}: {_cut(what)}")
-
-    def send(worker: _Worker, message, phase: int) -> None:
-        data = _dumps_request(message)
-        worker.phase, worker.started = phase, time.monotonic()
-        try:
-            worker.conn.send_bytes(data)
-        except OSError:  # the worker died just now: its pipe reports EOF at the next wait, with the details
-            pass
-
-    def give_job(worker: _Worker) -> None:
-        if queue:
-            job_id = queue.popleft()
-            k, seed = jobs[job_id]
-            sim = scenarios[k].simulation(seed)
-            worker.job, worker.sim = (job_id, k, seed), sim
-            worker.decision, worker.forks = 1, 0
-            request = sim.request  # every replication asks at t = 0; the worker answers after make and reset
-            worker.t, worker.amr = int(request.time), int(request.amr)
-            send(worker, ("start", seed, sim.policy_seed, request), PHASE_MAKE)
-        else:
-            worker.job, worker.sim, worker.finished = None, None, True
-            send(worker, None, PHASE_IDLE)
-
-    def next_request(worker: _Worker) -> bool:
-        """Send the next request; ``False`` when the replication is over."""
-        request = worker.sim.request
-        if request is None:
-            return False
-        worker.decision += 1
-        worker.t, worker.amr = int(request.time), int(request.amr)
-        send(worker, ("decide", request), PHASE_DECIDE)
-        return True
-
-    def handle(worker: _Worker, message) -> bool:
-        """Act on one message; ``True`` when a replication finished."""
-        if not isinstance(message, tuple) or not message or not isinstance(message[0], str):
-            raise reject(worker, f"the worker sent a malformed message {short_repr(message)}")
-        kind = message[0]
-        if kind == "error" and len(message) == 2:
-            raise reject(worker, str(message[1])) if worker.job is not None or worker.phase != PHASE_IMPORT \
-                else SubmissionRejected(_cut(str(message[1])))
-        if kind == "booted" and worker.phase == PHASE_IDLE and worker.job is None and not worker.finished:
-            worker.phase, worker.started = PHASE_IMPORT, time.monotonic()
-            return False
-        if kind != _EXPECTED.get(worker.phase):
-            raise reject(worker, f"the worker sent an unexpected message {short_repr(kind)}")
-        if kind == "ready":
-            worker.phase = PHASE_IDLE
-            give_job(worker)
-            return False
-        if kind in ("made", "reset"):  # the worker goes on by itself: the next call's clock starts now
-            has_reset = kind == "made" and len(message) == 2 and message[1] is True
-            worker.phase, worker.started = (PHASE_RESET if has_reset else PHASE_DECIDE), time.monotonic()
-            return False
-        if kind == "choice":
-            if len(message) != 4 or type(message[3]) is not int or message[3] < 0 or not isinstance(message[2], str):
-                raise reject(worker, f"the worker sent a malformed choice {short_repr(message)}")
-            _, plain, text, forks = message
-            worker.forks += forks
-            try:
-                choice = choice_from_plain(plain)
-            except ValueError:
-                raise reject(worker, f"the worker sent a malformed choice {short_repr(plain)}") from None
-            try:
-                worker.sim.dispatch(choice)
-            except InvalidDecision as exc:
-                raise reject(worker, f"the policy returned {_cut(text, _REPR_LIMIT + 40)}, which is not a valid "
-                                     f"choice: {_cut(exc)}") from None
-        if next_request(worker):
-            return False
-        metrics = worker.sim.metrics()
-        job_id = worker.job[0]
-        rows[job_id] = {"seed": int(worker.job[2]), **metrics.summary(), "forks": worker.forks,
-                        "decisions": worker.decision}
-        flags[job_id] = bool(metrics.truncated)
-        worker.phase = PHASE_IDLE
-        give_job(worker)
-        return True
-
-    from tqdm import tqdm
-
+    harness = PolicyHarness(path.name, policy_bytes, None if weights is None else weights.name, weights_bytes,
+                            scenarios, min(workers, len(jobs)), limits, memory_limit)
     try:
-        for i in range(min(workers, len(jobs))):
-            home = scratch / f"worker-{i}"
-            copy = _write_copy(policy_bytes, home / "policy", path.name)
-            weights_copy = None if weights is None else str(_write_copy(weights_bytes, home / "weights", weights.name))
-            workdir = home / "cwd"
-            workdir.mkdir()
-            logs.append(scratch / f"worker-{i}.log")
-            parent_conn, child_conn = ctx.Pipe()
-            process = ctx.Process(
-                target=_worker_main,
-                args=(child_conn, str(copy), weights_copy, scenarios, str(workdir), str(logs[-1]), memory_limit),
-                daemon=True,
-            )
-            process.start()
-            child_conn.close()  # so the parent sees EOF when the worker dies
-            pool.append(_Worker(process, parent_conn))
-        with tqdm(total=len(jobs), desc=label, unit="rep", file=sys.stderr, disable=not progress,
-                  dynamic_ncols=True) as bar:
-            done = 0
-            while done < len(jobs):
-                active = [w for w in pool if not w.finished]
-                for conn in wait([w.conn for w in active], timeout=_POLL_S):
-                    worker = next(w for w in active if w.conn is conn)
-                    try:
-                        data = conn.recv_bytes()
-                    except (EOFError, OSError):
-                        worker.process.join(5)
-                        raise reject(worker, f"the worker process died (exit code {worker.process.exitcode}); did "
-                                             "the policy exit or crash the interpreter?") from None
-                    try:
-                        message = _loads_plain(data)
-                    except Exception as exc:
-                        raise reject(worker, f"the worker sent a message that is not plain data: {exc}") from None
-                    if handle(worker, message):
-                        done += 1
-                        bar.update(1)
-                now = time.monotonic()
-                for worker in pool:
-                    phase = worker.phase
-                    if phase and not worker.finished and now - worker.started > limits.for_phase(phase):
-                        _kill_group(worker.process)
-                        raise reject(worker, f"{_PHASE_WORDS[phase]} ran past its time limit of "
-                                             f"{limits.for_phase(phase):g} s; the worker was stopped")
-                if now - start > limits.total_s:
-                    raise SubmissionRejected(
-                        f"{name}: the run passed its total time limit of {limits.total_s:g} s after "
-                        f"{done} of {len(jobs)} replications; stopped"
-                    )
-    except SubmissionRejected as exc:
-        rejected = True
-        for worker in pool:
-            _kill_group(worker.process)
-        kept = _keep_log(logs)
-        if kept is not None:
-            raise SubmissionRejected(f"{exc} (the policy's output: {kept})") from None
-        raise
+        rows, flags = harness.run(jobs, progress, label, stop_when_done=True)
     finally:
-        for worker in pool:
-            if worker.finished and worker.job is None and not rejected:
-                worker.process.join(2)  # a clean exit first
-            _kill_group(worker.process)  # then whatever it left behind
-            worker.process.join(5)
-            worker.conn.close()
-        shutil.rmtree(scratch, ignore_errors=True)
+        harness.close()
     result_rows, truncated, i = [], [], 0
     for scenario_seeds in seeds:
         n = len(scenario_seeds)
         result_rows.append(rows[i : i + n])
         truncated.append(sum(flags[i : i + n]))
         i += n
-    return SandboxResult(result_rows, truncated, time.monotonic() - start, policy_sha, weights_sha)
+    return SandboxResult(result_rows, truncated, time.monotonic() - harness.start, harness.policy_sha256,
+                         harness.weights_sha256)
 
 
 __all__ = [
-    "DEFAULT_MEMORY_LIMIT", "FACTORY_NAME", "Limits", "SandboxResult", "SubmissionRejected", "check_policy_path",
-    "choice_from_plain", "describe_exception", "freeze_arrays", "load_policy_factory", "plain_choice",
-    "run_policy_file", "run_replication", "short_repr", "where",
+    "DEFAULT_MEMORY_LIMIT", "FACTORY_NAME", "Limits", "PolicyHarness", "SandboxResult", "SubmissionRejected",
+    "check_policy_path", "choice_from_plain", "describe_exception", "freeze_arrays", "load_policy_factory",
+    "plain_choice", "read_policy_files", "run_policy_file", "run_replication", "short_repr", "where",
 ]
