@@ -8,6 +8,7 @@ resolved, which happens once a subcommand runs.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 from typing import Callable
 
@@ -82,6 +83,77 @@ def _memory_size(text: str) -> int | None:
     if not math.isfinite(value) or value * scale < 64 * 1024**2:
         raise argparse.ArgumentTypeError(f"must be at least 64M, got {text}")
     return int(value * scale)
+
+
+_DEFAULT_MAX_RETRIES = 3  # warehouse_marl.evaluation.backends.DEFAULT_MAX_RETRIES (not imported: --help stays light)
+
+
+def add_backend_arguments(parser: argparse.ArgumentParser, what: str = "the replications") -> None:
+    """Add ``--backend``, ``--address`` and ``--max-retries`` (read back with :func:`backend_from_args`)."""
+    parser.add_argument(
+        "--backend",
+        choices=("process", "ray"),
+        default="process",
+        help=f"where {what} run: 'process', this machine's processes (--workers); 'ray', one Ray task per "
+        "scenario, policy and seed on a Ray cluster's CPUs (pip install \"warehouse-marl[ray]\"; see "
+        "docs/distributed.md); the results are identical (default: process)",
+    )
+    parser.add_argument(
+        "--address",
+        default=None,
+        metavar="ADDR",
+        help="with --backend ray: the cluster, as ray.init takes it: HEAD_IP:6379 from a node of the cluster, "
+        "ray://HEAD_IP:10001 (Ray Client) from outside it, 'auto' for the cluster this machine is in; default: "
+        "RAY_ADDRESS or a cluster started here with 'ray start', else a new local Ray instance",
+    )
+    parser.add_argument(
+        "--max-retries",
+        type=_non_negative_int,
+        default=None,
+        metavar="N",
+        help="with --backend ray: times a task whose worker process or node died is re-run; an exception of "
+        f"the code itself is reported at once, with its seed (default: {_DEFAULT_MAX_RETRIES})",
+    )
+
+
+def backend_from_args(args: argparse.Namespace):
+    """The :class:`~warehouse_marl.evaluation.backends.RayBackend` the arguments ask for, ``None`` for processes.
+
+    Raises:
+        UsageError: ``--address`` or ``--max-retries`` without ``--backend ray``, or ``--workers K`` (K > 1)
+            with it.
+    """
+    if args.backend != "ray":
+        for flag, value in (("--address", args.address), ("--max-retries", args.max_retries)):
+            if value is not None:
+                raise UsageError(f"{flag} needs --backend ray")
+        return None
+    if getattr(args, "workers", 1) != 1:
+        raise UsageError(f"--workers {args.workers} is for --backend process; --backend ray uses every CPU of "
+                         "the Ray cluster")
+    from warehouse_marl.evaluation.backends import RayBackend
+
+    retries = _DEFAULT_MAX_RETRIES if args.max_retries is None else args.max_retries
+    return RayBackend(args.address, retries)
+
+
+@contextlib.contextmanager
+def backend_session(backend):
+    """A Ray session for a subcommand's whole run (``backend`` a ``RayBackend``), or nothing (``None``).
+
+    One session serves every run inside (``submit`` runs STD and then the policy; ``bounds`` one run per
+    scenario), so Ray starts once.
+
+    Raises:
+        warehouse_marl.evaluation.backends.BackendError: Ray is missing or unreachable.
+    """
+    if backend is None:
+        yield None
+        return
+    from warehouse_marl.evaluation.backends import ray_session
+
+    with ray_session(backend) as ray:
+        yield ray
 
 
 def resolve_scenarios(spec: str) -> list[str]:

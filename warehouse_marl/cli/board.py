@@ -16,6 +16,9 @@ from warehouse_marl.cli._common import (
     _non_negative_int,
     _positive_int,
     _positive_seconds,
+    add_backend_arguments,
+    backend_from_args,
+    backend_session,
 )
 
 
@@ -75,8 +78,10 @@ def _add_submit_parser(sub) -> None:
         type=_positive_int,
         default=1,
         metavar="K",
-        help="worker processes for the policy (and for STD); the entry's numbers are identical for any K (default: 1)",
+        help="worker processes for the policy (and for STD), with --backend process; the entry's numbers are "
+        "identical for any K (default: 1)",
     )
+    add_backend_arguments(su, "the policy's and STD's replications")
     su.add_argument("--overwrite", action="store_true", help="replace an existing entry of the same name")
     su.add_argument(
         "--check",
@@ -153,7 +158,8 @@ def _add_leaderboard_parser(sub) -> None:
     )
     check.add_argument("--full", action="store_true", help="as --check-sample, with every seed of every entry")
     le.add_argument("--workers", type=_positive_int, default=1, metavar="K",
-                    help="worker processes for --check-sample and --full (default: 1)")
+                    help="worker processes for --check-sample and --full, with --backend process (default: 1)")
+    add_backend_arguments(le, "the re-runs of --check-sample and --full")
     le.set_defaults(handler=_cmd_leaderboard)
 
 
@@ -171,7 +177,9 @@ def _add_verify_parser(sub) -> None:
     ve.add_argument("entry", help="the entry's JSON file")
     ve.add_argument("--policy", required=True, metavar="FILE", help="the entry's policy file (.py)")
     ve.add_argument("--weights", default=None, metavar="FILE", help="the entry's weights file, if it has one")
-    ve.add_argument("--workers", type=_positive_int, default=1, metavar="K", help="worker processes (default: 1)")
+    ve.add_argument("--workers", type=_positive_int, default=1, metavar="K",
+                    help="worker processes, with --backend process (default: 1)")
+    add_backend_arguments(ve, "the re-run")
     ve.add_argument("--sample", type=_positive_int, default=None, metavar="N",
                     help="re-run only the first N seeds per scenario (quicker; STD's means are then not compared)")
     ve.add_argument("--no-progress", action="store_true", help="do not show the progress bar (on stderr)")
@@ -183,24 +191,29 @@ def _cmd_submit(args: argparse.Namespace) -> int:
     from warehouse_marl.core import MapError
     from warehouse_marl.evaluation import leaderboard as lb
     from warehouse_marl.evaluation import submission
+    from warehouse_marl.evaluation.backends import BackendError
     from warehouse_marl.evaluation.sandbox import Limits, SubmissionRejected
 
     where = f"{PROG} submit"
     limits = Limits(args.decision_timeout, args.setup_timeout, args.time_limit)
+    backend = backend_from_args(args)
     try:
         if args.name is not None:
             submission.validate_name(args.name)
         if args.check:
             blocks = submission.check(args.policy_file, args.weights, args.workers, limits, not args.no_progress,
-                                      memory_limit=args.memory_limit)
+                                      memory_limit=args.memory_limit, backend=backend)
             sys.stdout.write(submission.format_check(blocks))
             return EXIT_OK
         if args.name is None:
             raise UsageError("--name NAME is required (or pass --check for a quick validation that writes nothing)")
         result = submission.submit(
             args.policy_file, args.name, args.weights, args.leaderboard_dir, args.workers, args.overwrite, limits,
-            not args.no_progress, memory_limit=args.memory_limit,
+            not args.no_progress, memory_limit=args.memory_limit, backend=backend,
         )
+    except BackendError as exc:
+        print(f"{where}: error: {exc}; nothing was written", file=sys.stderr)
+        return EXIT_FAILURE
     except submission.SubmissionError as exc:
         raise UsageError(str(exc)) from None
     except SubmissionRejected as exc:
@@ -229,7 +242,9 @@ def _cmd_submit(args: argparse.Namespace) -> int:
 def _cmd_leaderboard(args: argparse.Namespace) -> int:
     # Imported when the subcommand runs, not with the parser: keeps `warehouse-marl --help` fast.
     from warehouse_marl.evaluation import leaderboard as lb
+    from warehouse_marl.evaluation.backends import BackendError
 
+    backend = backend_from_args(args)
     folder = Path(args.leaderboard_dir)
     if not folder.is_dir():  # a typo must not read as an empty leaderboard
         what = "is not a folder" if folder.exists() else "no such folder"
@@ -238,13 +253,15 @@ def _cmd_leaderboard(args: argparse.Namespace) -> int:
         entries = lb.load_entries(args.leaderboard_dir)
         text = lb.render_markdown(entries) if args.markdown else lb.render_text(entries)  # reads the bounds file
         if args.check_sample is not None or args.full:
-            if not _check_board(folder, entries, None if args.full else args.check_sample, args.workers):
+            with backend_session(backend):
+                same = _check_board(folder, entries, None if args.full else args.check_sample, args.workers, backend)
+            if not same:
                 print(f"{PROG} leaderboard: error: entries differ from the current simulator (above); nothing was "
                       "written", file=sys.stderr)
                 return EXIT_FAILURE
         if args.write:
             written = lb.regenerate(args.leaderboard_dir, entries)
-    except (lb.EntryError, lb.LeaderboardError) as exc:
+    except (lb.EntryError, lb.LeaderboardError, BackendError) as exc:
         print(f"{PROG} leaderboard: error: {exc}", file=sys.stderr)
         return EXIT_FAILURE
     sys.stdout.write(text)
@@ -253,8 +270,10 @@ def _cmd_leaderboard(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _check_board(folder: Path, entries: list[dict], sample: int | None, workers: int) -> bool:
+def _check_board(folder: Path, entries: list[dict], sample: int | None, workers: int, backend=None) -> bool:
     """``leaderboard --check-sample N`` / ``--full``: STD's means now, and a re-run of each entry found in baselines/.
+
+    ``backend``: ``None`` for ``workers`` processes, or a ``RayBackend`` (in an open session).
 
     Prints each difference and each entry that could not be re-run on stderr; ``True`` when nothing differs.
     """
@@ -263,7 +282,7 @@ def _check_board(folder: Path, entries: list[dict], sample: int | None, workers:
 
     ok = True
     if entries:  # STD's means on the official seeds: one STD for every entry, so one run checks the baseline
-        std = list(_std_differences(entries, workers))
+        std = list(_std_differences(entries, workers, backend))
         for d in std:
             print(f"{PROG} leaderboard: STD now differs from the entries: {d}", file=sys.stderr)
         ok = not std
@@ -274,7 +293,7 @@ def _check_board(folder: Path, entries: list[dict], sample: int | None, workers:
                   "entry's sha256)", file=sys.stderr)
             continue
         try:
-            result = submission.rescore(entry, files[0], files[1], workers, sample)
+            result = submission.rescore(entry, files[0], files[1], workers, sample, backend=backend)
         except SubmissionRejected as exc:
             print(f"{PROG} leaderboard: {entry['name']}: rejected when re-run: {exc}", file=sys.stderr)
             ok = False
@@ -287,7 +306,7 @@ def _check_board(folder: Path, entries: list[dict], sample: int | None, workers:
     return ok
 
 
-def _std_differences(entries: list[dict], workers: int):
+def _std_differences(entries: list[dict], workers: int, backend=None):
     from warehouse_marl.core.scenarios import get_scenario
     from warehouse_marl.evaluation import submission
     from warehouse_marl.evaluation.runner import MEASURES
@@ -295,7 +314,8 @@ def _std_differences(entries: list[dict], workers: int):
 
     first = entries[0]
     sids = list(first["scenarios"])
-    rows = submission._std_rows([get_scenario(sid) for sid in sids], "official", first["replications"], workers)
+    rows = submission._std_rows([get_scenario(sid) for sid in sids], "official", first["replications"], workers,
+                                backend)
     for sid, std in zip(sids, rows):
         for m in MEASURES:
             values = [r[m] for r in std]
@@ -309,16 +329,18 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     # Imported when the subcommand runs, not with the parser: keeps `warehouse-marl --help` fast.
     from warehouse_marl.evaluation import leaderboard as lb
     from warehouse_marl.evaluation import submission
+    from warehouse_marl.evaluation.backends import BackendError
     from warehouse_marl.evaluation.sandbox import SubmissionRejected
 
     where = f"{PROG} verify"
+    backend = backend_from_args(args)
     try:
         entry = lb.load_entry(args.entry)
         result = submission.rescore(entry, args.policy, args.weights, args.workers, args.sample,
-                                    not args.no_progress)
+                                    not args.no_progress, backend=backend)
     except submission.SubmissionError as exc:
         raise UsageError(str(exc)) from None
-    except (lb.EntryError, OSError) as exc:
+    except (lb.EntryError, OSError, BackendError) as exc:
         print(f"{where}: error: {exc}", file=sys.stderr)
         return EXIT_FAILURE
     except SubmissionRejected as exc:

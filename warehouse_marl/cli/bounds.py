@@ -13,6 +13,9 @@ from warehouse_marl.cli._common import (
     UsageError,
     _positive_int,
     _positive_seconds,
+    add_backend_arguments,
+    backend_from_args,
+    backend_session,
     resolve_scenarios,
 )
 
@@ -38,7 +41,8 @@ def add_parser(sub) -> None:
                     help="solver seconds per seed; a seed not solved in time keeps the best proven bound "
                     "(default: 60)")
     bo.add_argument("--workers", type=_positive_int, default=1, metavar="K",
-                    help="worker processes; the rows are identical for any K (default: 1)")
+                    help="worker processes, with --backend process; the rows are identical for any K (default: 1)")
+    add_backend_arguments(bo, "the seeds' solves")
     bo.add_argument("--write", action="store_true",
                     help="merge the rows into the shipped bounds file (maps/bounds.json), atomically")
     bo.add_argument("--json", action="store_true", help="print the rows as JSON instead of tables")
@@ -51,8 +55,10 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
     from warehouse_marl.core import MapError
     from warehouse_marl.core.scenarios import get_scenario
     from warehouse_marl.evaluation import seeds_for
+    from warehouse_marl.evaluation.backends import BackendError, ReplicationFailed
     from warehouse_marl.evaluation.bounds import bounds_path, compute_bounds, write_bounds
 
+    backend = backend_from_args(args)
     scenarios = [get_scenario(sid) for sid in resolve_scenarios(args.scenario)]
     try:
         seeds = {s.id: seeds_for(s.id, args.seed_set, args.replications) for s in scenarios}
@@ -64,9 +70,15 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
         print(f"{PROG} bounds: error: {exc}", file=sys.stderr)
         return EXIT_FAILURE
     solver = {"name": "subset-dp (warehouse_marl.core.mission.solve)", "time_limit_s": args.time_limit}
+    try:
+        with backend_session(backend):
+            computed = [compute_bounds(s, seeds[s.id], args.time_limit, args.workers, not args.no_progress, backend)
+                        for s in scenarios]
+    except (BackendError, ReplicationFailed) as exc:
+        print(f"{PROG} bounds: error: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
     results, lines = {}, []
-    for scenario in scenarios:
-        rows = compute_bounds(scenario, seeds[scenario.id], args.time_limit, args.workers, not args.no_progress)
+    for scenario, rows in zip(scenarios, computed):
         std = [scenario.simulation(seed).run_std().makespan for seed in seeds[scenario.id]]
         for row, makespan in zip(rows, std):
             row["std_makespan"] = int(makespan)

@@ -14,6 +14,9 @@ from warehouse_marl.cli._common import (
     PROG,
     UsageError,
     _positive_int,
+    add_backend_arguments,
+    backend_from_args,
+    backend_session,
     resolve_policies,
     resolve_scenarios,
 )
@@ -71,8 +74,9 @@ def add_parsers(sub) -> None:
         type=_positive_int,
         default=1,
         metavar="K",
-        help="worker processes; results are identical for any K (default: 1)",
+        help="worker processes (with --backend process); results are identical for any K (default: 1)",
     )
+    add_backend_arguments(ev)
     ev.add_argument(
         "--json",
         action="store_true",
@@ -96,8 +100,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     # Imported when the subcommand runs, not with the parser: keeps `warehouse-marl --help` fast.
     from warehouse_marl.core import MapError
     from warehouse_marl.evaluation import all_seeds, evaluate
+    from warehouse_marl.evaluation.backends import BackendError, ReplicationFailed
     from warehouse_marl.evaluation.runner import attach_lower_bounds
 
+    backend = backend_from_args(args)
     scenarios = resolve_scenarios(args.scenario)
     policies = resolve_policies(args.policy)
     for sid in scenarios:
@@ -108,12 +114,13 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                 f"seed set of {sid}; valid: 1..{available}"
             )
     try:
-        with warnings.catch_warnings(record=True) as caught:
+        with backend_session(backend), warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             results = evaluate(
-                scenarios, policies, args.replications, args.seed_set, args.workers, progress=not args.no_progress
+                scenarios, policies, args.replications, args.seed_set, args.workers, progress=not args.no_progress,
+                backend=backend or "process",
             )
-    except MapError as exc:
+    except (MapError, BackendError, ReplicationFailed) as exc:
         print(f"{PROG} evaluate: error: {exc}", file=sys.stderr)
         return EXIT_FAILURE
     for warning in caught:

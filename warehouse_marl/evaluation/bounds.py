@@ -105,14 +105,26 @@ def _seed_bound_job(args) -> dict:
     return seed_bound(*args)
 
 
-def compute_bounds(scenario: Scenario, seeds, time_limit_s: float, workers: int = 1, progress: bool = True) -> list[dict]:
-    """:func:`seed_bound` for every seed, in order, over ``workers`` processes, with a progress bar on stderr."""
+def compute_bounds(scenario: Scenario, seeds, time_limit_s: float, workers: int = 1, progress: bool = True,
+                   backend=None) -> list[dict]:
+    """:func:`seed_bound` for every seed, in order, over ``workers`` processes, with a progress bar on stderr.
+
+    ``backend``: ``None`` or ``"process"`` (``workers`` processes), or ``"ray"`` / a
+    :class:`~warehouse_marl.evaluation.backends.RayBackend`: one Ray task per seed (``workers`` not used).
+    """
     import concurrent.futures
     import sys
 
     from tqdm import tqdm
 
+    from warehouse_marl.evaluation import backends
+
     jobs = [(scenario, int(s), time_limit_s) for s in seeds]
+    ray_backend = backends.resolve_backend(backend)
+    if ray_backend is not None:
+        labels = [(scenario.id, "bounds solver", s) for _, s, _ in jobs]
+        return backends.run_tasks(ray_backend, seed_bound, jobs, labels, progress, desc=f"bounds {scenario.id}",
+                                  unit="seed")
     with tqdm(total=len(jobs), desc=f"bounds {scenario.id}", unit="seed", file=sys.stderr, disable=not progress,
               dynamic_ncols=True) as bar:
         if workers == 1:

@@ -1,10 +1,12 @@
 """Run replications of (scenario, policy, seed) and collect the paper's measures.
 
 :func:`evaluate` runs every policy on the same seeds of each scenario (paired
-replications), optionally over several worker processes, and returns plain
-dicts and lists, ready for ``json.dumps``. Results are ordered by seed and do
-not depend on the number of workers: a replication is a pure function of
-(scenario, policy, seed), and each gets a fresh policy instance.
+replications), optionally over several worker processes or on a Ray cluster
+(``backend="ray"``, :mod:`warehouse_marl.evaluation.backends`), and returns
+plain dicts and lists, ready for ``json.dumps``. Results are ordered by seed
+and do not depend on the number of workers or on the backend: a replication is
+a pure function of (scenario, policy, seed), and each starts from a fresh
+policy (a new instance, or one reused after its ``reset``).
 
 Every replication also records its **look-ahead**: the forks of the simulator
 (:func:`warehouse_marl.core.fork_count`) made inside the policy's calls, and
@@ -26,8 +28,10 @@ from typing import Iterable, Sequence
 
 from warehouse_marl import policies as _policies
 from warehouse_marl.core import fork_count
+from warehouse_marl.policies import registry as _registry
 from warehouse_marl.core.scenarios import Scenario, get_scenario, scenario_ids
 from warehouse_marl.core.seeds import seeds_for
+from warehouse_marl.evaluation import backends as _backends
 from warehouse_marl.evaluation import bounds as _bounds
 from warehouse_marl.evaluation.stats import summarize
 
@@ -109,6 +113,23 @@ def _run_chunk(scenario: Scenario, policy_name: str, seeds: Sequence[int]) -> li
     return [run_replication(scenario, policy_name, seed, policy) for seed in seeds]
 
 
+def _replication_task(scenario: Scenario, policy_name: str, entry: tuple, seed: int) -> tuple[dict, bool]:
+    """One replication as a Ray task (:func:`warehouse_marl.evaluation.backends.run_tasks`).
+
+    ``entry`` is the driver's registration of the policy
+    (:func:`warehouse_marl.policies.registry.policy_entry`); it is registered on this node where the node's own
+    registry differs, so a policy registered at run time on the driver is the same policy here.
+    """
+    try:
+        same = _registry.policy_entry(policy_name) == entry
+    except KeyError:
+        same = False
+    if not same:
+        factory, kwargs = entry
+        _registry.register_policy(policy_name, factory, **kwargs)
+    return run_replication(scenario, policy_name, seed)
+
+
 def _resolve(scenario: str | Scenario) -> Scenario:
     return scenario if isinstance(scenario, Scenario) else get_scenario(scenario)
 
@@ -125,6 +146,7 @@ def evaluate(
     seed_set: str = "official",
     workers: int = 1,
     progress: bool = True,
+    backend: str | _backends.RayBackend = "process",
 ) -> list[dict]:
     """Run each policy on the first ``replications`` seeds of each scenario's seed set.
 
@@ -139,6 +161,10 @@ def evaluate(
             start by the platform's default method; a policy registered at run
             time (not on import of its module) is only seen by forked workers.
         progress: Show a tqdm progress bar on stderr.
+        backend: ``"process"``: this process or a pool of ``workers`` processes. ``"ray"`` or a
+            :class:`~warehouse_marl.evaluation.backends.RayBackend` (its cluster address and retries): one Ray
+            task per (scenario, policy, seed) on every CPU of the cluster (``workers`` is not used), with the
+            same results.
 
     Returns:
         One dict per scenario, in the given order::
@@ -163,9 +189,14 @@ def evaluate(
     Raises:
         KeyError: Unknown scenario or policy.
         ValueError: ``replications`` or ``workers`` below 1, ``replications``
-            more than the seed set holds, or an unknown seed set.
+            more than the seed set holds, an unknown seed set or an unknown backend.
         warehouse_marl.core.MapError: A scenario's map is missing or invalid.
+        warehouse_marl.evaluation.backends.ReplicationFailed: On Ray, a replication failed (its scenario,
+            policy and seed named).
+        warehouse_marl.evaluation.backends.BackendError: On Ray, Ray is missing or unreachable, or a node runs
+            another version of the package.
     """
+    ray_backend = _backends.resolve_backend(backend)
     scenarios = [_resolve(s) for s in scenario_ids]
     policies = list(dict.fromkeys(policy_names))
     known = set(_policies.policy_names())
@@ -199,7 +230,19 @@ def evaluate(
         rows[k, name][offset : offset + len(results)] = results
 
     total = replications * len(scenarios) * len(policies)
-    if workers == 1 or len(jobs) == 1:
+    if ray_backend is not None:
+        entries = {name: _registry.policy_entry(name) for name in policies}
+        tasks = [(k, name, i, seed) for k, scenario in enumerate(scenarios) for name in policies
+                 for i, seed in enumerate(seeds[scenario.id])]
+        outputs = _backends.run_tasks(
+            ray_backend, _replication_task,
+            [(scenarios[k], name, entries[name], int(seed)) for k, name, _, seed in tasks],
+            [(scenarios[k].id, name, int(seed)) for k, name, _, seed in tasks],
+            progress,
+        )
+        for (k, name, i, _), output in zip(tasks, outputs):
+            rows[k, name][i] = output
+    elif workers == 1 or len(jobs) == 1:
         with _progress_bar(total, progress) as bar:
             for job in jobs:
                 k, name, _, chunk = job

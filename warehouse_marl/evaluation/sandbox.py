@@ -146,6 +146,7 @@ class SandboxResult:
         wall_time_s: Wall-clock seconds of the whole run (workers' start included).
         policy_sha256: The sha256 of the policy file's bytes as read before the run (the bytes that ran).
         weights_sha256: The same of the weights file, ``None`` without one.
+        workers: The worker processes that held the policy (on Ray, the policy hosts); ``None`` if not told.
     """
 
     per_replication: list[list[dict]]
@@ -153,6 +154,7 @@ class SandboxResult:
     wall_time_s: float
     policy_sha256: str = ""
     weights_sha256: str | None = None
+    workers: int | None = None
 
 
 # --------------------------------------------------------------------------- messages
@@ -1074,7 +1076,7 @@ def run_policy_file(
         truncated.append(sum(flags[i : i + n]))
         i += n
     return SandboxResult(result_rows, truncated, time.monotonic() - harness.start, harness.policy_sha256,
-                         harness.weights_sha256)
+                         harness.weights_sha256, min(workers, len(jobs)))
 
 
 __all__ = [

@@ -11,6 +11,10 @@
    (:mod:`warehouse_marl.evaluation.sandbox`) on S1A2, S2A3 and S2A4 with the
    official seeds, 100 replications each; any failure rejects the submission
    and nothing is written;
+
+   with ``backend="ray"``, steps 2 and 3 run on a Ray cluster instead, one Ray task per (scenario, seed),
+   the policy under the same harness on every node (:mod:`warehouse_marl.evaluation.backends` says how),
+   with the same numbers;
 4. build the entry (schema: :mod:`warehouse_marl.evaluation.leaderboard`),
    with the look-ahead the sandbox counted (simulator forks per decision),
    validate it, and render the README tables and the chart in memory;
@@ -35,6 +39,7 @@ from typing import Iterator, Sequence
 from warehouse_marl._version import __version__
 from warehouse_marl.core.scenarios import Scenario, get_scenario, paper_scenario_ids
 from warehouse_marl.core.seeds import seeds_for
+from warehouse_marl.evaluation import backends as _backends
 from warehouse_marl.evaluation import leaderboard as lb
 from warehouse_marl.evaluation.runner import MEASURES, evaluate, forks_per_decision
 from warehouse_marl.evaluation.sandbox import (
@@ -146,11 +151,13 @@ def _sha256(path: Path) -> str:
 
 
 # --------------------------------------------------------------------------- scoring
-def _std_rows(scenarios: Sequence[Scenario], seed_set: str, replications: int, workers: int) -> list[list[dict]]:
-    """STD's per-replication measures on each scenario's seeds (trusted code: no sandbox)."""
+def _std_rows(scenarios: Sequence[Scenario], seed_set: str, replications: int, workers: int,
+              backend=None) -> list[list[dict]]:
+    """STD's per-replication measures on each scenario's seeds (trusted code: no sandbox), on ``backend``."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # a truncated STD replication is still STD's number
-        results = evaluate(scenarios, [BASELINE], replications, seed_set, workers, progress=False)
+        results = evaluate(scenarios, [BASELINE], replications, seed_set, workers, progress=False,
+                           backend=backend or "process")
     return [r["policies"][BASELINE]["per_replication"] for r in results]
 
 
@@ -290,8 +297,13 @@ def score_policy(
     progress: bool = True,
     label: str = "scoring",
     memory_limit: int | None = DEFAULT_MEMORY_LIMIT,
+    backend: str | _backends.RayBackend | None = None,
 ) -> tuple[SandboxResult, list[list[dict]]]:
     """Run STD and, sandboxed, the policy file on the first ``replications`` seeds of each scenario.
+
+    ``backend``: ``None`` or ``"process"`` (``workers`` processes here), or ``"ray"`` / a
+    :class:`~warehouse_marl.evaluation.backends.RayBackend` (both runs on Ray, one session;
+    ``workers`` not used); the numbers are the same.
 
     Returns:
         ``(sandbox result, STD's per-replication rows per scenario)``.
@@ -300,12 +312,21 @@ def score_policy(
         SubmissionError: Bad file or weights path.
         SubmissionRejected: The policy failed.
         warehouse_marl.core.MapError: A scenario's map is missing or changed.
+        warehouse_marl.evaluation.backends.BackendError: On Ray: Ray is missing or unreachable.
     """
     path, weights_path = _check_paths(policy_file, weights)
     scenarios = list(scenarios) if scenarios is not None else leaderboard_scenarios()
     seeds = [seeds_for(s.id, seed_set, replications) for s in scenarios]
-    std_rows = _std_rows(scenarios, seed_set, replications, workers)
-    result = run_policy_file(path, scenarios, seeds, weights_path, workers, limits, progress, label, memory_limit)
+    ray_backend = _backends.resolve_backend(backend)
+    if ray_backend is None:
+        std_rows = _std_rows(scenarios, seed_set, replications, workers)
+        result = run_policy_file(path, scenarios, seeds, weights_path, workers, limits, progress, label,
+                                 memory_limit)
+        return result, std_rows
+    with _backends.ray_session(ray_backend):
+        std_rows = _std_rows(scenarios, seed_set, replications, workers, ray_backend)
+        result = _backends.run_policy_file_on_ray(ray_backend, path, scenarios, seeds, weights_path, limits,
+                                                  progress, label, memory_limit)
     return result, std_rows
 
 
@@ -322,6 +343,7 @@ def submit(
     scenarios: Sequence[Scenario] | None = None,
     replications: int = OFFICIAL_REPLICATIONS,
     memory_limit: int | None = DEFAULT_MEMORY_LIMIT,
+    backend: str | _backends.RayBackend | None = None,
 ) -> SubmitResult:
     """Score a policy file and add its entry to a leaderboard folder (see the module docstring).
 
@@ -338,6 +360,9 @@ def submit(
             :data:`LEADERBOARD_SCENARIOS`.
         replications: Official seeds per scenario; default all 100.
         memory_limit: Each policy worker's address-space limit in bytes, ``None`` for none.
+        backend: ``None`` / ``"process"`` (``workers`` processes here), or ``"ray"`` / a
+            :class:`~warehouse_marl.evaluation.backends.RayBackend`: on a Ray cluster, the entry's numbers
+            identical; its ``workers`` field is then the number of policy hosts (Ray actors) used.
 
     Raises:
         SubmissionError: Bad arguments (a ``directory`` that is a file or cannot be written, see
@@ -364,9 +389,10 @@ def submit(
             )
     scenarios = list(scenarios) if scenarios is not None else leaderboard_scenarios()
     result, std_rows = score_policy(policy_file, weights, scenarios, "official", replications, workers, limits,
-                                    progress, label=f"scoring {name}", memory_limit=memory_limit)
+                                    progress, label=f"scoring {name}", memory_limit=memory_limit, backend=backend)
     path, weights_path = _check_paths(policy_file, weights)
-    entry = build_entry(name, path, weights_path, scenarios, "official", replications, result, std_rows, workers,
+    used = workers if _backends.resolve_backend(backend) is None else (result.workers or 1)
+    entry = build_entry(name, path, weights_path, scenarios, "official", replications, result, std_rows, used,
                         limits)
     lb.validate_entry(entry, f"new entry {name!r}")
     entries = sorted([*others, entry], key=lambda e: e["name"])
@@ -394,11 +420,12 @@ def check(
     scenarios: Sequence[Scenario] | None = None,
     replications: int = CHECK_REPLICATIONS,
     memory_limit: int | None = DEFAULT_MEMORY_LIMIT,
+    backend: str | _backends.RayBackend | None = None,
 ) -> list[dict]:
     """A quick validation of a policy file on the first dev seeds; writes nothing.
 
     The same sandbox and limits as :func:`submit`, on ``replications`` *dev*
-    seeds per scenario (never the official ones).
+    seeds per scenario (never the official ones), on ``backend`` (as :func:`submit`).
 
     Returns:
         Per scenario, the ``scenarios[ID]`` block an entry would have (on dev
@@ -410,7 +437,7 @@ def check(
     """
     scenarios = list(scenarios) if scenarios is not None else leaderboard_scenarios()
     result, std_rows = score_policy(policy_file, weights, scenarios, "dev", replications, workers, limits, progress,
-                                    label="checking", memory_limit=memory_limit)
+                                    label="checking", memory_limit=memory_limit, backend=backend)
     return [
         {"scenario": s.id, **scenario_block(s, rows, std, trunc)}
         for s, rows, std, trunc in zip(scenarios, result.per_replication, std_rows, result.truncated)
@@ -460,6 +487,7 @@ def rescore(
     sample: int | None = None,
     progress: bool = False,
     memory_limit: int | None = DEFAULT_MEMORY_LIMIT,
+    backend: str | _backends.RayBackend | None = None,
 ) -> RescoreResult:
     """Score an entry's policy again on the entry's seeds and compare replication by replication.
 
@@ -471,11 +499,22 @@ def rescore(
         sample: Re-run only the first ``sample`` seeds of each scenario (``None``: all, and STD's means too).
         progress: Show a progress bar.
         memory_limit: The workers' address-space limit.
+        backend: ``None`` / ``"process"``, or ``"ray"`` / a :class:`~warehouse_marl.evaluation.backends.RayBackend`
+            (as :func:`submit`).
 
     Raises:
         SubmissionError: Bad file or weights path.
         SubmissionRejected: The policy failed now.
     """
+    ray_backend = _backends.resolve_backend(backend)
+    if ray_backend is not None:
+        with _backends.ray_session(ray_backend):
+            return _rescore(entry, policy_file, weights, workers, sample, progress, memory_limit, ray_backend)
+    return _rescore(entry, policy_file, weights, workers, sample, progress, memory_limit, None)
+
+
+def _rescore(entry, policy_file, weights, workers, sample, progress, memory_limit, ray_backend) -> RescoreResult:
+    """:func:`rescore` on the process pool (``ray_backend`` ``None``) or on Ray (in an open session)."""
     path, weights_path = _check_paths(policy_file, weights)
     differences = []
     for key, file in (("policy_sha256", path), ("weights_sha256", weights_path)):
@@ -489,8 +528,12 @@ def rescore(
         return RescoreResult(differences, 0, sids)
     seeds = [[r["seed"] for r in entry["scenarios"][sid]["per_replication"][:n]] for sid in sids]
     limits = Limits(**entry["limits"])
-    result = run_policy_file(path, scenarios, seeds, weights_path, workers, limits, progress,
-                             f"re-scoring {entry['name']}", memory_limit)
+    label = f"re-scoring {entry['name']}"
+    if ray_backend is None:
+        result = run_policy_file(path, scenarios, seeds, weights_path, workers, limits, progress, label, memory_limit)
+    else:
+        result = _backends.run_policy_file_on_ray(ray_backend, path, scenarios, seeds, weights_path, limits,
+                                                  progress, label, memory_limit)
     for sid, rows in zip(sids, result.per_replication):
         for old, new in zip(entry["scenarios"][sid]["per_replication"], rows):
             new = _nan_to_none(new)
@@ -498,7 +541,7 @@ def rescore(
                 if old[key] != new[key]:
                     differences.append(Difference(key, sid, old["seed"], old[key], new[key]))
     if sample is None:
-        for scenario, sid, std in zip(scenarios, sids, _std_rows(scenarios, "official", n, workers)):
+        for scenario, sid, std in zip(scenarios, sids, _std_rows(scenarios, "official", n, workers, ray_backend)):
             for m in MEASURES:
                 values = [r[m] for r in std]
                 now = None if any(v is None or (isinstance(v, float) and math.isnan(v)) for v in values) \

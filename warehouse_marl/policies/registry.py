@@ -52,6 +52,22 @@ def policy_names() -> list[str]:
     return sorted(_REGISTRY)
 
 
+def policy_entry(name: str) -> tuple[str | Callable[..., Policy], dict[str, Any]]:
+    """The registration of ``name``: ``(factory or entry point string, keyword arguments)``.
+
+    Another process can :func:`register_policy` it again (``register_policy(name, factory, **kwargs)``): the
+    Ray backend sends it with each task, so a policy registered at run time is known on every node.
+
+    Raises:
+        KeyError: Unknown name; the message lists the known ones.
+    """
+    try:
+        factory, kwargs = _REGISTRY[name]
+    except KeyError:
+        raise KeyError(f"unknown policy {name!r}; known: {', '.join(policy_names())}") from None
+    return factory, dict(kwargs)
+
+
 def _load(entry: str | Callable[..., Policy]) -> Callable[..., Policy]:
     if callable(entry):
         return entry
@@ -83,4 +99,4 @@ def submission_factory(name: str) -> Callable[[str | None], Policy]:
     return make_policy_for_submission
 
 
-__all__ = ["make_policy", "policy_names", "register_policy", "submission_factory"]
+__all__ = ["make_policy", "policy_entry", "policy_names", "register_policy", "submission_factory"]
