@@ -43,6 +43,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import re
 import socket
 import sys
 import time
@@ -246,15 +247,13 @@ class _PolicyHost:
 
 # --------------------------------------------------------------------------- on the driver
 def _first_line(exc: BaseException) -> str:
-    text = str(exc).strip()
+    text = re.sub(r"\x1b\[[0-9;]*m", "", str(exc)).strip()  # Ray colours some of its messages
     return text.splitlines()[0] if text else type(exc).__name__
 
 
-def _remote_where(exc) -> str:
-    """``" (at file.py:12, in f)"`` from a RayTaskError's remote traceback: its innermost frame, else ``""``."""
-    import re
-
-    frames = re.findall(r'File "([^"]+)", line (\d+), in (\S+)', getattr(exc, "traceback_str", "") or "")
+def _remote_where(text: str) -> str:
+    """``" (at file.py:12, in f)"``: the innermost frame of a RayTaskError's remote traceback, else ``""``."""
+    frames = re.findall(r'File "([^"]+)", line (\d+), in (\S+)', text)
     if not frames:
         return ""
     file, line, function = frames[-1]
@@ -269,17 +268,23 @@ def failure_reason(ray, exc: BaseException, max_retries: int) -> tuple[str, Base
         exc: What ``ray.get`` raised.
         max_retries: The retries the task had (named for a system failure, which Ray retried).
     """
-    node = getattr(exc, "ip", None)
-    on_node = f" on node {node}" if node else ""
     if isinstance(exc, ray.exceptions.RayTaskError):
+        text = str(exc)  # "ray::f() (pid=.., ip=..)" and the remote traceback
+        node = re.search(r"\bip=([^\s,)]+)", text)
+        on_node = f" on node {node.group(1)}" if node else ""
         cause = getattr(exc, "cause", None)
         if cause is not None and not isinstance(cause, ray.exceptions.RayError):
             message = str(cause)
-            text = f"{type(cause).__name__}: {message}" if message else type(cause).__name__
-            return f"{text}{_remote_where(exc)}{on_node}", cause
+            what = f"{type(cause).__name__}: {message}" if message else type(cause).__name__
+            return f"{_first_line_of(what)}{_remote_where(text)}{on_node}", cause
         return f"{_first_line(exc)}{on_node}", None
     tries = f"tried {max_retries + 1} time{'s' if max_retries else ''}"
     return f"{type(exc).__name__}: {_first_line(exc)} (its worker or node died; {tries})", None
+
+
+def _first_line_of(text: str) -> str:
+    text = text.strip()
+    return text.splitlines()[0] if text else text
 
 
 def _progress_bar(total: int, progress: bool, desc: str, unit: str):
