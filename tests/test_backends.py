@@ -43,7 +43,7 @@ def local_ray():
         yield ray
         return
     path = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p)
-    ray.init(num_cpus=2, include_dashboard=False, logging_level="WARNING",
+    ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level="WARNING",  # never a running cluster
              runtime_env={"env_vars": {"PYTHONPATH": path}})  # the workers import this module's policies
     yield ray
     ray.shutdown()

@@ -24,11 +24,14 @@ Subcommands:
 Examples::
 
     warehouse-marl evaluate --scenario all --policy std,random --replications 100 --workers 4
+    warehouse-marl evaluate --scenario all --policy std,rollout --backend ray --address HEAD_IP:6379
     warehouse-marl submit --check my_policy.py
     warehouse-marl submit my_policy.py --name my-team --workers 2
     warehouse-marl leaderboard
 
-Bad arguments print one line on stderr and exit with status 2.
+Bad arguments print one line on stderr and exit with status 2. ``evaluate``, ``submit``, ``leaderboard
+--check-sample``, ``verify`` and ``bounds`` take ``--backend ray`` (``--address``, ``--max-retries``): the same
+runs on a Ray cluster (:mod:`warehouse_marl.evaluation.backends`, ``docs/distributed.md``).
 
 Each subcommand family is a module here (:mod:`.evaluate`, :mod:`.board`,
 :mod:`.render`, :mod:`.train`, :mod:`.bounds`) that adds its subparsers and
