@@ -32,10 +32,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from warehouse_marl.evaluation import backends, evaluate  # noqa: E402
-from warehouse_marl.evaluation.sandbox import Limits, run_policy_file  # noqa: E402
-from warehouse_marl.core.seeds import seeds_for  # noqa: E402
-from warehouse_marl.core.scenarios import get_scenario  # noqa: E402
+from warehouse_marl.core.scenarios import get_scenario
+from warehouse_marl.core.seeds import seeds_for
+from warehouse_marl.evaluation import backends, evaluate
+from warehouse_marl.evaluation.sandbox import Limits, run_policy_file
 
 STD_FILE = ROOT / "leaderboard" / "baselines" / "std.py"
 
@@ -91,11 +91,12 @@ def main() -> int:
         for repeats in (1, 3):  # the seeds once and three times: the slope is the cost per replication
             jobs = [seeds * repeats]
             harness["pool", repeats] = best(
-                lambda: run_policy_file(STD_FILE, [scenario], jobs, None, args.workers, limits, progress=False),
+                lambda jobs=jobs: run_policy_file(STD_FILE, [scenario], jobs, None, args.workers, limits,
+                                                  progress=False),
                 args.rounds)
             harness["ray", repeats] = best(
-                lambda: backends.run_policy_file_on_ray(backend, STD_FILE, [scenario], jobs, None, limits,
-                                                        progress=False), args.rounds)
+                lambda jobs=jobs: backends.run_policy_file_on_ray(backend, STD_FILE, [scenario], jobs, None, limits,
+                                                                  progress=False), args.rounds)
             assert harness["pool", repeats][2].per_replication == harness["ray", repeats][2].per_replication, \
                 "the harness's numbers differ on Ray"
         assert [row["makespan"] for row in harness["pool", 1][2].per_replication[0]] == [

@@ -137,7 +137,7 @@ def test_submission_on_ray_equals_the_process_backend(local_ray, tiny, tmp_path)
 
 def test_submit_on_ray_writes_the_entry_the_process_backend_writes(local_ray, tiny, tmp_path, monkeypatch):
     monkeypatch.setattr(submission.lb, "render_chart", lambda entries: b"\x89PNG stand-in")
-    kwargs = dict(scenarios=[tiny], replications=4, limits=FAST, progress=False)
+    kwargs = {"scenarios": [tiny], "replications": 4, "limits": FAST, "progress": False}
     a = submission.submit(RANDOM_FILE, "random", directory=tmp_path / "a", **kwargs).entry
     b = submission.submit(RANDOM_FILE, "random", directory=tmp_path / "b", backend="ray", **kwargs).entry
     for entry in (a, b):
@@ -148,7 +148,9 @@ def test_submit_on_ray_writes_the_entry_the_process_backend_writes(local_ray, ti
 
 def test_bounds_on_ray_equal_the_process_backend(local_ray, tiny):
     seeds = list(seeds_for(tiny.id, "dev", 3))
-    strip = lambda rows: [{k: v for k, v in r.items() if k != "seconds"} for r in rows]  # noqa: E731 (timing)
+    def strip(rows):  # the solver's seconds are a timing
+        return [{k: v for k, v in r.items() if k != "seconds"} for r in rows]
+
     assert strip(compute_bounds(tiny, seeds, 5.0, progress=False, backend="ray")) == strip(
         compute_bounds(tiny, seeds, 5.0, progress=False))
 

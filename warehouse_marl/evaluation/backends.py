@@ -118,7 +118,7 @@ class RayBackend:
             raise ValueError(f"RayBackend.max_retries must be an integer >= 0, got {self.max_retries!r}")
 
 
-def resolve_backend(backend: "str | RayBackend | None") -> RayBackend | None:
+def resolve_backend(backend: str | RayBackend | None) -> RayBackend | None:
     """The Ray backend to use, or ``None`` for the process pool.
 
     Args:
@@ -293,12 +293,11 @@ def _progress_bar(total: int, progress: bool, desc: str, unit: str):
     return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, disable=not progress, dynamic_ncols=True)
 
 
-def _gather(ray, refs: list, bar, on_error: Callable[[int, BaseException], BaseException],
-            deadline: float | None = None, on_deadline: Callable[[int], BaseException] | None = None) -> list:
+def _gather(ray, refs: list, bar, on_error: Callable[[int, BaseException], BaseException]) -> list:
     """The results of ``refs`` in their order, the bar updated as each finishes; the rest cancelled on an error."""
     index = {ref: i for i, ref in enumerate(refs)}
     results: list = [None] * len(refs)
-    pending, done = list(refs), 0
+    pending = list(refs)
     try:
         while pending:
             ready, pending = ray.wait(pending, num_returns=1, timeout=1.0)
@@ -310,16 +309,11 @@ def _gather(ray, refs: list, bar, on_error: Callable[[int, BaseException], BaseE
                     results[index[ref]] = ray.get(ref)
                 except ray.exceptions.RayError as exc:
                     raise on_error(index[ref], exc) from None
-                done += 1
                 bar.update(1)
-            if deadline is not None and pending and time.monotonic() > deadline:
-                raise on_deadline(done)
     except BaseException:
         for ref in pending:
-            try:
+            with contextlib.suppress(Exception):  # already finished or not cancellable: it is dropped either way
                 ray.cancel(ref)
-            except Exception:  # already finished or not cancellable: it is dropped either way
-                pass
         raise
     return results
 
