@@ -16,6 +16,8 @@ Subcommands:
   README tables and chart from the entries).
 * ``render``: write a video of one replication under a policy.
 * ``train``: train the paper's DQN (:mod:`warehouse_marl.rl.train`).
+* ``train-dispatcher``: distil the rollout into the ``distilled`` dispatcher, a network that decides
+  without look-ahead (:mod:`warehouse_marl.rl.distill`).
 * ``soup``: average the weights of fine-tuned runs into one model
   (:mod:`warehouse_marl.rl.soup`).
 * ``bounds``: per-seed lower bounds on makespan, the exact traffic-free optimum
@@ -31,7 +33,7 @@ Examples::
 Bad arguments print one line on stderr and exit with status 2.
 
 Each subcommand family is a module here (:mod:`.evaluate`, :mod:`.board`,
-:mod:`.render`, :mod:`.train`, :mod:`.bounds`) that adds its subparsers and
+:mod:`.render`, :mod:`.train`, :mod:`.distill`, :mod:`.bounds`) that adds its subparsers and
 handlers; :mod:`._common` holds what they share. A handler imports what its
 subcommand needs when it runs, so importing this package and building the
 parser loads none of gymnasium, pettingzoo, torch, matplotlib or pygame (a
@@ -46,7 +48,7 @@ import argparse
 import sys
 from typing import Sequence
 
-from warehouse_marl.cli import board, bounds, evaluate, render, train
+from warehouse_marl.cli import board, bounds, distill, evaluate, render, train
 from warehouse_marl.cli._common import (
     EXIT_FAILURE,
     EXIT_INTERRUPTED,
@@ -72,6 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
     board.add_parsers(sub)  # submit, leaderboard, verify
     render.add_parser(sub)
     train.add_parsers(sub)  # train, soup
+    distill.add_parser(sub)  # train-dispatcher
     bounds.add_parser(sub)
     return parser
 

@@ -96,7 +96,6 @@ class Rollout:
         """Start a replication: the counters go back to zero (the policy is deterministic)."""
         self.decisions = self.forks = self.budget_stops = 0
 
-
     def _finish(self, sim: Simulation) -> Metrics:
         return sim.run_std() if self.base is None else sim.run(self.base)
 
@@ -113,6 +112,37 @@ class Rollout:
             order = order[: self.candidates]
         return [first] + [t for t in order if t != first]
 
+    def _try(self, root: Simulation, task: int) -> Metrics:
+        """The finished replication of a fork of ``root`` (the request's fork) after dispatching ``task``."""
+        sim = root.fork()
+        sim.dispatch(task)
+        self.forks += 1
+        return self._finish(sim)
+
+    def candidate_metrics(self, request: DispatchRequest, tasks: list[int] | None = None) -> dict[int, Metrics]:
+        """Every candidate's finished replication: the values the rollout compares, for all candidates at once.
+
+        The hook for learning from the rollout (soft labels, :mod:`warehouse_marl.rl.distill`): each task is
+        dispatched in a fork of the request and the replication finished under the base policy, as
+        :meth:`__call__` does, but without the per-decision budget, and every outcome is returned. It does
+        not count as a decision; the forks are counted in :attr:`forks`.
+
+        Args:
+            request: The dispatch request.
+            tasks: The tasks to try; default :meth:`candidate_tasks` (the base's choice first).
+
+        Returns:
+            ``{task id: Metrics}`` in the order tried; :meth:`cost` turns one into the rollout's objective.
+        """
+        tasks = self.candidate_tasks(request) if tasks is None else list(tasks)
+        root = request.fork()
+        self.forks += 1
+        return {task: self._try(root, task) for task in tasks}
+
+    def cost(self, metrics: Metrics, request: DispatchRequest) -> tuple[int, int]:
+        """The rollout's objective of a finished replication, then its tie-breaker (lower is better)."""
+        return _cost(metrics, self.objective, request.config.max_steps)
+
     def __call__(self, request: DispatchRequest) -> int:
         self.decisions += 1
         tasks = self.candidate_tasks(request)
@@ -127,10 +157,7 @@ class Rollout:
             if self.budget_s is not None and k > 0 and time.process_time() - start > self.budget_s:
                 self.budget_stops += 1
                 break
-            sim = root.fork()
-            sim.dispatch(task)
-            self.forks += 1
-            cost = _cost(self._finish(sim), self.objective, cap)
+            cost = _cost(self._try(root, task), self.objective, cap)
             if best_cost is None or cost < best_cost:
                 best, best_cost = task, cost
         return best

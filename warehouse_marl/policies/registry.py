@@ -29,6 +29,8 @@ _REGISTRY: dict[str, tuple[str | Callable[..., Policy], dict[str, Any]]] = {
     "rollout": (_ROLLOUT, {}),  # ours: look-ahead through the simulator, base STD, makespan objective
     "rollout-flow": (_ROLLOUT, {"objective": "flow"}),  # ours: the same, sum-of-delivery-times objective
     "plan": ("warehouse_marl.policies.plan:PlanDispatch", {}),  # ours: the optimal traffic-free plan, re-solved
+    # ours: the rollout distilled into a candidate scorer (DAgger); no look-ahead at decision time
+    "distilled": ("warehouse_marl.policies.distilled:DistilledDispatch", {}),
 }
 
 

@@ -1,0 +1,220 @@
+"""The distilled dispatcher: candidate features, the scorer, the rollout's hook, the trainer and the policy."""
+
+import csv
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torch")
+
+import torch  # noqa: E402
+
+from warehouse_marl.cli import main  # noqa: E402
+from warehouse_marl.core import DispatchRequest, fork_count, std_task  # noqa: E402
+from warehouse_marl.core.scenarios import custom_scenario, get_scenario  # noqa: E402
+from warehouse_marl.envs.candidates import CANDIDATE_FEATURES, CONTEXT_FEATURES, TIME_UNIT, CandidateEncoder  # noqa: E402
+from warehouse_marl.policies import make_policy  # noqa: E402
+from warehouse_marl.policies.distilled import DistilledDispatch, models_dir  # noqa: E402
+from warehouse_marl.rl.distill import CandidateScorer, DistillConfig, load_scorer, numpy_state, train_dispatcher  # noqa: E402
+from warehouse_marl.rl.scorer import NumpyScorer  # noqa: E402
+
+HELD_OUT_MAP = Path(__file__).resolve().parent.parent / "baselines" / "distilled" / "S2H.txt"
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def requests_of(scenario_id, seed, count):
+    """The first ``count`` requests of an STD replication."""
+    sim = get_scenario(scenario_id).simulation(seed)
+    out = []
+    while sim.request is not None and len(out) < count:
+        out.append(sim.request)
+        sim.dispatch(std_task(sim.request))
+    return out
+
+
+# ----------------------------------------------------------------------------- features
+@pytest.mark.parametrize("scenario_id", ["S1A2", "S2A4"])
+def test_encoder_rows_follow_the_request(scenario_id):
+    encoder = CandidateEncoder()
+    for request in requests_of(scenario_id, 3, 8):
+        ids, rows, context = encoder.encode(request)
+        assert ids.tolist() == request.tasks.ids.tolist()
+        assert rows.shape == (len(ids), len(CANDIDATE_FEATURES)) and rows.dtype == np.float32
+        assert context.shape == (len(CONTEXT_FEATURES),)
+        assert np.isfinite(rows).all() and np.isfinite(context).all()
+        steps = request.distances_to_pickups() / request.config.speed_cells / TIME_UNIT
+        np.testing.assert_allclose(rows[:, CANDIDATE_FEATURES.index("approach")], steps, rtol=1e-6)
+        nearest = rows[:, CANDIDATE_FEATURES.index("is_nearest")]
+        assert nearest.sum() == 1 and int(ids[np.argmax(nearest)]) == std_task(request)
+
+
+def test_free_times_of_busy_amrs_are_positive():
+    request = requests_of("S2A4", 3, 6)[-1]  # after the first four dispatches every other AMR is on a task
+    free, cells = CandidateEncoder().free_times(request)
+    others = [k for k in range(len(free)) if k != request.amr and request.task_of[k] >= 0]
+    assert others and (free[others] > 0).all()
+    for k in others:
+        assert cells[k] == request.all_tasks.dropoff_cells[request.task_of[k]]
+
+
+def test_encoder_rejects_a_request_without_timers():
+    full = requests_of("S1A2", 1, 1)[0]
+    bare = DispatchRequest(time=0, amr=0, positions=full.positions, cells=full.cells, states=full.states,
+                           held=full.held, routes=full.routes, tasks=full.tasks, map=full.map,
+                           route_table=full.route_table)
+    with pytest.raises(ValueError, match="full DispatchRequest"):
+        CandidateEncoder().encode(bare)
+
+
+# ----------------------------------------------------------------------------- the scorer
+def test_numpy_scorer_equals_the_torch_network():
+    torch.manual_seed(1)
+    model = CandidateScorer(len(CANDIDATE_FEATURES) + len(CONTEXT_FEATURES), 16)
+    with torch.no_grad():
+        model.in_mean.uniform_(-1, 1)
+        model.in_std.uniform_(0.5, 2)
+    scorer = NumpyScorer(numpy_state(model))
+    _, rows, context = CandidateEncoder().encode(requests_of("S2A3", 2, 1)[0])
+    x = np.concatenate([rows, np.broadcast_to(context, (len(rows), len(context)))], axis=1)
+    with torch.no_grad():
+        expected = model(torch.as_tensor(x[None], dtype=torch.float32))[0].numpy()
+    np.testing.assert_allclose(scorer.scores(rows, context), expected, rtol=1e-4, atol=1e-5)
+
+
+def test_numpy_scorer_checks_its_tensors():
+    state = numpy_state(CandidateScorer(len(CANDIDATE_FEATURES) + len(CONTEXT_FEATURES), 8))
+    with pytest.raises(ValueError, match="lack the tensors"):
+        NumpyScorer({k: v for k, v in state.items() if k != "head.0.weight"})
+    with pytest.raises(ValueError, match="'enc.2.bias' has shape"):
+        NumpyScorer({**state, "enc.2.bias": np.zeros(3)})
+    with pytest.raises(ValueError, match="the encoder gives 5"):
+        NumpyScorer(state, num_inputs=5)
+
+
+# ----------------------------------------------------------------------------- the rollout's hook
+def test_candidate_metrics_hold_the_rollouts_choice():
+    rollout = make_policy("rollout")
+    for request in requests_of("S2A4", 4, 5):
+        outcomes = rollout.candidate_metrics(request)
+        assert list(outcomes) == rollout.candidate_tasks(request)
+        costs = {task: rollout.cost(m, request) for task, m in outcomes.items()}
+        assert rollout(request) == min(costs, key=costs.get)
+
+
+# ----------------------------------------------------------------------------- the trainer
+def tiny(**changes):
+    settings = dict(scenarios=("S1A2-v0",), rounds=2, seeds_per_round=2, epochs=1, eval_seeds=2, workers=1,
+                    hidden=8)
+    return DistillConfig(**{**settings, **changes})
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("distill")
+    meta = train_dispatcher(tiny(rounds=1), out, make_policy("rollout"), progress=False, command="test")
+    first = json.loads((out / "config.json").read_text())
+    meta = train_dispatcher(tiny(), out, make_policy("rollout"), resume=True, progress=False, command="test")
+    return out, first, meta
+
+
+def test_training_writes_a_resumable_run(tiny_run):
+    out, first, meta = tiny_run
+    for name in ("model.pt", "config.json", "rounds.csv", "learning_curve.png", "checkpoint.pt", "data/round_0.npz",
+                 "data/round_1.npz"):
+        assert (out / name).is_file(), name
+    with (out / "rounds.csv").open(newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    assert [int(r["round"]) for r in rows] == [0, 1]  # the resumed run went on from round 1
+    assert int(rows[1]["labels"]) > int(rows[0]["labels"]) > 0  # round 1 added the learner's states
+    assert first["training_cost"]["replications"] == 2 and meta["training_cost"]["replications"] == 4
+    assert meta["best_round"] in (0, 1) and 0.5 < meta["dev_eval"]["mean"] < 1.5
+    assert meta["training_cost"]["rollout_labels"] == int(rows[1]["labels"])
+
+
+def test_model_is_weights_only_and_dispatches(tiny_run):
+    out, _, _ = tiny_run
+    state = torch.load(out / "model.pt", weights_only=True)
+    assert all(isinstance(v, torch.Tensor) for v in state.values())
+    policy = DistilledDispatch(out)
+    metrics = get_scenario("S1A2").run(policy, 11)
+    assert metrics.delivered == 20 and policy.decisions == 20
+
+
+def test_a_finished_or_foreign_run_is_refused(tiny_run, tmp_path):
+    out, _, _ = tiny_run
+    with pytest.raises(ValueError, match="holds a run"):
+        train_dispatcher(tiny(), out, make_policy("rollout"), progress=False)
+    with pytest.raises(ValueError, match="done its 2 rounds"):
+        train_dispatcher(tiny(), out, make_policy("rollout"), resume=True, progress=False)
+    with pytest.raises(ValueError, match="differs from this one"):
+        train_dispatcher(tiny(rounds=3, temperature=5.0), out, make_policy("rollout"), resume=True, progress=False)
+    with pytest.raises(ValueError, match="no checkpoint"):
+        train_dispatcher(tiny(), tmp_path / "new", make_policy("rollout"), resume=True, progress=False)
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"rounds": 0}, "DistillConfig.rounds"), ({"beta": 1.5}, "DistillConfig.beta"),
+    ({"temperature": 0.0}, "DistillConfig.temperature"), ({"scenarios": ()}, "at least one scenario"),
+    ({"seed": -1}, "DistillConfig.seed"), ({"workers": True}, "DistillConfig.workers"),
+])
+def test_config_rejects_bad_values(change, match):
+    with pytest.raises(ValueError, match=match):
+        tiny(**change)
+
+
+def test_cli_rejects_bad_values(capsys, tmp_path):
+    assert main(["train-dispatcher", "--out", str(tmp_path), "--beta", "2"]) == 2
+    err = capsys.readouterr().err
+    assert "DistillConfig.beta" in err and len(err.strip().splitlines()) == 1
+    assert main(["train-dispatcher", "--out", str(tmp_path), "--scenario", "nope"]) == 2
+
+
+# ----------------------------------------------------------------------------- loading a model
+def test_load_scorer_errors_name_the_file(tiny_run, tmp_path):
+    out, _, _ = tiny_run
+    with pytest.raises(FileNotFoundError, match="config.json"):
+        load_scorer(tmp_path)
+    bad = tmp_path / "bad"
+    shutil.copytree(out, bad, ignore=shutil.ignore_patterns("data", "checkpoint.pt"))
+    (bad / "model.pt").write_text("not a weights file")
+    with pytest.raises(ValueError, match="model.pt: not a weights file"):
+        load_scorer(bad)
+    shutil.copy(out / "model.pt", bad / "model.pt")
+    config = json.loads((bad / "config.json").read_text())
+    (bad / "config.json").write_text(json.dumps({**config, "arch": "other"}))
+    with pytest.raises(ValueError, match="arch is 'other'"):
+        load_scorer(bad)
+    (bad / "config.json").write_text(json.dumps({**config, "candidate_features": ["approach"]}))
+    with pytest.raises(ValueError, match="candidate_features differ"):
+        load_scorer(bad)
+    (bad / "config.json").write_text(json.dumps(config))
+    state = torch.load(out / "model.pt", weights_only=True)
+    torch.save({**state, "enc.0.weight": torch.zeros(8, 3)}, bad / "model.pt")
+    with pytest.raises(ValueError, match="model.pt: scorer"):
+        load_scorer(bad)
+
+
+# ----------------------------------------------------------------------------- the shipped model
+def test_shipped_model_dispatches_without_look_ahead():
+    assert (models_dir() / "model.pt").is_file()
+    policy = make_policy("distilled")
+    before = fork_count()
+    for scenario in (get_scenario("S2A4"), custom_scenario(HELD_OUT_MAP, 3)):
+        metrics = scenario.run(policy, 5)
+        assert metrics.delivered == 20 and not metrics.truncated and policy.decisions == 20
+    assert fork_count() == before  # no fork, no look-ahead
+
+
+def test_shipped_model_is_deterministic():
+    scenario = get_scenario("S1A2")
+    assert scenario.run(make_policy("distilled"), 8).summary() == scenario.run(make_policy("distilled"), 8).summary()

@@ -1,0 +1,73 @@
+"""``warehouse-marl train-dispatcher``: distil the rollout into a no-look-ahead network (needs torch)."""
+
+from __future__ import annotations
+
+import argparse
+
+from warehouse_marl.cli._common import EXIT_OK, UsageError, _positive_int, _seed, resolve_scenarios
+
+
+
+def add_parser(sub) -> None:
+    """Add the ``train-dispatcher`` subcommand to ``sub`` (the parser's subparsers)."""
+    td = sub.add_parser(
+        "train-dispatcher",
+        help="train the distilled dispatcher: imitate the rollout's per-candidate values with DAgger",
+        description="Distil the rollout dispatcher (look-ahead through the simulator) into a candidate scorer "
+        "that decides without look-ahead (make_policy('distilled')): label the requests of the teacher's and "
+        "then the learner's replications with every candidate's rollout makespan, fit the scorer to soft "
+        "targets, score it on dev seeds, repeat. Writes model.pt (weights only), config.json, rounds.csv, "
+        "learning_curve.png, checkpoint.pt and data/ into --out. The defaults reproduce the shipped model "
+        "(baselines/distilled/README.md). Needs torch: pip install \"warehouse-marl[rl]\".",
+    )
+    td.add_argument("--out", required=True, help="the run's folder")
+    td.add_argument("--scenario", default="S1A2,S2A3,S2A4",
+                    help="comma-separated scenarios trained on together, one model for all (default: S1A2,S2A3,S2A4)")
+    td.add_argument("--rounds", type=_positive_int, default=3,
+                    help="DAgger rounds: round 0 labels the rollout's replications, later ones the learner's "
+                    "(default: 3)")
+    td.add_argument("--seeds-per-round", type=_positive_int, default=100,
+                    help="training seeds labelled per scenario per round (default: 100)")
+    td.add_argument("--beta", type=float, default=0.0,
+                    help="probability of dispatching the teacher's choice in rounds after the first, in [0, 1] "
+                    "(default: 0)")
+    td.add_argument("--epochs", type=_positive_int, default=6,
+                    help="passes over all labels so far, per round (default: 6)")
+    td.add_argument("--hidden", type=_positive_int, default=64, help="width of the scorer's layers (default: 64)")
+    td.add_argument("--learning-rate", type=float, default=1e-3, help="Adam step size, > 0 (default: 0.001)")
+    td.add_argument("--temperature", type=float, default=2.0,
+                    help="makespan steps per logit of the soft targets, > 0 (default: 2)")
+    td.add_argument("--eval-seeds", type=_positive_int, default=30,
+                    help="dev seeds per scenario for the learning curve and the best round (default: 30)")
+    td.add_argument("--workers", type=_positive_int, default=2,
+                    help="processes labelling and evaluating; labelling scales with cores (default: 2)")
+    td.add_argument("--threads", type=_positive_int, default=1, help="torch CPU threads for the fit (default: 1)")
+    td.add_argument("--seed", type=_seed, default=0, help="seed of the network, batches and DAgger draws (default: 0)")
+    td.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    td.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    td.set_defaults(handler=_cmd_train_dispatcher)
+
+
+def _cmd_train_dispatcher(args: argparse.Namespace) -> int:
+    # torch: imported when the subcommand runs, not with the parser.
+    from warehouse_marl.cli.train import _command_line
+    from warehouse_marl.policies import make_policy
+    from warehouse_marl.rl.distill import DistillConfig, train_dispatcher
+
+    scenarios = resolve_scenarios(args.scenario)
+    try:
+        config = DistillConfig(scenarios=tuple(scenarios), rounds=args.rounds, seeds_per_round=args.seeds_per_round,
+                               beta=args.beta, epochs=args.epochs, hidden=args.hidden,
+                               learning_rate=args.learning_rate, temperature=args.temperature,
+                               eval_seeds=args.eval_seeds, workers=args.workers, threads=args.threads,
+                               seed=args.seed)
+        meta = train_dispatcher(config, args.out, make_policy("rollout"), resume=args.resume,
+                                progress=not args.no_progress, command=_command_line())
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    cost = meta["training_cost"]
+    print(f"Trained {config.rounds} rounds on {', '.join(scenarios)} in {cost['wall_s'] / 60:.1f} min "
+          f"({cost['workers']} workers): {cost['rollout_labels']} rollout labels, {cost['forks']} forks. Best round "
+          f"{meta['best_round']}: dev makespan / STD {meta['dev_eval']['mean']:.4f} "
+          f"{meta['dev_eval']['makespan_ratio_to_std']}. Wrote {args.out}/model.pt, config.json, learning_curve.png.")
+    return EXIT_OK

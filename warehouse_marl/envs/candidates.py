@@ -1,0 +1,224 @@
+"""Per-candidate features of a dispatch request, for a learned dispatcher that scores tasks (numpy only).
+
+:class:`CandidateEncoder` turns a :class:`~warehouse_marl.core.DispatchRequest` into one row of
+:data:`CANDIDATE_FEATURES` per unassigned task and one vector of :data:`CONTEXT_FEATURES` for the whole
+request. It is the AEC env's information (:class:`~warehouse_marl.envs.aec_obs.FeatureEncoder`: every AMR's
+cell, state, route, handling and hold timers, the unassigned tasks), rearranged per task so that a
+permutation-equivariant network (one shared scorer per row, :mod:`warehouse_marl.rl.distill`) can rank the
+tasks without look-ahead. The plain AEC features give each AMR's position and timers but not what a scorer
+needs to compare tasks across AMRs without search: when and where each other AMR will be free, how far that
+is from each pickup, how far each drop-off is from the next work. These are derived here from the same
+request, with the route table's exact grid distances (one gather each; no simulation, no fork).
+
+Every time is in time steps (grid distance divided by the AMR speed, plus the load and unload steps),
+divided by :data:`TIME_UNIT`; coordinates are divided by the map's size. Nothing depends on the map's identity,
+so one network serves every map and fleet size of the same kind (the held-out map in
+``baselines/distilled/README.md``).
+
+A *free* AMR is one that will ask for a task next: its *free time* is the estimated steps until it asks (the
+rest of its route, its hold, its handling and, before the pickup, the carry and both handlings; 0 for an
+AMR asking at this boundary) and its *free cell* where it will be then (its task's drop-off, or its cell).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from warehouse_marl.core import AmrState, DispatchRequest, TaskKind
+
+TIME_UNIT = 100.0
+"""Times are time steps divided by this (a task takes about 50 to 90 steps in the paper's scenarios)."""
+
+CANDIDATE_FEATURES = (
+    "approach",  # steps from the requesting AMR to the pickup
+    "carry",  # steps from the pickup to the drop-off
+    "retrieval",  # 1 for a retrieval (shelf to dock), 0 for a storage
+    "approach_regret",  # approach minus the smallest approach (0 for STD's choice)
+    "is_nearest",  # 1 for STD's choice (nearest pickup, ties to the lowest id)
+    "approach_rank",  # rank of the approach among the candidates, 0 (nearest) to 1 (farthest)
+    "other_reach",  # earliest step another AMR could reach the pickup (free time + steps from its free cell)
+    "approach_minus_other",  # approach minus other_reach (negative: the requester gets there first)
+    "others_sooner",  # share of the other AMRs that could reach the pickup before the requester
+    "other_nearest",  # steps from the nearest other AMR's free cell to the pickup (its free time ignored)
+    "next_nearest",  # steps from the drop-off to the nearest other unassigned pickup
+    "next_mean",  # mean steps from the drop-off to the other unassigned pickups
+    "carry_minus_max",  # carry minus the longest carry among the candidates (longest-task-first)
+    "carry_rank",  # rank of the carry, 0 (longest) to 1 (shortest)
+    "finish",  # approach + load + carry + unload: when the requester would be free again
+    "finish_minus_others",  # finish minus the latest other AMR's free time
+    "pickup_busy",  # share of other AMRs whose cell or next goal is within BUSY_RADIUS ft of the pickup
+    "dropoff_busy",  # the same around the drop-off
+    "route_near_pickup",  # share of other AMRs whose remaining route passes within BUSY_RADIUS ft of the pickup
+    "pickup_row", "pickup_col", "dropoff_row", "dropoff_col",  # divided by the map's height and width
+)
+"""Features of one candidate task, one row per unassigned task (times in :data:`TIME_UNIT`)."""
+
+CONTEXT_FEATURES = (
+    "unassigned_fraction",  # unassigned tasks / num_tasks
+    "tasks_per_amr",  # unassigned tasks / num_amrs / 10
+    "num_amrs",  # num_amrs / 4
+    "work_per_amr",  # (every unassigned task's load + carry + unload + the others' free times) / num_amrs
+    "others_free_min", "others_free_mean", "others_free_max",  # the other AMRs' free times (0 without others)
+    "row", "col",  # the requester's cell, divided by the map's height and width
+    "time",  # the request's time
+)
+"""Features of the whole request (times in :data:`TIME_UNIT`)."""
+
+BUSY_RADIUS = 6.0
+"""Radius (ft, Euclidean between cell centres) of the congestion features."""
+
+NO_OTHER_STEPS = 500.0
+"""The ``other_reach`` and ``other_nearest`` of a fleet of one (no other AMR): far, in steps."""
+
+_C = {name: k for k, name in enumerate(CANDIDATE_FEATURES)}
+_X = {name: k for k, name in enumerate(CONTEXT_FEATURES)}
+
+
+def _rank(values: np.ndarray) -> np.ndarray:
+    """Each value's rank among ``values`` (stable), scaled to 0..1."""
+    m = len(values)
+    ranks = np.empty(m, np.float32)
+    ranks[np.argsort(values, kind="stable")] = np.arange(m, dtype=np.float32)
+    return ranks / max(m - 1, 1)
+
+
+class CandidateEncoder:
+    """The per-candidate rows and the context vector of a dispatch request (module docstring).
+
+    Stateless: one encoder serves any map, fleet and request.
+    """
+
+    num_features = len(CANDIDATE_FEATURES)
+    num_context = len(CONTEXT_FEATURES)
+
+    def free_times(self, request: DispatchRequest) -> tuple[np.ndarray, np.ndarray]:
+        """Every AMR's estimated free time (steps, ``(num_amrs,) float64``) and free cell (``(num_amrs,) int64``).
+
+        Raises:
+            ValueError: The request does not carry the timers (one built by hand, not by ``Simulation``).
+        """
+        if request.config is None or request.task_of is None or request.handling_until is None:
+            raise ValueError("CandidateEncoder needs a full DispatchRequest (config, task_of, timers): "
+                             "one made by Simulation")
+        config, table, t = request.config, request.route_table, int(request.time)
+        speed, load, unload = float(config.speed_cells), config.load_steps, config.unload_steps
+        n = len(request.cells)
+        free = np.zeros(n, np.float64)
+        cells = request.cells.astype(np.int64)  # (num_amrs,) the free cell, the current cell unless on a task
+        every = request.all_tasks
+        for k in range(n):
+            state = int(request.states[k])
+            task = int(request.task_of[k])
+            if task < 0 or state in (AmrState.IDLE, AmrState.PARKED):
+                continue
+            hold_left = max(int(request.hold_until[k]) - t, 0)
+            handling_left = max(int(request.handling_until[k]) - t, 0)
+            route_left = len(request.routes[k]) / speed
+            drop = int(every.dropoff_cells[task])
+            if state == AmrState.TO_PICKUP:
+                carry = table.distance(int(every.pickup_cells[task]), drop) / speed
+                free[k] = route_left + hold_left + load + carry + unload
+            elif state == AmrState.LOADING:
+                carry = table.distance(int(every.pickup_cells[task]), drop) / speed
+                free[k] = max(handling_left, hold_left) + carry + unload
+            elif state == AmrState.CARRYING:
+                free[k] = route_left + hold_left + unload
+            else:  # UNLOADING
+                free[k] = handling_left
+            cells[k] = drop
+        return free, cells
+
+    def encode(self, request: DispatchRequest) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The request's candidates.
+
+        Returns:
+            ``(task_ids, rows, context)``: ``(M,) int64`` the unassigned task ids (the request's order),
+            ``(M, num_features) float32`` one row of :data:`CANDIDATE_FEATURES` each, and
+            ``(num_context,) float32`` the :data:`CONTEXT_FEATURES`.
+        """
+        config, table, wmap = request.config, request.route_table, request.map
+        free, free_cells = self.free_times(request)
+        speed, load, unload = float(config.speed_cells), config.load_steps, config.unload_steps
+        tasks = request.tasks
+        ids = tasks.ids.astype(np.int64)
+        m, n, a = len(ids), len(request.cells), int(request.amr)
+        height, width = wmap.shape
+        pickups, drops = tasks.pickup_cells, tasks.dropoff_cells
+        approach = table.distances(pickups, int(request.cells[a])) / speed  # (M,)
+        carry = table.distances(drops, pickups) / speed  # (M,) elementwise: pickup j to drop-off j
+        rows = np.zeros((m, self.num_features), np.float32)
+        rows[:, _C["approach"]] = approach
+        rows[:, _C["carry"]] = carry
+        rows[:, _C["retrieval"]] = tasks.kinds == TaskKind.RETRIEVAL
+        rows[:, _C["approach_regret"]] = approach - approach.min()
+        rows[int(np.argmin(approach)), _C["is_nearest"]] = 1.0
+        rows[:, _C["approach_rank"]] = _rank(approach)
+        others = [k for k in range(n) if k != a]
+        if others:
+            near = table.distances(pickups[None, :], free_cells[others][:, None]) / speed  # (n - 1, M)
+            reach = free[others][:, None] + near
+            other_reach, other_nearest = reach.min(axis=0), near.min(axis=0)
+            rows[:, _C["others_sooner"]] = (reach < approach).mean(axis=0)
+            others_free = free[others]
+        else:
+            other_reach = other_nearest = np.full(m, NO_OTHER_STEPS)
+            others_free = np.zeros(1)
+        rows[:, _C["other_reach"]] = other_reach
+        rows[:, _C["approach_minus_other"]] = approach - other_reach
+        rows[:, _C["other_nearest"]] = other_nearest
+        if m > 1:  # (M, M) steps from drop-off j (row) to pickup i (column), the diagonal left out
+            onward = table.distances(pickups[None, :], drops[:, None]) / speed
+            np.fill_diagonal(onward, np.inf)
+            rows[:, _C["next_nearest"]] = onward.min(axis=1)
+            np.fill_diagonal(onward, 0.0)
+            rows[:, _C["next_mean"]] = onward.sum(axis=1) / (m - 1)
+        rows[:, _C["carry_minus_max"]] = carry - carry.max()
+        rows[:, _C["carry_rank"]] = _rank(-carry)
+        finish = approach + load + carry + unload
+        rows[:, _C["finish"]] = finish
+        rows[:, _C["finish_minus_others"]] = finish - others_free.max()
+        times = (_C["approach"], _C["carry"], _C["approach_regret"], _C["other_reach"], _C["approach_minus_other"],
+                 _C["other_nearest"], _C["next_nearest"], _C["next_mean"], _C["carry_minus_max"], _C["finish"],
+                 _C["finish_minus_others"])
+        rows[:, times] /= TIME_UNIT
+        pick_rc, drop_rc = tasks.pickups.astype(np.float32), tasks.dropoffs.astype(np.float32)
+        if others:
+            goals = []  # each other AMR's cell and next goal (pickup or drop-off), as (row, col)
+            for k in others:
+                goals.append(request.positions[k])
+                if len(request.routes[k]):
+                    goals.append(request.routes[k][-1])
+            goals = np.asarray(goals, np.float32)  # (G, 2)
+            r2 = BUSY_RADIUS**2
+            busy_p = ((pick_rc[:, None, :] - goals[None]) ** 2).sum(-1) < r2  # (M, G)
+            busy_d = ((drop_rc[:, None, :] - goals[None]) ** 2).sum(-1) < r2
+            rows[:, _C["pickup_busy"]] = np.minimum(busy_p.sum(1) / len(others), 1.0)
+            rows[:, _C["dropoff_busy"]] = np.minimum(busy_d.sum(1) / len(others), 1.0)
+            near_route = np.zeros(m, np.float32)
+            for k in others:
+                route = request.routes[k]
+                if len(route):
+                    d2 = ((pick_rc[:, None, :] - route[None].astype(np.float32)) ** 2).sum(-1)  # (M, L)
+                    near_route += d2.min(axis=1) < r2
+            rows[:, _C["route_near_pickup"]] = near_route / len(others)
+        rows[:, _C["pickup_row"]] = pick_rc[:, 0] / max(height - 1, 1)
+        rows[:, _C["pickup_col"]] = pick_rc[:, 1] / max(width - 1, 1)
+        rows[:, _C["dropoff_row"]] = drop_rc[:, 0] / max(height - 1, 1)
+        rows[:, _C["dropoff_col"]] = drop_rc[:, 1] / max(width - 1, 1)
+
+        context = np.zeros(self.num_context, np.float32)
+        context[_X["unassigned_fraction"]] = m / config.num_tasks
+        context[_X["tasks_per_amr"]] = m / n / 10.0
+        context[_X["num_amrs"]] = n / 4.0
+        context[_X["work_per_amr"]] = ((carry.sum() + m * (load + unload) + free[others].sum()) / n) / TIME_UNIT
+        context[_X["others_free_min"]] = others_free.min() / TIME_UNIT
+        context[_X["others_free_mean"]] = others_free.mean() / TIME_UNIT
+        context[_X["others_free_max"]] = others_free.max() / TIME_UNIT
+        context[_X["row"]] = request.positions[a, 0] / max(height - 1, 1)
+        context[_X["col"]] = request.positions[a, 1] / max(width - 1, 1)
+        context[_X["time"]] = request.time / TIME_UNIT
+        return ids, rows, context
+
+
+__all__ = ["BUSY_RADIUS", "CANDIDATE_FEATURES", "CONTEXT_FEATURES", "NO_OTHER_STEPS", "TIME_UNIT",
+           "CandidateEncoder"]

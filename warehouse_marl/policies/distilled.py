@@ -1,0 +1,58 @@
+"""The rollout distilled into a network: ``make_policy("distilled")`` (ours).
+
+A learned dispatcher that decides without look-ahead: no fork, no planner, no search at decision time.
+When an AMR asks, every unassigned task becomes a row of features
+(:class:`~warehouse_marl.envs.candidates.CandidateEncoder`: the AEC env's information, every AMR's cell,
+state, route and timers, rearranged per task, e.g. when and where each other AMR will be free and how far
+that is from the task's pickup), a permutation-equivariant network scores every row
+(:class:`~warehouse_marl.rl.scorer.NumpyScorer`, a numpy forward pass), and the best-scored task is
+dispatched. The network was trained by imitating the ``rollout`` dispatcher's per-candidate values with
+DAgger (``warehouse-marl train-dispatcher``, :mod:`warehouse_marl.rl.distill`); its model card is
+``baselines/distilled/README.md``.
+
+The model is a weights file (``model.pt``, a ``state_dict`` loaded with ``torch.load(weights_only=True)``,
+never a pickle) and a ``config.json``, in ``baselines/distilled/``, shipped inside the wheel. One model
+serves every map and fleet (its features do not depend on the map's identity). Needs torch to load the
+weights (``pip install "warehouse-marl[rl]"``); deciding is numpy.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from warehouse_marl.rl.distill import load_scorer
+from warehouse_marl.rl.distill_data import ScorerPolicy
+
+
+def models_dir() -> Path:
+    """The shipped model's folder (inside the installed package, or the checkout's ``baselines/distilled``)."""
+    packaged = Path(__file__).resolve().parent.parent / "baselines" / "distilled"
+    if packaged.is_dir():
+        return packaged
+    return Path(__file__).resolve().parent.parent.parent / "baselines" / "distilled"
+
+
+class DistilledDispatch(ScorerPolicy):
+    """The ``distilled`` dispatcher: the task the shipped scorer ranks highest.
+
+    Args:
+        model_dir: A folder with ``model.pt`` and ``config.json`` (``warehouse-marl train-dispatcher --out``);
+            default: the shipped model (:func:`models_dir`).
+        name: The policy's name in results.
+
+    Attributes:
+        config: The model's ``config.json``.
+        decisions: Requests answered this replication.
+
+    Raises:
+        FileNotFoundError: ``model.pt`` or ``config.json`` is missing.
+        ValueError: A corrupt weights file or a config of another architecture or feature set.
+    """
+
+    def __init__(self, model_dir: str | os.PathLike | None = None, name: str = "distilled"):
+        scorer, self.config = load_scorer(Path(model_dir) if model_dir is not None else models_dir())
+        super().__init__(scorer, name=name)
+
+
+__all__ = ["DistilledDispatch", "models_dir"]
