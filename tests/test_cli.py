@@ -204,7 +204,8 @@ def _subparsers():
     return action.choices
 
 
-SUBCOMMANDS = ("evaluate", "scenarios", "submit", "leaderboard", "verify", "render", "train", "soup", "bounds")
+SUBCOMMANDS = ("evaluate", "scenarios", "submit", "leaderboard", "verify", "render", "train", "soup", "train-dispatcher",
+               "bounds")
 
 
 def test_the_subcommands_are_the_documented_ones():

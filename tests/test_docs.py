@@ -12,6 +12,7 @@ ROOT = Path(__file__).resolve().parent.parent
 TOOL = ROOT / "tools" / "results_doc.py"
 PAGES = [ROOT / "README.md", ROOT / "CONTRIBUTING.md", *sorted((ROOT / "docs").glob("*.md")),
          ROOT / "benchmarks" / "README.md", ROOT / "baselines" / "paper_dqn" / "README.md",
+         ROOT / "baselines" / "distilled" / "README.md",
          ROOT / "leaderboard" / "README.md", ROOT / "maps" / "README.md"]
 LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)\)")
 

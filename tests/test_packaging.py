@@ -49,6 +49,12 @@ def test_wheel_contains_maps_and_package(wheel):
 def test_wheel_ships_each_model_and_nothing_else_of_baselines(wheel):
     archive = zipfile.ZipFile(wheel)
     shipped = [n for n in archive.namelist() if n.startswith("warehouse_marl/baselines/")]
+    # The distilled dispatcher's one model: its two files, byte for byte (no logs, plot or held-out map).
+    distilled = [f"warehouse_marl/baselines/distilled/{file}" for file in SHIPPED_MODEL_FILES]
+    assert sorted(n for n in shipped if n.startswith("warehouse_marl/baselines/distilled/")) == sorted(distilled)
+    for name in distilled:
+        assert archive.read(name) == (ROOT / name.replace("warehouse_marl/", "", 1)).read_bytes()
+    shipped = [n for n in shipped if n not in distilled]
     # Only paper_dqn/<map>/model.pt and config.json: no logs, figures or earlier training stages.
     for name in shipped:
         parts = name.split("/")
@@ -62,7 +68,9 @@ def test_wheel_ships_each_model_and_nothing_else_of_baselines(wheel):
     assert len(shipped) == 2 * len(folders)
     # Nothing else large: the weights are the only files above LARGE_BYTES.
     large = [i.filename for i in archive.infolist() if i.file_size > LARGE_BYTES]
-    assert sorted(large) == sorted(f"warehouse_marl/baselines/paper_dqn/{f.name}/model.pt" for f in folders)
+    assert sorted(large) == sorted([f"warehouse_marl/baselines/paper_dqn/{f.name}/model.pt" for f in folders]
+                                   + [n for n in distilled if n.endswith("model.pt") and archive.getinfo(n).file_size
+                                      > LARGE_BYTES])
 
 
 @pytest.mark.slow

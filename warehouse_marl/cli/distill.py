@@ -23,9 +23,9 @@ def add_parser(sub) -> None:
     td.add_argument("--out", required=True, help="the run's folder")
     td.add_argument("--scenario", default="S1A2,S2A3,S2A4",
                     help="comma-separated scenarios trained on together, one model for all (default: S1A2,S2A3,S2A4)")
-    td.add_argument("--rounds", type=_positive_int, default=3,
+    td.add_argument("--rounds", type=_positive_int, default=11,
                     help="DAgger rounds: round 0 labels the rollout's replications, later ones the learner's "
-                    "(default: 3)")
+                    "(default: 11)")
     td.add_argument("--seeds-per-round", type=_positive_int, default=100,
                     help="training seeds labelled per scenario per round (default: 100)")
     td.add_argument("--beta", type=float, default=0.0,
@@ -37,6 +37,9 @@ def add_parser(sub) -> None:
     td.add_argument("--learning-rate", type=float, default=1e-3, help="Adam step size, > 0 (default: 0.001)")
     td.add_argument("--temperature", type=float, default=2.0,
                     help="makespan steps per logit of the soft targets, > 0 (default: 2)")
+    td.add_argument("--loss", choices=("soft", "regression"), default="soft",
+                    help="soft: cross-entropy to a softmax of the rollout's per-candidate values; regression: "
+                    "squared error to the candidates' centred values (default: soft)")
     td.add_argument("--eval-seeds", type=_positive_int, default=30,
                     help="dev seeds per scenario for the learning curve and the best round (default: 30)")
     td.add_argument("--workers", type=_positive_int, default=2,
@@ -58,7 +61,7 @@ def _cmd_train_dispatcher(args: argparse.Namespace) -> int:
     try:
         config = DistillConfig(scenarios=tuple(scenarios), rounds=args.rounds, seeds_per_round=args.seeds_per_round,
                                beta=args.beta, epochs=args.epochs, hidden=args.hidden,
-                               learning_rate=args.learning_rate, temperature=args.temperature,
+                               learning_rate=args.learning_rate, temperature=args.temperature, loss=args.loss,
                                eval_seeds=args.eval_seeds, workers=args.workers, threads=args.threads,
                                seed=args.seed)
         meta = train_dispatcher(config, args.out, make_policy("rollout"), resume=args.resume,

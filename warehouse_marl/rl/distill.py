@@ -57,6 +57,9 @@ ROUND_FIELDS = ("round", "wall_s", "replications", "decisions", "labels", "forks
                 "train_agreement", "dev_ratio", "dev_ratios")
 """Columns of ``rounds.csv``: per round, the cumulative cost, the fit and the dev-seed makespan ratio to STD."""
 
+LOSSES = ("soft", "regression")
+"""The fit's losses (:func:`fit`)."""
+
 SEED_STRIDE = 10_000
 """Round ``r`` labels training seeds ``r * SEED_STRIDE + k`` (:func:`training_seeds`): never the same twice."""
 
@@ -77,6 +80,8 @@ class DistillConfig:
         hidden: Width of the scorer's layers.
         temperature: Makespan steps per unit of the soft targets' logits (smaller: closer to the teacher's argmin).
         tie_weight: Weight of the teacher's tie-breaker (flow time / num_tasks, i.e. MFT) next to the makespan.
+        loss: ``"soft"``: cross-entropy to the soft targets; ``"regression"``: squared error to the
+            candidates' centred values (:func:`fit`).
         eval_seeds: Dev seeds per scenario for the learning curve and the choice of the best round.
         seed: Seed of the scorer's initialisation, the batches and DAgger's draws.
         workers: Processes labelling and evaluating (1: in this process).
@@ -84,7 +89,7 @@ class DistillConfig:
     """
 
     scenarios: tuple[str, ...] = ("S1A2-v0", "S2A3-v0", "S2A4-v0")
-    rounds: int = 3
+    rounds: int = 11
     seeds_per_round: int = 100
     beta: float = 0.0
     epochs: int = 6
@@ -94,6 +99,7 @@ class DistillConfig:
     hidden: int = 64
     temperature: float = 2.0
     tie_weight: float = 0.1
+    loss: str = "soft"
     eval_seeds: int = 30
     seed: int = 0
     workers: int = 2
@@ -118,6 +124,8 @@ class DistillConfig:
         for name in ("weight_decay", "tie_weight"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"DistillConfig.{name} must be >= 0, got {getattr(self, name)!r}")
+        if self.loss not in LOSSES:
+            raise ValueError(f"DistillConfig.loss must be one of {LOSSES}, got {self.loss!r}")
         if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
             raise ValueError(f"DistillConfig.seed must be an integer >= 0, got {self.seed!r}")
 
@@ -225,8 +233,22 @@ def _targets(costs: np.ndarray, num_tasks: int, config: DistillConfig) -> np.nda
     return p / p.sum()
 
 
+REGRESSION_SCALE = 10.0
+"""Makespan steps per unit of the regression targets (``loss="regression"``)."""
+
+
+def _advantages(costs: np.ndarray, num_tasks: int, config: DistillConfig) -> np.ndarray:
+    """Regression targets of one request's candidates: minus each value's difference to their mean, scaled."""
+    value = costs[:, 0] + config.tie_weight * costs[:, 1] / num_tasks
+    return -(value - value.mean()) / REGRESSION_SCALE
+
+
 def _groups(labels: Labels, config: DistillConfig) -> dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """The labels grouped by candidate count: ``{M: (inputs (K, M, D), targets (K, M), choices (K,))}``."""
+    """The labels grouped by candidate count: ``{M: (inputs (K, M, D), targets (K, M), choices (K,))}``.
+
+    The targets are the soft targets (:func:`_targets`) or, for ``loss="regression"``, the advantages
+    (:func:`_advantages`).
+    """
     sizes = np.diff(labels.offsets)
     out = {}
     for m in np.unique(sizes).tolist():
@@ -235,8 +257,9 @@ def _groups(labels: Labels, config: DistillConfig) -> dict[int, tuple[np.ndarray
         rows = labels.rows[index]  # (K, M, F)
         context = np.broadcast_to(labels.contexts[ks][:, None, :], (len(ks), m, labels.contexts.shape[1]))
         inputs = np.concatenate([rows, context], axis=2).astype(np.float32)
-        targets = np.stack([_targets(labels.costs[labels.offsets[k]: labels.offsets[k] + m], int(labels.num_tasks[k]),
-                                     config) for k in ks]).astype(np.float32)
+        target = _targets if config.loss == "soft" else _advantages
+        targets = np.stack([target(labels.costs[labels.offsets[k]: labels.offsets[k] + m], int(labels.num_tasks[k]),
+                                   config) for k in ks]).astype(np.float32)
         out[m] = (inputs, targets, labels.choices[ks])
     return out
 
@@ -251,8 +274,11 @@ def _standardise(model: CandidateScorer, labels: Labels) -> None:
 
 def fit(model: CandidateScorer, optimiser: th.optim.Optimizer, labels: Labels, config: DistillConfig,
         rng: np.random.Generator) -> tuple[float, float]:
-    """``config.epochs`` passes of soft-target cross-entropy over ``labels``; (mean loss, agreement).
+    """``config.epochs`` passes over ``labels``; (mean loss, agreement).
 
+    The loss is the soft targets' cross-entropy (``config.loss == "soft"``) or, for ``"regression"``, the
+    mean squared error between the scores and the advantages, both centred over the candidates (the score
+    then estimates a candidate's value, up to a constant, rather than its odds of being the teacher's argmin).
     The agreement is the share of requests, in the last pass, where the scorer's top candidate is the
     teacher's choice or ties with it in the teacher's values.
     """
@@ -270,7 +296,10 @@ def fit(model: CandidateScorer, optimiser: th.optim.Optimizer, labels: Labels, c
             shuffled = th.as_tensor(rng.permutation(idx))
             x, p = perm[0][shuffled], perm[1][shuffled]
             logits = model(x)
-            loss = -(p * th.log_softmax(logits, dim=-1)).sum(-1).mean()
+            if config.loss == "soft":
+                loss = -(p * th.log_softmax(logits, dim=-1)).sum(-1).mean()
+            else:
+                loss = ((logits - logits.mean(-1, keepdim=True) - p) ** 2).mean()
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
@@ -426,7 +455,8 @@ def train_dispatcher(
     parts: list[Labels] = []
     if resume:
         ckpt = th.load(checkpoint_path, weights_only=True)
-        if _resumable(json.loads(ckpt["config"])) != _resumable(config.to_dict()):
+        saved = DistillConfig.from_dict(json.loads(ckpt["config"])).to_dict()  # fields added since: defaults
+        if _resumable(saved) != _resumable(config.to_dict()):
             raise ValueError(f"{checkpoint_path}: the run's config differs from this one in more than rounds, "
                              f"workers and threads ({ckpt['config']})")
         if int(ckpt["round"]) + 1 >= config.rounds:
