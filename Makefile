@@ -33,6 +33,7 @@ leaderboard: install  ## score the baseline entries again (after any change to t
 	.venv/bin/warehouse-marl submit leaderboard/baselines/rollout.py --name rollout --overwrite --workers 2
 	.venv/bin/warehouse-marl submit leaderboard/baselines/rollout_flow.py --name rollout-flow --overwrite --workers 2
 	.venv/bin/warehouse-marl submit leaderboard/baselines/plan.py --name plan --overwrite --workers 2
+	.venv/bin/warehouse-marl submit leaderboard/baselines/distilled.py --name distilled --overwrite --workers 2
 	$(PY) tools/results_doc.py
 
 bounds: install  ## recompute the shipped per-seed lower bounds (maps/bounds.json) on the official seeds
