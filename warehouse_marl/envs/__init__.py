@@ -4,6 +4,8 @@
   observations in :mod:`warehouse_marl.envs.aec_obs`.
 * :mod:`warehouse_marl.envs.dispatch`: the paper's dispatching-agent view as a Gymnasium env (``DispatchEnv``);
   its frames in :mod:`warehouse_marl.envs.frames`.
+* :mod:`warehouse_marl.envs.candidates`: the AEC env's information per candidate task, for the ``distilled``
+  dispatcher's scorer (numpy).
 
 Importing this package registers every id (:mod:`warehouse_marl.envs.registration`).
 """

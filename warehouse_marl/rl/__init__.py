@@ -22,6 +22,9 @@ Needs the ``rl`` extra (torch, stable-baselines3, sb3-contrib). Pieces:
   :mod:`~warehouse_marl.rl.held_out` (the held-out evaluation) and
   :mod:`~warehouse_marl.rl.logs` (the run's CSV logs and Figure 3).
 - :mod:`warehouse_marl.rl.soup`: ``warehouse-marl soup``, the uniform weight average of fine-tuned runs.
+- :mod:`warehouse_marl.rl.distill`: ``warehouse-marl train-dispatcher``, the rollout distilled into a candidate
+  scorer by DAgger (the ``distilled`` dispatcher); its labels and dev scoring in
+  :mod:`~warehouse_marl.rl.distill_data`, its numpy forward pass in :mod:`~warehouse_marl.rl.scorer`.
 - :mod:`warehouse_marl.rl.toy`: :class:`GoalGridEnv`, a tiny env with the
   dispatching-agent env's spaces, for tests and benchmarks.
 
