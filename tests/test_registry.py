@@ -151,9 +151,12 @@ def test_policy_runs_a_short_replication_the_same_way_twice(name):
         pytest.importorskip("torch")
     base = get_scenario("S1A2")
     scenario = dataclasses.replace(base, config=dataclasses.replace(base.config, max_steps=200))
-    first, second = (scenario.run(make_policy(name), seed=2) for _ in range(2))
+    policies = [make_policy(name), make_policy(name)]
+    first, second = (scenario.run(policy, seed=2) for policy in policies)
     assert first.truncated or first.delivered == scenario.config.num_tasks
     assert 0 <= first.delivered <= scenario.config.num_tasks and first.makespan <= 200
+    if any(getattr(policy, "unproven", 0) for policy in policies):  # plan: a solve cut by its wall-clock limit
+        pytest.skip(f"{name}: a solve hit its time limit (a loaded machine); its plan then depends on the clock")
     assert (first.makespan, first.distance, first.traffic, first.delivered) == (
         second.makespan, second.distance, second.traffic, second.delivered)
     assert first.delivery_times.tolist() == second.delivery_times.tolist()
