@@ -13,7 +13,7 @@ What it shows, one row each (``--rows`` picks; a row whose library is missing is
 * ``ray``: Ray core (``pip install ray``): replications as ``ray.remote`` tasks equal
   ``evaluate(..., workers=1)`` seed by seed, and an actor holding an env plays STD to the core's result.
 
-Install: the package with ``[rl,render]`` (``[test]`` has both); ``ray`` for the last row.
+Install: the package with ``[rl,render]`` and, for the last row, ``[ray]`` (``[test]`` has them all).
 
 Run::
 
@@ -144,7 +144,7 @@ def check_ray(scenario: str) -> str:
             metrics = env.unwrapped.final_metrics()
             return {key: metrics[key] for key in ("traffic", "distance", "makespan", "mft")}
 
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, ignore_reinit_error=True)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)  # never a running cluster
     try:
         remote = ray.get([replication.remote(seed) for seed in seeds])
         actor = EnvActor.remote()
