@@ -94,6 +94,7 @@ def test_a_clash_goes_to_the_first_agent_and_the_later_one_gets_std_and_the_pena
     _, rewards, _, _, infos = env.step(actions)
     assert sim.assigned[clash] == first and sim.assigned[own] == second  # the later one got STD's choice
     assert infos[f"amr_{first}"]["invalid_action"] == 0 and infos[f"amr_{second}"]["invalid_action"] == 1
+    assert infos[f"amr_{first}"]["clash"] == 0 and infos[f"amr_{second}"]["clash"] == 1
     shared = rewards[f"amr_{first}"]
     assert rewards[f"amr_{second}"] == pytest.approx(shared - env.invalid_action_penalty)
     assert env.final_metrics()["fallbacks"] == 1
@@ -114,7 +115,7 @@ def test_an_acting_agent_must_take_a_task(bad):
     else:
         actions[agent] = None
     _, _, _, _, infos = env.step(actions)
-    assert infos[agent]["invalid_action"] == 1 and env.final_metrics()["fallbacks"] == 1
+    assert infos[agent]["invalid_action"] == 1 and infos[agent]["clash"] == 0 and env.final_metrics()["fallbacks"] == 1
     with pytest.raises(ValueError, match="unknown agents"):
         env.step({"amr_9": 0})
 

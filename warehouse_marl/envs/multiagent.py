@@ -258,14 +258,19 @@ class WarehouseBase:
             return obs
         return {"observations" if self.obs_format == "rllib" else "observation": obs, "action_mask": mask}
 
-    def _decode(self, action, request: DispatchRequest, taken: set[int] = frozenset()) -> tuple[int, bool]:
-        """``(task, invalid)``: the slot's task if ``action`` is valid (and not in ``taken``), else STD's choice."""
-        slot = None
+    @staticmethod
+    def _slot(action) -> int | None:
+        """The slot an action names (a Python or NumPy integer, or a one-element integer array), else ``None``."""
         if isinstance(action, (int, np.integer)) and not isinstance(action, (bool, np.bool_)):
-            slot = int(action)
-        elif isinstance(action, np.ndarray) and action.size == 1 and action.dtype.kind in "iu":
-            slot = int(action.reshape(()))
-        if slot is not None and 0 <= slot < self.num_tasks and self.sim.assigned[slot] < 0 and slot not in taken:
+            return int(action)
+        if isinstance(action, np.ndarray) and action.size == 1 and action.dtype.kind in "iu":
+            return int(action.reshape(()))
+        return None
+
+    def _decode(self, action, request: DispatchRequest) -> tuple[int, bool]:
+        """``(task, invalid)``: the slot's task if ``action`` names an unassigned task, else STD's choice."""
+        slot = self._slot(action)
+        if slot is not None and 0 <= slot < self.num_tasks and self.sim.assigned[slot] < 0:
             return slot, False
         return std_task(request), True
 

@@ -54,7 +54,8 @@ class WarehouseParallelEnv(WarehouseBase, pettingzoo.ParallelEnv):
     invalid when it is not a valid slot, is "wait", is missing from ``actions``, or names a task an earlier
     agent took at this epoch (a clash): the STD choice (the nearest unassigned task, exactly the ``"std"``
     policy) is dispatched instead, ``invalid_action_penalty`` is subtracted from that agent's reward and
-    ``infos[agent]["invalid_action"]`` is 1 until it acts again.
+    ``infos[agent]["invalid_action"]`` is 1 until it acts again (``infos[agent]["clash"]`` too, for a clash: a
+    mask cannot rule one out, since the agents of an epoch choose together).
 
     ## Observation Space
 
@@ -76,8 +77,8 @@ class WarehouseParallelEnv(WarehouseBase, pettingzoo.ParallelEnv):
 
     ``infos[agent]`` holds numbers only, the same keys from the reset on: ``time``, ``acting`` (1 if the agent
     acts at this epoch), ``elapsed`` (time since its last decision), ``task`` (its last task, -1 before any),
-    ``decisions``, ``invalid_action``, ``action_mask`` and ``metrics_<name>`` (-1.0 until the end, as in the
-    AEC env).
+    ``decisions``, ``invalid_action``, ``clash``, ``action_mask`` and ``metrics_<name>`` (-1.0 until the end, as
+    in the AEC env). After the last step every mask is all zero (there is nothing left to choose).
 
     ## Arguments
 
@@ -134,6 +135,7 @@ class WarehouseParallelEnv(WarehouseBase, pettingzoo.ParallelEnv):
         self._decisions = [0] * n
         self._last_task = [-1] * n
         self._invalid = [0] * n
+        self._clash = [0] * n
         self._cost = self._cost_now()
         self._acting = self._epoch()
         return self._observations(), self._infos(final=False)
@@ -160,7 +162,8 @@ class WarehouseParallelEnv(WarehouseBase, pettingzoo.ParallelEnv):
             if request is None or request.amr != i:  # tasks ran out: the rest park (cannot happen before that)
                 break
             action = actions.get(self.possible_agents[i])
-            task, invalid = self._decode(action, request, taken)
+            task, invalid = self._decode(action, request)  # a task an earlier agent took is assigned by now
+            self._clash[i] = int(invalid and self._slot(action) in taken)
             taken.add(task)
             sim.dispatch(task)
             self._decision_time[i] = t0
@@ -219,6 +222,7 @@ class WarehouseParallelEnv(WarehouseBase, pettingzoo.ParallelEnv):
                 "task": self._last_task[i],
                 "decisions": self._decisions[i],
                 "invalid_action": self._invalid[i],
+                "clash": self._clash[i],
                 "action_mask": self._mask(i),
                 **metrics,
             }
