@@ -7,7 +7,6 @@ import argparse
 from warehouse_marl.cli._common import EXIT_OK, UsageError, _positive_int, _seed, resolve_scenarios
 
 
-
 def add_parser(sub) -> None:
     """Add the ``train-dispatcher`` subcommand to ``sub`` (the parser's subparsers)."""
     td = sub.add_parser(

@@ -28,12 +28,12 @@ from typing import Iterable, Sequence
 
 from warehouse_marl import policies as _policies
 from warehouse_marl.core import fork_count
-from warehouse_marl.policies import registry as _registry
 from warehouse_marl.core.scenarios import Scenario, get_scenario, scenario_ids
 from warehouse_marl.core.seeds import seeds_for
 from warehouse_marl.evaluation import backends as _backends
 from warehouse_marl.evaluation import bounds as _bounds
 from warehouse_marl.evaluation.stats import summarize
+from warehouse_marl.policies import registry as _registry
 
 MEASURES = ("traffic", "distance", "makespan", "mft")
 """The paper's four performance measures, in the order of its Tables 2-5."""
