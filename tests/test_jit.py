@@ -69,9 +69,9 @@ def test_the_compiled_path_runs_when_on(monkeypatch):
         def __getattr__(self, name):
             return getattr(kernel, name)
 
-        def run_std(self, *args):
+        def run(self, *args):
             calls.append(1)
-            return kernel.run_std(*args)
+            return kernel.run(*args)
 
     monkeypatch.setattr(sim_module, "_kernel", Spy())
     scenario = get_scenario("S2A4")

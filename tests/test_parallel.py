@@ -90,8 +90,8 @@ def test_a_clash_goes_to_the_first_agent_and_the_later_one_gets_std_and_the_pena
     actions = std_actions(env)
     clash, own = actions[f"amr_{first}"], actions[f"amr_{second}"]
     actions[f"amr_{second}"] = clash
-    sim = env.sim
     _, rewards, _, _, infos = env.step(actions)
+    sim = env.sim  # a snapshot of the state after the step where the compiled path runs
     assert sim.assigned[clash] == first and sim.assigned[own] == second  # the later one got STD's choice
     assert infos[f"amr_{first}"]["invalid_action"] == 0 and infos[f"amr_{second}"]["invalid_action"] == 1
     assert infos[f"amr_{first}"]["clash"] == 0 and infos[f"amr_{second}"]["clash"] == 1

@@ -259,9 +259,9 @@ def std_task(request: DispatchRequest) -> int:
     """STD, the paper's baseline rule: the unassigned task whose pickup is the fewest grid steps away.
 
     Distance is the shortest 4-connected route from the requesting AMR's cell to each pickup; ties go to the
-    lowest task id. The one definition of the rule: the ``"std"`` policy, the AEC env's answer to an invalid
-    action and the look-ahead dispatchers' fallback all call it; :meth:`Simulation.std_choice` is its
-    request-free fast path (tested equal).
+    lowest task id. The one definition of the rule: the ``"std"`` policy and the look-ahead dispatchers'
+    fallback call it; :meth:`Simulation.std_choice` is its request-free fast path (tested equal), which the
+    envs' answer to an invalid action uses (and ``std_kernel.std_choice``, the compiled one).
     """
     return int(request.tasks.ids[np.argmin(request.distances_to_pickups())])
 
@@ -306,6 +306,27 @@ class Metrics:
         }
 
 
+def replication_metrics(delivery_time: np.ndarray, num_delivered: int, time: int, moved, held_steps, parked_at,
+                        traffic: int, contacts: int, truncated: bool) -> Metrics:
+    """:class:`Metrics` from a replication's state now (``moved``, ``held_steps``, ``parked_at``: per AMR)."""
+    delivered = delivery_time[delivery_time >= 0]
+    makespan = int(delivered.max()) if num_delivered == len(delivery_time) else time
+    idle = np.array([max(makespan - p, 0) if p >= 0 else 0 for p in parked_at], np.int64)
+    return Metrics(
+        makespan=makespan,
+        mft=float(delivered.mean()) if len(delivered) else float("nan"),
+        distance=int(sum(moved)),
+        traffic=int(traffic),
+        contacts=int(contacts),
+        truncated=bool(truncated),
+        delivered=int(num_delivered),
+        amr_distance=np.array(moved, dtype=np.int64),
+        amr_hold_steps=np.array(held_steps, dtype=np.int64),
+        amr_idle_steps=idle,
+        delivery_times=delivery_time.copy(),
+    )
+
+
 def generate_tasks(wmap: WarehouseMap, config: SimConfig, rng: np.random.Generator) -> TaskSet:
     """Draw the tasks of a replication: kind, then shelf and dock location, uniformly."""
     n = config.num_tasks
@@ -332,6 +353,52 @@ def replication_streams(seed: int) -> tuple[np.random.SeedSequence, ...]:
     tasks and starts.
     """
     return tuple(np.random.SeedSequence(seed).spawn(3))
+
+
+class KernelState:
+    """A simulation's state as the compiled kernel's arrays (:mod:`warehouse_marl.core.std_kernel`), and its runs.
+
+    Made by ``Simulation._kernel_state``; :meth:`run` advances it in place, and ``Simulation._load_kernel_state``
+    writes it back into a simulation. ``events`` collects the counted contacts of every run, as
+    :attr:`Simulation.events` holds them.
+    """
+
+    __slots__ = ("kernel", "p", "radius2", "a", "routes", "queue", "close", "assigned", "delivery", "events",
+                 "_args")
+
+    def __init__(self, kernel, p, radius2, a, routes, queue, close, assigned, delivery, tasks: TaskSet,
+                 table: RouteTable):
+        self.kernel, self.p, self.radius2, self.a, self.routes = kernel, p, radius2, a, routes
+        self.queue, self.close, self.assigned, self.delivery = queue, close, assigned, delivery
+        self.events: list[tuple[int, int, int, str]] = []
+        self._args = (p, radius2, a, routes, queue, close, assigned, delivery, tasks.pickup_cells,
+                      tasks.dropoff_cells, table.target_index, table.packed_directions(), table.target_dist)
+
+    def __getstate__(self) -> dict:
+        """Pickle without the kernel module (a module does not pickle); :meth:`__setstate__` imports it again."""
+        return {name: getattr(self, name) for name in self.__slots__ if name != "kernel"}
+
+    def __setstate__(self, state: dict) -> None:
+        for name, value in state.items():
+            setattr(self, name, value)
+        self.kernel = compiled_kernel()
+        if self.kernel is None:
+            raise RuntimeError("this KernelState was pickled with the compiled path; here numba is missing or "
+                               "WAREHOUSE_MARL_JIT=0")
+
+    @property
+    def status(self) -> int:
+        """How the last run ended: the kernel's ``STATUS_*``."""
+        return int(self.p[self.kernel.P_STATUS])
+
+    def run(self, task: int, stop: bool = False) -> None:
+        """Dispatch ``task`` to the pending request (-1: none), then run to the end, or to the next request (``stop``)."""
+        k = self.kernel
+        self.p[k.P_STOP] = stop
+        events, num = k.run(*self._args, task)
+        if num:
+            modes = k.MODES
+            self.events.extend([(u, i, j, modes[c]) for u, i, j, c in events[:num].tolist()])
 
 
 class Simulation:
@@ -433,6 +500,10 @@ class Simulation:
         """
         global _forks_made
         _forks_made += 1
+        return self._copy()
+
+    def _copy(self) -> Simulation:
+        """:meth:`fork` without counting it (:func:`fork_count` counts the policies' look-ahead)."""
         twin = object.__new__(Simulation)
         twin.__dict__.update(self.__dict__)
         for name in self._COPIED_LISTS:
@@ -529,7 +600,15 @@ class Simulation:
 
     def _run_std_compiled(self, kernel) -> bool:
         """:meth:`run_std` by the compiled kernel; False (and nothing changed) where it falls back to Python."""
-        k = kernel
+        state = self._kernel_state(kernel)
+        state.run(-1)
+        if state.status != kernel.STATUS_DONE:
+            return False
+        self._load_kernel_state(state)
+        return True
+
+    def _kernel_state(self, kernel) -> KernelState:
+        """This simulation's state as the compiled kernel's arrays (copies: running them changes nothing here)."""
         n, table, rules, config = self._n, self.route_table, self.config.traffic, self.config
         lengths = [len(r) for r in self._rows]
         capacity = max(table.max_target_distance, *lengths, 1)
@@ -548,18 +627,20 @@ class Simulation:
         p = np.array([self.substep, self._boundary_done, self._speed, config.load_steps, config.unload_steps,
                       config.max_steps, rules.hold_steps, rules.holders == "all", codes[rules.handling_contacts],
                       codes[rules.parked_contacts], rules.event_unit == "amr", self._width, self.traffic,
-                      self.contacts, self.num_delivered, self._num_unassigned, len(self._queue), 0, 0, 0],
+                      self.contacts, self.num_delivered, self._num_unassigned, len(self._queue), 0, 0, 0, 0],
                      dtype=np.int64)
-        assigned, delivery = self.assigned.copy(), self.delivery_time.copy()
-        events, num_events = k.run_std(p, float(self._radius2), a, routes, queue, close, assigned, delivery,
-                                       self.tasks.pickup_cells, self.tasks.dropoff_cells, table.target_index,
-                                       table.target_hop, table.target_dist)
-        if p[k.P_STATUS] != k.STATUS_DONE:
-            return False
-        # Write the end state back.
-        (self._cells, state, self.task_of, self.route_idx, self.handling_until, self.hold_until, self.parked_at,
+        return KernelState(kernel, p, float(self._radius2), a, routes, queue, close, self.assigned.copy(),
+                           self.delivery_time.copy(), self.tasks, table)
+
+    def _load_kernel_state(self, state: KernelState) -> None:
+        """Take the end state of a kernel run on :meth:`_kernel_state`'s arrays (this simulation's, unchanged since).
+
+        The arrays are copied, so the kernel state may run on afterwards.
+        """
+        k, a, p, routes, n = state.kernel, state.a, state.p, state.routes, self._n
+        (self._cells, states, self.task_of, self.route_idx, self.handling_until, self.hold_until, self.parked_at,
          self._moved, self._held_steps, lengths, new_route) = a.tolist()
-        self.state = [_STATES[s] for s in state]
+        self.state = [_STATES[s] for s in states]
         width = self._width
         for i in range(n):
             if new_route[i]:
@@ -567,20 +648,17 @@ class Simulation:
                 rows, cols = divmod(cells, width)
                 self.route[i], self._rows[i], self._cols[i] = cells, rows.tolist(), cols.tolist()
                 self._route_rc[i] = None
-        self.assigned, self.delivery_time = assigned, delivery
-        rows_i, cols_j = np.nonzero(close)
+        self.assigned, self.delivery_time = state.assigned.copy(), state.delivery.copy()
+        rows_i, cols_j = np.nonzero(state.close)
         self._contact = set(zip(rows_i.tolist(), cols_j.tolist()))
-        modes = k.MODES
-        self.events.extend([(u, i, j, modes[c]) for u, i, j, c in events[:num_events].tolist()])
+        self.events.extend(state.events)
         (self.substep, self._boundary_done, self.traffic, self.contacts, self.num_delivered, self._num_unassigned,
-         queue_len, self.truncated) = (int(p[s]) for s in (k.P_SUBSTEP, k.P_BOUNDARY_DONE, k.P_TRAFFIC, k.P_CONTACTS,
-                                                           k.P_DELIVERED, k.P_UNASSIGNED, k.P_QUEUE_LEN,
-                                                           k.P_TRUNCATED))
-        self.truncated = bool(self.truncated)
-        self._queue = queue[:queue_len].tolist()
-        self.done = True
-        self._request = None
-        return True
+         queue_len, truncated, done) = (int(p[s]) for s in (k.P_SUBSTEP, k.P_BOUNDARY_DONE, k.P_TRAFFIC,
+                                                             k.P_CONTACTS, k.P_DELIVERED, k.P_UNASSIGNED,
+                                                             k.P_QUEUE_LEN, k.P_TRUNCATED, k.P_DONE))
+        self.truncated, self.done = bool(truncated), bool(done)
+        self._queue = state.queue[:queue_len].tolist()
+        self._request = _PENDING if p[k.P_STATUS] == k.STATUS_REQUEST else None
 
     def std_choice(self) -> int:
         """STD's task for the pending request: the nearest pickup by grid steps, ties to the lowest id."""
@@ -607,6 +685,16 @@ class Simulation:
         if request is _PENDING:
             request = self._request = self._make_request(self.time)
         return request
+
+    @property
+    def queue(self) -> tuple[int, ...]:
+        """The AMRs asking now, in the order they are served (``()`` unless a request is pending)."""
+        return () if self._request is None else tuple(self._queue)
+
+    @property
+    def requesting_amr(self) -> int | None:
+        """The AMR of the pending request (without building it), or ``None``."""
+        return None if self._request is None else self._queue[0]
 
     @property
     def cells(self) -> np.ndarray:
@@ -705,22 +793,8 @@ class Simulation:
 
     def metrics(self) -> Metrics:
         """The replication's metrics (final once :attr:`done`)."""
-        delivered = self.delivery_time[self.delivery_time >= 0]
-        makespan = int(delivered.max()) if self.num_delivered == len(self.tasks) else self.time
-        idle = np.array([max(makespan - p, 0) if p >= 0 else 0 for p in self.parked_at], np.int64)
-        return Metrics(
-            makespan=makespan,
-            mft=float(delivered.mean()) if len(delivered) else float("nan"),
-            distance=sum(self._moved),
-            traffic=self.traffic,
-            contacts=self.contacts,
-            truncated=self.truncated,
-            delivered=self.num_delivered,
-            amr_distance=self.amr_distance,
-            amr_hold_steps=self.amr_hold,
-            amr_idle_steps=idle,
-            delivery_times=self.delivery_time.copy(),
-        )
+        return replication_metrics(self.delivery_time, self.num_delivered, self.time, self._moved, self._held_steps,
+                                   self.parked_at, self.traffic, self.contacts, self.truncated)
 
     def unassigned(self) -> np.ndarray:
         """Ids of unassigned tasks."""

@@ -4,19 +4,23 @@ Imported only on first use, by :func:`warehouse_marl.core.sim.std_kernel` (so ``
 never imports numba); importing this module raises ``ImportError`` where numba is not installed, and the
 simulator then runs its pure-Python path, with the same results.
 
-:func:`run_std` is the replication from a simulation's state to its end under STD, as one compiled loop over
-motion sub-steps: the rules of :mod:`warehouse_marl.core.sim` (and of ``tests/reference/sim.py``, the plain
+:func:`run` is the replication from a simulation's state to its end under STD (:func:`run_std`), or to its next
+dispatch request (``P_STOP``: the envs' compiled replication, :class:`warehouse_marl.core.compiled.CompiledRun`),
+after dispatching a given task to the pending request, as one compiled loop over motion sub-steps: the rules of :mod:`warehouse_marl.core.sim` (and of ``tests/reference/sim.py``, the plain
 reference): boundaries (arrivals, handling completions, STD dispatches in queue order, parking), then, sub-step
 by sub-step, every travelling AMR that is not held and has route left moves one cell and the pairs ``i < j``
 with a mover are checked for new contacts, in pair order, each applied at once by its mode (hold, count,
 ignore). A step in which no AMR can move is skipped whole (nothing changes in it but the clock). Routes follow
-the route table's stacked next hops (``RouteTable.target_hop``): the kernel runs only on a dense table.
+the route table's next hops packed as 2-bit moves (``RouteTable.packed_directions``): the kernel runs only on a
+dense table.
 
 Functions are compiled with ``cache=True`` (the machine code is kept next to this file, in ``__pycache__``, and
 reused by later processes).
 """
 
 from __future__ import annotations
+
+import math
 
 import numba
 import numpy as np
@@ -27,18 +31,22 @@ AMR_ROWS = 11
 # Slots of the scalar array (int64): inputs, and outputs written back.
 (P_SUBSTEP, P_BOUNDARY_DONE, P_SPEED, P_LOAD, P_UNLOAD, P_MAX_STEPS, P_HOLD_STEPS, P_HOLDERS_ALL, P_HANDLING_MODE,
  P_PARKED_MODE, P_UNIT_AMR, P_WIDTH, P_TRAFFIC, P_CONTACTS, P_DELIVERED, P_UNASSIGNED, P_QUEUE_LEN, P_DONE,
- P_TRUNCATED, P_STATUS) = range(20)
-NUM_PARAMS = 20
+ P_TRUNCATED, P_STATUS, P_STOP) = range(21)
+NUM_PARAMS = 21
 MODES = ("hold", "count", "ignore")  # contact mode codes 0, 1, 2
 STATUS_DONE = 0  # the replication ended (delivered or truncated)
 STATUS_FALLBACK = 1  # a goal outside the dense table, or unreachable: the caller runs the Python path instead
+STATUS_REQUEST = 2  # stopped at a dispatch request (``P_STOP``): ``queue[0]`` asks, at boundary ``P_SUBSTEP / speed``
 
 _IDLE, _TO_PICKUP, _LOADING, _CARRYING, _UNLOADING, _PARKED = range(6)  # AmrState values
 
 
 @numba.njit(cache=True)
-def _route_to(amr, goal, a, routes, target_index, target_hop, target_dist):
-    """Start the shortest route of ``amr`` to ``goal`` in ``routes[amr]``; False if it is not in the table or unreachable."""
+def _route_to(amr, goal, a, p, routes, target_index, target_dirs, target_dist):
+    """Start the shortest route of ``amr`` to ``goal`` in ``routes[amr]``; False if it is not in the table or unreachable.
+
+    The route follows the table's packed moves (``RouteTable.packed_directions``: 2 bits a cell, N S W E).
+    """
     row = target_index[goal]
     if row < 0:
         return False
@@ -46,9 +54,18 @@ def _route_to(amr, goal, a, routes, target_index, target_hop, target_dist):
     steps = target_dist[row, src]
     if steps < 0:
         return False
+    width = p[P_WIDTH]
     cell = src
     for k in range(steps):
-        cell = target_hop[row, cell]
+        move = (target_dirs[row, cell >> 2] >> ((cell & 3) * 2)) & 3
+        if move == 0:
+            cell -= width
+        elif move == 1:
+            cell += width
+        elif move == 2:
+            cell -= 1
+        else:
+            cell += 1
         routes[amr, k] = cell
     a[LENGTH, amr] = steps
     a[IDX, amr] = 0
@@ -57,7 +74,7 @@ def _route_to(amr, goal, a, routes, target_index, target_hop, target_dist):
 
 
 @numba.njit(cache=True)
-def _handle(amr, t, start, a, p, queue, delivery, dropoff_cells, routes, target_index, target_hop, target_dist):
+def _handle(amr, t, start, a, p, queue, delivery, dropoff_cells, routes, target_index, target_dirs, target_dist):
     """Start (``start``) or finish handling at boundary ``t``, chaining zero-length handling; False: fall back."""
     while True:
         if start:
@@ -73,7 +90,7 @@ def _handle(amr, t, start, a, p, queue, delivery, dropoff_cells, routes, target_
         task = a[TASK, amr]
         if a[STATE, amr] == _LOADING:
             a[STATE, amr] = _CARRYING
-            if not _route_to(amr, dropoff_cells[task], a, routes, target_index, target_hop, target_dist):
+            if not _route_to(amr, dropoff_cells[task], a, p, routes, target_index, target_dirs, target_dist):
                 return False
             if a[LENGTH, amr] != 0:
                 return True
@@ -98,14 +115,134 @@ def _mode(a, i, j, p):
 
 
 @numba.njit(cache=True)
+def _room(gap_a, gap_b, radius2):
+    """The most cells ``e`` two AMRs with coordinate gaps ``gap_a >= gap_b >= 0`` may close in together without
+    coming within the radius: the largest ``e`` with ``max(gap_a - e, 0)^2 + max(gap_b - e, 0)^2 >= radius2``
+    (-1 if they are within it now). That sum never grows with ``e``."""
+    e = gap_a - math.ceil(math.sqrt(radius2))  # the larger gap alone stays at least the radius
+    if e < -1:
+        e = -1
+    while e + 1 <= gap_a:  # the two gaps together may allow a little more (a couple of cells at most)
+        da, db = gap_a - e - 1, max(gap_b - e - 1, 0)
+        if da * da + db * db < radius2:
+            break
+        e += 1
+    while e >= 0:  # and never more than they allow (rounding of the square root)
+        da, db = gap_a - e, max(gap_b - e, 0)
+        if da * da + db * db >= radius2:
+            break
+        e -= 1
+    return e
+
+
+@numba.njit(cache=True)
+def _safe_span(a, moved, steps, span, width, radius2):
+    """The most sub-steps, at most ``span``, in which no pair with a mover can come within the radius; sets
+    ``steps[i]`` to the cells AMR ``i`` moves in them (its route left at most; 0 unless ``moved[i]``).
+
+    Each AMR moves at most one cell per sub-step, so a pair's coordinate gaps shrink by at most the cells the two
+    move: a pair with room ``e`` (:func:`_room`) is safe for as many sub-steps as leave ``min(s, left_i) +
+    min(s, left_j) <= e``.
+    """
+    n = a.shape[1]
+    for i in range(n):
+        ri = a[CELL, i] // width
+        ci = a[CELL, i] - ri * width
+        li = a[LENGTH, i] - a[IDX, i] if moved[i] else 0
+        for j in range(i + 1, n):
+            lj = a[LENGTH, j] - a[IDX, j] if moved[j] else 0
+            if li + lj == 0:
+                continue  # neither moves: their closeness cannot change
+            rj = a[CELL, j] // width
+            gap_r = abs(ri - rj)
+            gap_c = abs(ci - (a[CELL, j] - rj * width))
+            e = _room(gap_r, gap_c, radius2) if gap_r >= gap_c else _room(gap_c, gap_r, radius2)
+            if li + lj <= e:
+                continue  # both finish their routes with room to spare
+            lo = li if li < lj else lj
+            s = e - lo if 2 * lo <= e else e // 2
+            if s < span:
+                span = s if s > 0 else 0
+                if span == 0:
+                    return 0
+    for i in range(n):
+        steps[i] = 0
+        if moved[i]:
+            left = a[LENGTH, i] - a[IDX, i]
+            steps[i] = span if span < left else left
+    return span
+
+
+@numba.njit(cache=True)
+def _jump(a, routes, steps):
+    """Move every AMR ``steps[i]`` cells along its route at once (no contact can happen: :func:`_far`)."""
+    for i in range(a.shape[1]):
+        if steps[i]:
+            a[IDX, i] += steps[i]
+            a[CELL, i] = routes[i, a[IDX, i] - 1]
+            a[MOVED, i] += steps[i]
+
+
+@numba.njit(cache=True)
+def std_choice(amr, a, assigned, pickup_cells, target_index, target_dist):
+    """STD's task for ``amr``: the unassigned task whose pickup is the fewest steps away, ties to the lowest id.
+
+    -1 if a pickup is not in the dense table or the nearest is unreachable (the caller falls back).
+    """
+    best, best_dist = -1, 0
+    here = a[CELL, amr]
+    for k in range(assigned.shape[0]):
+        if assigned[k] < 0:
+            row = target_index[pickup_cells[k]]
+            if row < 0:
+                return -1
+            d = target_dist[row, here]
+            if best < 0 or d < best_dist:
+                best, best_dist = k, d
+    return best if best_dist >= 0 else -1
+
+
+@numba.njit(cache=True)
+def _assign(task, t, a, p, routes, queue, assigned, delivery, pickup_cells, dropoff_cells, target_index, target_dirs,
+            target_dist):
+    """Dispatch ``task`` to the first queued AMR at boundary ``t`` (``Simulation._dispatch``); False: fall back."""
+    amr = queue[0]
+    for q in range(1, p[P_QUEUE_LEN]):
+        queue[q - 1] = queue[q]
+    p[P_QUEUE_LEN] -= 1
+    assigned[task] = amr
+    p[P_UNASSIGNED] -= 1
+    a[TASK, amr] = task
+    a[STATE, amr] = _TO_PICKUP
+    if not _route_to(amr, pickup_cells[task], a, p, routes, target_index, target_dirs, target_dist):
+        return False
+    if a[LENGTH, amr] == 0:
+        return _handle(amr, t, True, a, p, queue, delivery, dropoff_cells, routes, target_index, target_dirs,
+                       target_dist)
+    return True
+
+
+@numba.njit(cache=True)
 def run_std(p, radius2, a, routes, queue, close, assigned, delivery, pickup_cells, dropoff_cells, target_index,
-            target_hop, target_dist):
-    """Run the replication to its end under STD, in place; returns ``(events, num_events)``.
+            target_dirs, target_dist):
+    """:func:`run` with no task to dispatch first: STD's replication to its end, or to the next request (``P_STOP``)."""
+    return run(p, radius2, a, routes, queue, close, assigned, delivery, pickup_cells, dropoff_cells, target_index,
+               target_dirs, target_dist, -1)
+
+
+@numba.njit(cache=True)
+def run(p, radius2, a, routes, queue, close, assigned, delivery, pickup_cells, dropoff_cells, target_index,
+        target_dirs, target_dist, task):
+    """Dispatch ``task`` (if ``>= 0``) to the pending request, then run on, in place; returns ``(events, num_events)``.
+
+    Runs to the replication's end, every request answered by STD; or, with ``p[P_STOP] == 1``, to the next
+    request (or the end), which it leaves pending (``P_STATUS`` is then ``STATUS_REQUEST``, and ``queue[0]``
+    the requesting AMR). ``task`` must be an unassigned task (the caller checks).
 
     Args:
         p: ``(NUM_PARAMS,) int64`` scalars (the ``P_*`` slots); the state ones are updated, and ``P_STATUS`` says
-            how it ended (``STATUS_DONE``, or ``STATUS_FALLBACK``: the state is then partly updated and must be
-            discarded).
+            how it ended (``STATUS_DONE``, ``STATUS_REQUEST``, or ``STATUS_FALLBACK``: the state is then partly
+            updated and must be discarded).
         radius2: The contact radius squared (float).
         a: ``(AMR_ROWS, n) int64`` per-AMR state (the row constants).
         routes: ``(n, capacity) int64`` each AMR's route cells (the ``LENGTH`` first), walked from ``IDX``.
@@ -113,7 +250,9 @@ def run_std(p, radius2, a, routes, queue, close, assigned, delivery, pickup_cell
         close: ``(n, n) bool`` pairs ``i < j`` closer than the radius now.
         assigned, delivery: per task, the AMR it went to (-1: none) and its delivery time (-1: none).
         pickup_cells, dropoff_cells: per task, flat cells.
-        target_index, target_dist, target_hop: the dense route table's (``RouteTable``) arrays.
+        target_index, target_dist: the dense route table's (``RouteTable``) arrays; target_dirs: its
+            ``packed_directions()``.
+        task: The task for the pending request's AMR, or -1: none (at the start, or STD's own run).
 
     Returns:
         ``events``, an ``(E, 4) int64`` array whose first ``num_events`` rows are the new counted contacts
@@ -129,6 +268,11 @@ def run_std(p, radius2, a, routes, queue, close, assigned, delivery, pickup_cell
     moved = np.zeros(n, np.bool_)
     steps = np.zeros(n, np.int64)
     u = p[P_SUBSTEP]
+    if task >= 0:
+        if not _assign(task, u // speed, a, p, routes, queue, assigned, delivery, pickup_cells, dropoff_cells,
+                       target_index, target_dirs, target_dist):
+            p[P_STATUS] = STATUS_FALLBACK
+            return events, num_events
     while True:
         t = u // speed
         if u - t * speed == 0:
@@ -138,14 +282,14 @@ def run_std(p, radius2, a, routes, queue, close, assigned, delivery, pickup_cell
                     s = a[STATE, i]
                     if (s == _TO_PICKUP or s == _CARRYING) and a[IDX, i] == a[LENGTH, i]:
                         if not _handle(i, t, True, a, p, queue, delivery, dropoff_cells, routes, target_index,
-                                       target_hop, target_dist):
+                                       target_dirs, target_dist):
                             p[P_STATUS] = STATUS_FALLBACK
                             return events, num_events
                 for i in range(n):
                     s = a[STATE, i]
                     if (s == _LOADING or s == _UNLOADING) and a[HANDLE, i] == t:
                         if not _handle(i, t, False, a, p, queue, delivery, dropoff_cells, routes, target_index,
-                                       target_hop, target_dist):
+                                       target_dirs, target_dist):
                             p[P_STATUS] = STATUS_FALLBACK
                             return events, num_events
                 if t == 0:
@@ -170,45 +314,30 @@ def run_std(p, radius2, a, routes, queue, close, assigned, delivery, pickup_cell
                 if p[P_QUEUE_LEN] == 0:
                     break
                 amr = queue[0]
-                for q in range(1, p[P_QUEUE_LEN]):
-                    queue[q - 1] = queue[q]
-                p[P_QUEUE_LEN] -= 1
                 if p[P_UNASSIGNED] == 0:
+                    for q in range(1, p[P_QUEUE_LEN]):
+                        queue[q - 1] = queue[q]
+                    p[P_QUEUE_LEN] -= 1
                     a[STATE, amr] = _PARKED
                     a[PARKED, amr] = t
                     continue
-                best, best_dist = -1, 0
-                here = a[CELL, amr]
-                for k in range(m):
-                    if assigned[k] < 0:
-                        row = target_index[pickup_cells[k]]
-                        if row < 0:
-                            p[P_STATUS] = STATUS_FALLBACK
-                            return events, num_events
-                        d = target_dist[row, here]
-                        if best < 0 or d < best_dist:
-                            best, best_dist = k, d
-                if best_dist < 0:
+                if p[P_STOP] == 1:
+                    p[P_SUBSTEP] = u
+                    p[P_STATUS] = STATUS_REQUEST
+                    return events, num_events
+                best = std_choice(amr, a, assigned, pickup_cells, target_index, target_dist)
+                if best < 0 or not _assign(best, t, a, p, routes, queue, assigned, delivery, pickup_cells,
+                                           dropoff_cells, target_index, target_dirs, target_dist):
                     p[P_STATUS] = STATUS_FALLBACK
                     return events, num_events
-                assigned[best] = amr
-                p[P_UNASSIGNED] -= 1
-                a[TASK, amr] = best
-                a[STATE, amr] = _TO_PICKUP
-                if not _route_to(amr, pickup_cells[best], a, routes, target_index, target_hop, target_dist):
-                    p[P_STATUS] = STATUS_FALLBACK
-                    return events, num_events
-                if a[LENGTH, amr] == 0:
-                    if not _handle(amr, t, True, a, p, queue, delivery, dropoff_cells, routes, target_index,
-                                   target_hop, target_dist):
-                        p[P_STATUS] = STATUS_FALLBACK
-                        return events, num_events
-        # Motion in step t. Nobody can move: a jump to the next boundary at which something changes (an
-        # arrival, the end of a handling or a hold, the cap); nothing happens before it. No pair with a mover
-        # can come within the radius in the rest of the step (each coordinate gap shrinks by at most the
-        # cells the two move): the rest of the step at once. Otherwise one sub-step.
+        # Motion from sub-step u of step t. Nobody can move: a jump to the next boundary at which something
+        # changes (an arrival, the end of a handling or a hold, the cap); nothing happens before it. Else a jump
+        # over as many sub-steps as no pair with a mover can come within the radius in (:func:`_safe_span`), up
+        # to that boundary (the boundaries skipped have nothing to do; nothing changes but the cells). Otherwise
+        # one sub-step, its contacts checked.
         any_moved = False
         horizon = max_steps
+        reach = max_steps  # the first boundary at which something changes, arrivals of movers included
         for i in range(n):
             s = a[STATE, i]
             moved[i] = False
@@ -220,6 +349,9 @@ def run_std(p, radius2, a, routes, queue, close, assigned, delivery, pickup_cell
                 else:
                     moved[i] = True
                     any_moved = True
+                    arrive = (u + a[LENGTH, i] - a[IDX, i] + speed - 1) // speed
+                    if arrive < reach:
+                        reach = arrive
                     continue
             elif s == _LOADING or s == _UNLOADING:
                 change = a[HANDLE, i]
@@ -230,37 +362,12 @@ def run_std(p, radius2, a, routes, queue, close, assigned, delivery, pickup_cell
         if not any_moved:
             u = (horizon if horizon > t + 1 else t + 1) * speed
             continue
-        rest = (t + 1) * speed - u
-        for i in range(n):
-            steps[i] = 0
-            if moved[i]:
-                left = a[LENGTH, i] - a[IDX, i]
-                steps[i] = rest if rest < left else left
-        far = True
-        for i in range(n):
-            ri = a[CELL, i] // width
-            ci = a[CELL, i] - ri * width
-            for j in range(i + 1, n):
-                e = steps[i] + steps[j]
-                if e == 0:
-                    continue
-                rj = a[CELL, j] // width
-                gap_r = abs(ri - rj) - e
-                gap_c = abs(ci - (a[CELL, j] - rj * width)) - e
-                gap_r = gap_r if gap_r > 0 else 0
-                gap_c = gap_c if gap_c > 0 else 0
-                if gap_r * gap_r + gap_c * gap_c < radius2:
-                    far = False
-                    break
-            if not far:
-                break
-        if far:
-            for i in range(n):
-                if steps[i]:
-                    a[IDX, i] += steps[i]
-                    a[CELL, i] = routes[i, a[IDX, i] - 1]
-                    a[MOVED, i] += steps[i]
-            u = (t + 1) * speed
+        if horizon < reach:
+            reach = horizon
+        span = _safe_span(a, moved, steps, reach * speed - u, width, radius2)
+        if span:
+            _jump(a, routes, steps)
+            u += span
             continue
         for i in range(n):
             if moved[i]:

@@ -253,7 +253,7 @@ class WarehouseAecEnv(WarehouseBase, pettingzoo.AECEnv):
         self._last_task = [-1] * n
         self._invalid = [False] * n
         self._cost = self._cost_now()
-        self.agent_selection = self.possible_agents[sim.request.amr]
+        self.agent_selection = self.possible_agents[sim.requesting_amr]
         self._update_infos()
 
     def step(self, action) -> None:
@@ -265,10 +265,9 @@ class WarehouseAecEnv(WarehouseBase, pettingzoo.AECEnv):
         if self.terminations[agent] or self.truncations[agent]:
             self._was_dead_step(action)
             return
-        sim = self.sim
-        request = sim.request
+        sim = self._run
         i = self._index[agent]
-        task, invalid = self._decode(action, request)
+        task, invalid = self._decode(action)
         t0 = sim.time
         sim.dispatch(task)
         self._decision_time[i] = t0
@@ -294,7 +293,7 @@ class WarehouseAecEnv(WarehouseBase, pettingzoo.AECEnv):
             self._update_infos(final=True)
             self._deads_step_first()
         else:
-            self.agent_selection = self.possible_agents[sim.request.amr]
+            self.agent_selection = self.possible_agents[sim.requesting_amr]
             self._update_infos()
 
     def observe(self, agent: str) -> Any:
@@ -309,12 +308,14 @@ class WarehouseAecEnv(WarehouseBase, pettingzoo.AECEnv):
     # ----------------------------------------------------------------- internals
     def _mask_of(self, agent: str) -> np.ndarray:
         """The action mask ``agent`` sees: the task mask on its turn, else all zero (PettingZoo's convention)."""
-        if agent == self.agent_selection and not self.sim.done:
-            return self._task_mask()
+        if agent == self.agent_selection and not self._run.done:
+            return self._turn_mask.copy()
         return np.zeros(self.num_actions, np.int8)
 
     def _update_infos(self, final: bool = False) -> None:
-        t = self.sim.time
+        """The infos after a change (reset or step); also the turn's task mask, which :meth:`_mask_of` copies."""
+        self._turn_mask = self._task_mask()
+        t = self._run.time
         metrics = self._metrics_info(final)
         infos = {}
         for agent in self.agents:
@@ -335,6 +336,38 @@ raw_env = WarehouseAecEnv
 """The bare env class (no wrappers), PettingZoo's ``raw_env`` convention."""
 
 
+def _forwarded(name: str) -> property:
+    """A read-only attribute of the wrapped env, refused before ``reset`` as ``OrderEnforcingWrapper`` refuses it."""
+
+    def get(self):
+        if not self._has_reset:
+            raise AttributeError(f"{name} cannot be accessed before reset")
+        return getattr(self.env, name)
+
+    return property(get, doc=f"The wrapped env's ``{name}`` (after ``reset``).")
+
+
+class OrderEnforcing(OrderEnforcingWrapper):
+    """PettingZoo's ``OrderEnforcingWrapper`` with the attributes a learner reads at every turn forwarded directly.
+
+    The same checks and errors; ``agent_selection``, ``agents``, ``rewards``, ``terminations``, ``truncations``,
+    ``infos`` and ``_cumulative_rewards`` are properties instead of going through ``__getattr__`` (PettingZoo's
+    ``last()`` and ``agent_iter()`` read several of them per turn: about 15 us of a 100 us turn).
+    """
+
+    agent_selection = _forwarded("agent_selection")
+    agents = _forwarded("agents")
+    rewards = _forwarded("rewards")
+    terminations = _forwarded("terminations")
+    truncations = _forwarded("truncations")
+    infos = _forwarded("infos")
+
+    @property
+    def _cumulative_rewards(self):
+        """The wrapped env's ``_cumulative_rewards`` (PettingZoo's ``last()`` reads it)."""
+        return self.env._cumulative_rewards
+
+
 def env(
     scenario: str | Scenario | None = None,
     render_mode: str | None = None,
@@ -342,7 +375,7 @@ def env(
     reward: str = "flow_time",
     **kwargs,
 ) -> OrderEnforcingWrapper:
-    """The AEC env wrapped in PettingZoo's ``OrderEnforcingWrapper``.
+    """The AEC env wrapped in PettingZoo's ``OrderEnforcingWrapper`` (:class:`OrderEnforcing`, a subclass).
 
     The wrapper gives PettingZoo's clear errors for calls out of order (``step``
     or ``observe`` before ``reset``, ...). Out-of-range actions are not
@@ -357,7 +390,7 @@ def env(
             ``num_amrs``, ``max_steps``, ``max_tasks``, ``reward_scale``,
             ``invalid_action_penalty``, ``render_scale``, ``obs_format``).
     """
-    return OrderEnforcingWrapper(
+    return OrderEnforcing(
         WarehouseAecEnv(scenario, render_mode=render_mode, obs_type=obs_type, reward=reward, **kwargs)
     )
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from warehouse_marl.core import DOCK, OBSTACLE, SHELF, AmrState, Simulation, TaskKind, WarehouseMap
+from warehouse_marl.core.compiled import CompiledRun
 from warehouse_marl.core.config import SimConfig
 from warehouse_marl.core.routing import RouteTable
 
@@ -79,6 +80,11 @@ class FeatureEncoder:
         self._task_start = self._amr_start + self.num_amrs * len(AMR_FEATURES)
         self.size = self._task_start + max_tasks * len(TASK_FEATURES)
         self._static_tasks = np.zeros((0, len(TASK_FEATURES)), np.float32)
+        self._kernel_args = None  # (run, compiled encoder, its arguments) for the last compiled run encoded
+
+    def __getstate__(self) -> dict:
+        """Pickle without the compiled encoder and its run (looked up again on first use)."""
+        return {**self.__dict__, "_kernel_args": None}
 
     def slices(self) -> dict[str, slice]:
         """Where each block sits: ``"global"``, ``"amr<k>"`` (``amr0`` the observing AMR), ``"task<k>"``."""
@@ -118,8 +124,14 @@ class FeatureEncoder:
         static[:, _T["pickup_to_dropoff"]] = np.minimum(carry * self._dist_scale, 1.0)
         self._static_tasks = static
 
-    def encode(self, sim: Simulation, i: int) -> np.ndarray:
-        """``(size,) float32``: the vector as AMR ``i`` sees it now (the others in cyclic order after it)."""
+    def encode(self, sim: Simulation | CompiledRun, i: int) -> np.ndarray:
+        """``(size,) float32``: the vector as AMR ``i`` sees it now (the others in cyclic order after it).
+
+        ``sim`` is a :class:`Simulation` or a :class:`~warehouse_marl.core.compiled.CompiledRun` (then the compiled
+        encoder of :mod:`warehouse_marl.envs.features_kernel` writes the same values).
+        """
+        if isinstance(sim, CompiledRun):
+            return self._encode_compiled(sim, i)
         t = sim.time
         tasks = sim.tasks
         m = self.num_tasks
@@ -164,6 +176,23 @@ class FeatureEncoder:
             slots[ids, _T["age"]] = t / TIME_SCALE
         return out
 
+    def _encode_compiled(self, run: CompiledRun, i: int) -> np.ndarray:
+        if self._kernel_args is None or self._kernel_args[0] is not run:
+            from warehouse_marl.envs import features_kernel  # numba: present wherever a CompiledRun is
+
+            scales = np.array([self._row_scale, self._col_scale, self._dist_scale, self._handling_scale,
+                               self._hold_scale, TIME_SCALE], np.float64)
+            layout = np.array([self._amr_start, self._task_start, len(AMR_FEATURES), len(TASK_FEATURES),
+                               self.map.shape[1], _ROW, _COL, _STATE0, _HELD, _ROUTE_LEFT, _HANDLING_LEFT, _HOLD_LEFT,
+                               _TARGET_ROW, _TARGET_COL, _T["distance_to_pickup"], _T["age"]], np.int64)
+            table = run.route_table
+            # The run's live arrays (the same objects for its whole replication), then the constants.
+            args = (*run.kernel_arrays(), run.tasks.pickup_cells, run.tasks.dropoff_cells, table.target_index,
+                    table.target_dist, self._static_tasks, scales, layout)
+            self._kernel_args = (run, features_kernel.encode, args)
+        _, encode, args = self._kernel_args
+        return encode(np.empty(self.size, np.float32), i, *args)
+
 
 class ImageEncoder:
     """The ``"image"`` planes of a simulation, as AMR ``i`` sees it (:data:`IMAGE_CHANNELS`).
@@ -184,7 +213,7 @@ class ImageEncoder:
         self.num_amrs = num_amrs
         self.shape = static.shape
 
-    def encode(self, sim: Simulation, i: int) -> np.ndarray:
+    def encode(self, sim: Simulation | CompiledRun, i: int) -> np.ndarray:
         """``(C, H, W) uint8``: the map's planes, the waiting tasks, the other AMRs and their routes, and ``i``."""
         image = self.static.copy()
         flat = image.reshape(len(IMAGE_CHANNELS), -1)  # (C, H*W) view
@@ -196,7 +225,7 @@ class ImageEncoder:
         others = [j for j in range(self.num_amrs) if j != i]
         if others:
             flat[IMAGE_CHANNELS.index("other_amr"), cells[others]] = 255
-            routes = [sim.route[j][sim.route_idx[j] :] for j in others]
+            routes = [sim.remaining_route(j) for j in others]
             flat[IMAGE_CHANNELS.index("other_route"), np.concatenate(routes)] = 255
         flat[IMAGE_CHANNELS.index("self"), cells[i]] = 255
         return image

@@ -17,7 +17,8 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from warehouse_marl.core import DispatchRequest, Simulation, route_table, std_task
+from warehouse_marl.core import DispatchRequest, Simulation, route_table
+from warehouse_marl.core.compiled import CompiledRun
 from warehouse_marl.core.scenarios import Scenario, custom_scenario, get_scenario
 from warehouse_marl.core.seeds import TRAINING_SEED_BASE
 from warehouse_marl.envs.aec_obs import FeatureEncoder, ImageEncoder
@@ -33,6 +34,9 @@ RENDER_MODES = ("rgb_array", "human")
 
 METRICS = ("makespan", "mft", "distance", "traffic", "contacts", "delivered", "truncated", "fallbacks")
 """The replication's measures in ``infos[agent]["metrics_<name>"]``: -1 until the episode ends (floats)."""
+
+
+_NO_METRICS = {f"metrics_{name}": -1.0 for name in METRICS}  # before the end (copied into each agent's infos)
 
 
 def _is_number(value) -> bool:
@@ -139,7 +143,7 @@ class WarehouseBase:
         self.action_spaces = {agent: gymnasium.spaces.Discrete(self.num_actions) for agent in self.possible_agents}
         self._rng: np.random.Generator | None = None
         self._canvas = self._viewer = None
-        self.sim: Simulation | None = None
+        self._run: Simulation | CompiledRun | None = None  # what advances the replication (see ``sim``)
         self.replication_seed: int | None = None  # the seed of the current replication
         self._fallbacks = 0
 
@@ -164,12 +168,24 @@ class WarehouseBase:
         return self.action_spaces[self._check_agent(agent)]
 
     @property
+    def sim(self) -> Simulation | None:
+        """The replication as a :class:`~warehouse_marl.core.Simulation` (``None`` before the first reset); read it,
+        do not dispatch on it (act through ``step``).
+
+        Where the compiled path runs (:class:`~warehouse_marl.core.compiled.CompiledRun`: numba installed, not
+        ``WAREHOUSE_MARL_JIT=0``, the paper's maps) the env advances the kernel's arrays, and this is a snapshot
+        built when first read after a step; otherwise it is the live simulation. Both hold the same state.
+        """
+        run = self._run
+        return run.simulation() if isinstance(run, CompiledRun) else run
+
+    @property
     def request(self) -> DispatchRequest | None:
         """The pending :class:`~warehouse_marl.core.DispatchRequest` (``None`` once the replication ended).
 
         Lets any ``warehouse_marl`` policy drive the env (``policy(env.unwrapped.request)``).
         """
-        return None if self.sim is None else self.sim.request
+        return None if self._run is None else self._run.request
 
     def feature_names(self) -> list[str]:
         """Name of every entry of the ``"features"`` vector, e.g. ``"amr1_held"``, ``"task7_age"``.
@@ -185,7 +201,7 @@ class WarehouseBase:
 
     def final_metrics(self) -> dict[str, Any]:
         """The replication's metrics as plain numbers (final once the episode ended)."""
-        metrics = self.sim.metrics()
+        metrics = self._run.metrics()
         return {
             **metrics.summary(),
             "contacts": int(metrics.contacts),
@@ -237,23 +253,24 @@ class WarehouseBase:
                 self._rng = np.random.default_rng()
             seed = int(self._rng.integers(TRAINING_SEED_BASE, 2**63 - 1))
         self.replication_seed = seed
-        sim = self.sim = Simulation(self.map, self.scenario.config, seed)
-        if sim.request is None:  # cannot happen with num_tasks >= 1 and max_steps >= 1
+        sim = Simulation(self.map, self.scenario.config, seed)
+        if sim.requesting_amr is None:  # cannot happen with num_tasks >= 1 and max_steps >= 1
             raise RuntimeError(f"replication {seed} ended before its first dispatch request")
         self._features.begin(sim)
         self._fallbacks = 0
-        return sim
+        run = self._run = CompiledRun(sim) if CompiledRun.supports(sim) else sim
+        return run
 
     def _task_mask(self) -> np.ndarray:
         """``(num_actions,) int8``: 1 for each slot holding an unassigned task (all 0 once the episode ended)."""
         mask = np.zeros(self.num_actions, np.int8)
-        if not self.sim.done:
-            mask[: self.num_tasks] = self.sim.assigned < 0
+        if not self._run.done:
+            mask[: self.num_tasks] = self._run.assigned < 0
         return mask
 
     def _pack(self, i: int, mask: np.ndarray) -> Any:
         """AMR ``i``'s observation now, packed as ``obs_format`` says."""
-        obs = self._encoder.encode(self.sim, i)
+        obs = self._encoder.encode(self._run, i)
         if self.obs_format == "box":
             return obs
         return {"observations" if self.obs_format == "rllib" else "observation": obs, "action_mask": mask}
@@ -267,26 +284,26 @@ class WarehouseBase:
             return int(action.reshape(()))
         return None
 
-    def _decode(self, action, request: DispatchRequest) -> tuple[int, bool]:
+    def _decode(self, action) -> tuple[int, bool]:
         """``(task, invalid)``: the slot's task if ``action`` names an unassigned task, else STD's choice."""
         slot = self._slot(action)
-        if slot is not None and 0 <= slot < self.num_tasks and self.sim.assigned[slot] < 0:
+        if slot is not None and 0 <= slot < self.num_tasks and self._run.assigned[slot] < 0:
             return slot, False
-        return std_task(request), True
+        return self._run.std_choice(), True
 
     def _cost_now(self) -> int:
         """The cost accrued from t = 0 to now: flow time so far, or elapsed time."""
-        sim = self.sim
+        sim = self._run
         t = sim.time
         if self.reward_type == "makespan":
             return t
-        delivered = sim.delivery_time[sim.delivery_time >= 0]
-        return int(delivered.sum()) + t * (self.num_tasks - len(delivered))
+        done = sim.num_delivered  # delivery times are -1 until then: their sum is the delivered ones' minus the rest
+        return int(sim.delivery_time.sum()) + (self.num_tasks - done) * (t + 1)
 
     def _metrics_info(self, final: bool) -> dict[str, float]:
         """The flat ``metrics_<name>`` entries of ``infos``: the final measures, or -1.0 before the end."""
         if not final:
-            return {f"metrics_{name}": -1.0 for name in METRICS}
+            return _NO_METRICS
         return {f"metrics_{name}": float(value) for name, value in self.final_metrics().items()}
 
 

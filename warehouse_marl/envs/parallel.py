@@ -148,7 +148,7 @@ class WarehouseParallelEnv(WarehouseBase, pettingzoo.ParallelEnv):
         """
         if not self.agents:
             raise RuntimeError("step() after the episode ended (or before reset()); call reset()")
-        sim = self.sim
+        sim = self._run
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
         unknown = set(actions) - set(self.agents)
@@ -158,11 +158,10 @@ class WarehouseParallelEnv(WarehouseBase, pettingzoo.ParallelEnv):
         taken: set[int] = set()
         invalid_now = set()
         for i in self._acting:
-            request = sim.request
-            if request is None or request.amr != i:  # tasks ran out: the rest park (cannot happen before that)
+            if sim.requesting_amr != i:  # tasks ran out: the rest park (cannot happen before that)
                 break
             action = actions.get(self.possible_agents[i])
-            task, invalid = self._decode(action, request)  # a task an earlier agent took is assigned by now
+            task, invalid = self._decode(action)  # a task an earlier agent took is assigned by now
             self._clash[i] = int(invalid and self._slot(action) in taken)
             taken.add(task)
             sim.dispatch(task)
@@ -190,19 +189,18 @@ class WarehouseParallelEnv(WarehouseBase, pettingzoo.ParallelEnv):
 
     def state(self) -> np.ndarray:
         """The global state for centralised critics: ``amr_0``'s features (every AMR's block and every task's)."""
-        return self._features.encode(self.sim, 0)
+        return self._features.encode(self._run, 0)
 
     # ----------------------------------------------------------------- internals
     def _epoch(self) -> list[int]:
         """The AMRs asking now, in the order they are served (the pending request's queue)."""
-        request = self.sim.request
-        return [] if request is None else list(request.queue)
+        return list(self._run.queue)
 
     def _mask(self, i: int) -> np.ndarray:
         mask = np.zeros(self.num_actions, np.int8)
         if i in self._acting:
-            mask[: self.num_tasks] = self.sim.assigned < 0
-        elif not self.sim.done:
+            mask[: self.num_tasks] = self._run.assigned < 0
+        elif not self._run.done:
             mask[self.wait_action] = 1
         return mask
 
@@ -210,7 +208,7 @@ class WarehouseParallelEnv(WarehouseBase, pettingzoo.ParallelEnv):
         return {agent: self._pack(i, self._mask(i)) for agent, i in self._index.items() if agent in self.agents}
 
     def _infos(self, final: bool) -> dict[str, dict[str, Any]]:
-        t = self.sim.time
+        t = self._run.time
         metrics = self._metrics_info(final)
         infos = {}
         for agent in self.agents:

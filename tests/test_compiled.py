@@ -1,0 +1,192 @@
+"""The envs' compiled replication (:class:`warehouse_marl.core.compiled.CompiledRun`) against the simulation.
+
+Driven decision by decision with the same (random) choices, a compiled run and a :class:`Simulation` must pose
+the same requests and end in the same state, event for event: on the paper scenarios and on Hypothesis maps with
+every traffic rule (where the route table is dense and connected). The compiled feature encoder must write the
+numpy encoder's vector float for float, and the AEC and Parallel envs must play identically with the compiled
+path on and off (``WAREHOUSE_MARL_JIT``). Without numba these skip (the envs then run the simulation itself).
+"""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+
+from tests.strategies import SETTINGS, configs, examples, fits, seeds, warehouse_maps
+from tests.test_jit import end_state
+from warehouse_marl.core import InvalidDecision, Simulation
+from warehouse_marl.core.compiled import CompiledRun
+from warehouse_marl.core.scenarios import get_scenario
+from warehouse_marl.core.seeds import seeds_for
+from warehouse_marl.envs.aec import env as aec_env
+from warehouse_marl.envs.parallel import parallel_env
+
+numba = pytest.importorskip("numba", reason="the compiled path needs numba (pip install warehouse-marl[fast])")
+
+
+def play_both(make, seed: int, check_features=None) -> tuple:
+    """Drive ``make()`` as a simulation and as a compiled run with the same random choices, checking each request."""
+    sim, run = make(), CompiledRun(make())
+    rng = np.random.default_rng(seed)
+    while sim.request is not None:
+        request = sim.request
+        assert (run.requesting_amr, run.queue, run.time) == (request.amr, request.queue, request.time)
+        assert run.std_choice() == sim.std_choice()
+        assert run.assigned.tolist() == sim.assigned.tolist() and run.num_delivered == sim.num_delivered
+        assert run.cells.tolist() == sim.cells.tolist()
+        for amr in range(len(sim.state)):
+            assert run.remaining_route(amr).tolist() == sim.remaining_route(amr).tolist()
+        if check_features is not None:
+            check_features(sim, run)
+        ids = np.flatnonzero(sim.assigned < 0)
+        task = int(ids[rng.integers(len(ids))])
+        sim.dispatch(task)
+        run.dispatch(task)
+    assert run.done and run.requesting_amr is None and run.queue == ()
+    built = run.simulation()
+    assert _same_metrics(run.metrics(), built.metrics())  # read from the arrays, or from the built simulation
+    return end_state(sim, sim.metrics()), end_state(built, run.metrics())
+
+
+def _same_metrics(a, b) -> bool:
+    return a.summary() == b.summary() and all(
+        np.array_equal(getattr(a, f), getattr(b, f)) for f in ("amr_distance", "amr_hold_steps", "amr_idle_steps",
+                                                                "delivery_times"))
+
+
+@pytest.mark.parametrize("sid", ["S1A2-v0", "S2A3-v0", "S2A4-v0"])
+def test_paper_scenarios_request_by_request(sid):
+    scenario = get_scenario(sid)
+    for seed in seeds_for(sid, "dev", 6):
+        ours, theirs = play_both(lambda seed=seed: scenario.simulation(seed), seed)
+        assert ours == theirs
+
+
+@settings(max_examples=examples(200), **SETTINGS)
+@given(warehouse_maps(), configs(), seeds)
+def test_hypothesis_maps_request_by_request(wmap, config, seed):
+    """Every traffic rule, speed, handling time and fleet up to 16, on connected maps (where a run is supported)."""
+    assume(fits(wmap, config))
+    try:
+        sim = Simulation(wmap, config, seed)
+    except ValueError:
+        assume(False)
+    assume(CompiledRun.supports(sim))
+    ours, theirs = play_both(lambda: Simulation(wmap, config, seed), seed)
+    assert ours == theirs
+
+
+def test_the_packed_moves_are_the_next_hops():
+    table = get_scenario("S2A4").simulation(0).route_table
+    packed = table.packed_directions()
+    width, cells = table.map.shape[1], np.arange(table.map.num_cells)
+    moves = (packed[:, cells >> 2] >> ((cells & 3) * 2)) & 3
+    offsets = np.array([-width, width, -1, 1])
+    moving = table.target_dist > 0
+    assert np.array_equal((cells + offsets[moves])[moving], table.target_hop[moving])
+    assert packed.nbytes * 16 <= table.target_hop.nbytes + 16 * len(packed) and not packed.flags.writeable
+
+
+def test_compiled_features_equal_the_numpy_encoder():
+    env = aec_env("S2A4").unwrapped
+    encoder = env._features
+
+    def check(sim, run):
+        encoder.begin(sim)
+        for i in range(len(sim.state)):
+            np.testing.assert_array_equal(encoder.encode(run, i), encoder.encode(sim, i))
+
+    scenario = get_scenario("S2A4")
+    for seed in seeds_for("S2A4-v0", "dev", 3):
+        play_both(lambda seed=seed: scenario.simulation(seed), seed, check)
+
+
+def test_a_bad_task_is_refused_and_changes_nothing():
+    run = CompiledRun(get_scenario("S1A2").simulation(4))
+    before = (run.time, run.assigned.tolist(), run.requesting_amr)
+    taken = int(np.flatnonzero(run.assigned < 0)[0])
+    run.dispatch(taken)
+    with pytest.raises(InvalidDecision, match=f"task {taken} is not unassigned"):
+        run.dispatch(taken)
+    for bad in (-1, 10**6, 1.0, True, "3"):
+        with pytest.raises(InvalidDecision):
+            run.dispatch(bad)
+    assert before != (run.time, run.assigned.tolist(), run.requesting_amr)  # the first dispatch went through
+    with pytest.raises(ValueError, match="CompiledRun needs"):
+        sim = get_scenario("S1A2").simulation(4)
+        sim.run_std()
+        CompiledRun(sim)  # done: no request pending
+
+
+def test_a_compiled_run_pickles_mid_replication():
+    run = CompiledRun(get_scenario("S2A3").simulation(9))
+    for _ in range(5):
+        run.dispatch(run.std_choice())
+    clone = pickle.loads(pickle.dumps(run))
+    while run.requesting_amr is not None:
+        task = run.std_choice()
+        run.dispatch(task)
+        clone.dispatch(task)
+    assert _same_metrics(run.metrics(), clone.metrics()) and clone.simulation().events == run.simulation().events
+
+
+def play_aec(monkeypatch, jit: bool, obs_type: str) -> list:
+    monkeypatch.setenv("WAREHOUSE_MARL_JIT", "1" if jit else "0")
+    env = aec_env("S2A4", obs_type=obs_type)
+    out = []
+    for seed in seeds_for("S2A4-v0", "dev", 2):
+        env.reset(seed=int(seed))
+        assert isinstance(env.unwrapped._run, CompiledRun) == jit
+        rng = np.random.default_rng(seed)
+        for agent in env.agent_iter():
+            obs, reward, terminated, truncated, info = env.last()
+            valid = np.flatnonzero(obs["action_mask"])
+            action = None if terminated or truncated else int(rng.integers(env.unwrapped.max_tasks + 2))
+            if action is not None and rng.random() < 0.8:  # mostly valid, some invalid (STD's answer)
+                action = int(valid[rng.integers(len(valid))])
+            info = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in info.items()}
+            out.append((agent, obs["observation"].tolist(), obs["action_mask"].tolist(), reward, info, action))
+            env.step(action)
+        out.append(env.unwrapped.sim.metrics().summary())
+    return out
+
+
+@pytest.mark.parametrize("obs_type", ["features", "image"])
+def test_the_aec_env_plays_the_same_compiled_or_not(monkeypatch, obs_type):
+    assert play_aec(monkeypatch, True, obs_type) == play_aec(monkeypatch, False, obs_type)
+
+
+def play_parallel(monkeypatch, jit: bool) -> list:
+    monkeypatch.setenv("WAREHOUSE_MARL_JIT", "1" if jit else "0")
+    env = parallel_env("S2A3")
+    out = []
+    for seed in seeds_for("S2A3-v0", "dev", 2):
+        _, infos = env.reset(seed=int(seed))
+        rng = np.random.default_rng(seed)
+        while env.agents:
+            actions = {a: int(rng.integers(env.num_actions)) for a in env.agents}  # clashes and invalid ones too
+            obs, rewards, terms, truncs, infos = env.step(actions)
+            out.append(({a: o["observation"].tolist() for a, o in obs.items()}, rewards, terms, truncs,
+                        {a: {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in i.items()}
+                         for a, i in infos.items()}))
+    return out
+
+
+def test_the_parallel_env_plays_the_same_compiled_or_not(monkeypatch):
+    assert play_parallel(monkeypatch, True) == play_parallel(monkeypatch, False)
+
+
+def test_env_sim_is_a_snapshot_of_the_state_after_each_step(monkeypatch):
+    monkeypatch.setenv("WAREHOUSE_MARL_JIT", "1")
+    env = aec_env("S1A2")
+    env.reset(seed=3)
+    first = env.unwrapped.sim
+    assert env.unwrapped.sim is first  # reused until the next step
+    env.step(int(np.flatnonzero(env.last()[0]["action_mask"])[0]))
+    after = env.unwrapped.sim
+    assert after is not first and after.time >= first.time
+    assert after.assigned.tolist() == env.unwrapped._run.assigned.tolist()
+    assert env.unwrapped.request.amr == env.unwrapped._run.requesting_amr
