@@ -199,7 +199,8 @@ class WarehouseAecEnv(WarehouseBase, pettingzoo.AECEnv):
     * v0: initial version (scenario rules v0). 0.1.0 (same id, the rules and
       numbers unchanged): flat ``metrics_<name>`` infos instead of a nested
       ``metrics`` dict at the end, ``action_mask`` in ``infos``, all-zero masks
-      for agents whose turn it is not, ``obs_format``.
+      for agents whose turn it is not, ``obs_format``. After 0.1.0 (same id, same numbers): with numba,
+      the replication runs compiled (``CompiledRun``) and ``sim`` is a snapshot built when read.
     """
 
     metadata = {
