@@ -10,6 +10,9 @@ path on and off (``WAREHOUSE_MARL_JIT``). Without numba these skip (the envs the
 from __future__ import annotations
 
 import pickle
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -190,3 +193,16 @@ def test_env_sim_is_a_snapshot_of_the_state_after_each_step(monkeypatch):
     assert after is not first and after.time >= first.time
     assert after.assigned.tolist() == env.unwrapped._run.assigned.tolist()
     assert env.unwrapped.request.amr == env.unwrapped._run.requesting_amr
+
+
+
+def test_the_aec_speed_benchmark_runs_both_ways():
+    script = Path(__file__).resolve().parent.parent / "benchmarks" / "aec_speed.py"
+    proc = subprocess.run([sys.executable, str(script), "--scenario", "S1A2", "--replications", "1", "--rounds", "1"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    rows = [line.split() for line in proc.stdout.splitlines() if line.startswith("S1A2-v0")]
+    compiled = [row for row in rows if "compiled" in row]
+    python = [row for row in rows if "python" in row]
+    assert len(compiled) == len(python) == 4  # aec features, aec image, parallel features, core
+    assert all(row[-1].startswith("x") for row in compiled) and not any(row[-1].startswith("x") for row in python)

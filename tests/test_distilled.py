@@ -218,3 +218,19 @@ def test_shipped_model_dispatches_without_look_ahead():
 def test_shipped_model_is_deterministic():
     scenario = get_scenario("S1A2")
     assert scenario.run(make_policy("distilled"), 8).summary() == scenario.run(make_policy("distilled"), 8).summary()
+
+
+def test_the_es_benchmark_starts_from_the_shipped_model(capsys, monkeypatch):
+    """Zero offsets are the shipped scorer, choice for choice; one tiny generation runs and reports on dev seeds."""
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parent.parent / "benchmarks"))
+    import distilled_es
+
+    scenario = get_scenario("S2A4")
+    shipped = DistilledDispatch()
+    for seed in (3, 4):
+        ours = scenario.simulation(seed).run(distilled_es.OffsetScorerPolicy(np.zeros(
+            distilled_es.shipped().hidden + distilled_es.shipped().num_inputs)))
+        assert ours.summary() == scenario.simulation(seed).run(shipped).summary()
+    distilled_es.main(["--generations", "1", "--seeds", "2", "--pairs", "1", "--dev", "2", "--workers", "1"])
+    out = capsys.readouterr().out
+    assert out.count("dev ratio") == 2 and "generation 1: batch mean" in out
