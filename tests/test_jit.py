@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import warnings
 
 import pytest
 from hypothesis import assume, given, settings
@@ -172,3 +173,19 @@ def test_hypothesis_forks_identical(wmap, config, seed):
         except ValueError:
             assume(False)
         assert run_std(forked, True, monkeypatch) == run_std(forked, False, monkeypatch)
+
+
+def test_a_cold_cache_is_announced_before_compiling(monkeypatch):
+    """The first use in a process warns when numba's cache does not hold the kernel (a new install), not otherwise."""
+    from warehouse_marl.core import std_kernel
+
+    get_scenario("S1A2").simulation(1).run_std()  # compiled or loaded: the cache holds it now
+    assert std_kernel.cache_is_warm() in (True, None)
+    monkeypatch.setenv("WAREHOUSE_MARL_JIT", "1")
+    for warm, warns in ((True, False), (None, False), (False, True)):
+        monkeypatch.setattr(sim_module, "_kernel", None)
+        monkeypatch.setattr(std_kernel, "cache_is_warm", lambda warm=warm: warm)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            assert sim_module.compiled_kernel() is std_kernel
+        assert any("compiling the simulator's kernel" in str(w.message) for w in caught) == warns

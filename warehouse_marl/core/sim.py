@@ -113,7 +113,8 @@ def compiled_kernel():
 
     ``None`` if :func:`jit_enabled` is false or numba cannot be imported. The module (and numba) is imported
     on the first call only, so importing the core never imports numba; its first run compiles the kernel, or
-    loads it from numba's on-disk cache.
+    loads it from numba's on-disk cache. Where the cache is cold (a new install), a ``UserWarning`` says so
+    before the wait (``std_kernel.COMPILE_NOTICE``).
     """
     global _kernel
     if not jit_enabled():
@@ -123,6 +124,8 @@ def compiled_kernel():
             from warehouse_marl.core import std_kernel as module
         except ImportError:
             module = False
+        if module and module.cache_is_warm() is False:
+            warnings.warn(module.COMPILE_NOTICE, UserWarning, stacklevel=2)
         _kernel = module
     return _kernel or None
 

@@ -41,6 +41,22 @@ STATUS_REQUEST = 2  # stopped at a dispatch request (``P_STOP``): ``queue[0]`` a
 _IDLE, _TO_PICKUP, _LOADING, _CARRYING, _UNLOADING, _PARKED = range(6)  # AmrState values
 
 
+COMPILE_NOTICE = ("warehouse_marl: compiling the simulator's kernel with numba (once after an install or an upgrade: "
+                  "about 15-30 s; cached afterwards). WAREHOUSE_MARL_JIT=0 runs the pure-Python simulator instead.")
+"""The warning :func:`warehouse_marl.core.sim.compiled_kernel` gives when :func:`cache_is_warm` is False."""
+
+
+def cache_is_warm() -> bool | None:
+    """Whether numba's on-disk cache holds :func:`run` (so its first call loads it instead of compiling).
+
+    ``None`` where that cannot be told (it reads numba's cache index through numba internals, which may change).
+    """
+    try:
+        return bool(run._cache._cache_file._load_index())
+    except Exception:  # noqa: BLE001  numba's internals moved: say nothing rather than guess
+        return None
+
+
 @numba.njit(cache=True)
 def _route_to(amr, goal, a, p, routes, target_index, target_dirs, target_dist):
     """Start the shortest route of ``amr`` to ``goal`` in ``routes[amr]``; False if it is not in the table or unreachable.
