@@ -573,3 +573,18 @@ def test_obs_formats_for_box_only_wrappers_and_rllib(obs_format):
     api_test(env, num_cycles=50)
     with pytest.raises(ValueError, match="obs_format must be one of"):
         aec.env("S2A4", obs_format="flat")
+
+
+def test_the_wrapper_forwards_what_last_reads_and_still_refuses_it_before_reset():
+    from pettingzoo.utils.wrappers import OrderEnforcingWrapper
+
+    env = aec.env("S1A2")
+    assert isinstance(env, OrderEnforcingWrapper) and str(env) == str(env.unwrapped)
+    for name in ("agent_selection", "agents", "rewards", "terminations", "truncations", "infos"):
+        with pytest.raises(AttributeError, match=f"{name} cannot be accessed before reset"):
+            getattr(env, name)
+    env.reset(seed=2)
+    raw = env.unwrapped
+    for name in ("agent_selection", "agents", "rewards", "terminations", "truncations", "infos",
+                 "_cumulative_rewards"):
+        assert getattr(env, name) is getattr(raw, name)

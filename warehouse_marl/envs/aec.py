@@ -368,6 +368,10 @@ class OrderEnforcing(OrderEnforcingWrapper):
         """The wrapped env's ``_cumulative_rewards`` (PettingZoo's ``last()`` reads it)."""
         return self.env._cumulative_rewards
 
+    def __str__(self) -> str:
+        """The wrapped env's name, as ``OrderEnforcingWrapper`` itself prints."""
+        return str(self.env)
+
 
 def env(
     scenario: str | Scenario | None = None,
