@@ -1,18 +1,21 @@
-"""The compiled fast path of :meth:`Simulation.run_std <warehouse_marl.core.sim.Simulation.run_std>` (numba).
+"""The simulation's compiled kernel (numba): :meth:`Simulation.run_std <warehouse_marl.core.sim.Simulation.run_std>` and
+the envs' :class:`~warehouse_marl.core.compiled.CompiledRun`.
 
-Imported only on first use, by :func:`warehouse_marl.core.sim.std_kernel` (so ``import warehouse_marl.core``
+Imported only on first use, by :func:`warehouse_marl.core.sim.compiled_kernel` (so ``import warehouse_marl.core``
 never imports numba); importing this module raises ``ImportError`` where numba is not installed, and the
 simulator then runs its pure-Python path, with the same results.
 
 :func:`run` is the replication from a simulation's state to its end under STD (:func:`run_std`), or to its next
 dispatch request (``P_STOP``: the envs' compiled replication, :class:`warehouse_marl.core.compiled.CompiledRun`),
-after dispatching a given task to the pending request, as one compiled loop over motion sub-steps: the rules of :mod:`warehouse_marl.core.sim` (and of ``tests/reference/sim.py``, the plain
-reference): boundaries (arrivals, handling completions, STD dispatches in queue order, parking), then, sub-step
-by sub-step, every travelling AMR that is not held and has route left moves one cell and the pairs ``i < j``
-with a mover are checked for new contacts, in pair order, each applied at once by its mode (hold, count,
-ignore). A step in which no AMR can move is skipped whole (nothing changes in it but the clock). Routes follow
-the route table's next hops packed as 2-bit moves (``RouteTable.packed_directions``): the kernel runs only on a
-dense table.
+after dispatching a given task to the pending request, as one compiled loop over motion sub-steps. The rules are
+those of :mod:`warehouse_marl.core.sim` (and of ``tests/reference/sim.py``, the plain reference): boundaries
+(arrivals, handling completions, STD dispatches in queue order, parking), then, sub-step by sub-step, every
+travelling AMR that is not held and has route left moves one cell and the pairs ``i < j`` with a mover are
+checked for new contacts, in pair order, each applied at once by its mode (hold, count, ignore). Spans in which
+nothing can happen are jumped over: while no AMR can move, to the next boundary at which something changes;
+while no pair with a mover can come within the radius (:func:`_safe_span`), the AMRs move that many cells at
+once. Routes follow the route table's next hops packed as 2-bit moves (``RouteTable.packed_directions``): the
+kernel runs only on a dense table.
 
 Functions are compiled with ``cache=True`` (the machine code is kept next to this file, in ``__pycache__``, and
 reused by later processes).
