@@ -109,18 +109,20 @@ def test_compiled_features_equal_the_numpy_encoder():
 
 def test_a_bad_task_is_refused_and_changes_nothing():
     run = CompiledRun(get_scenario("S1A2").simulation(4))
-    before = (run.time, run.assigned.tolist(), run.requesting_amr)
     taken = int(np.flatnonzero(run.assigned < 0)[0])
     run.dispatch(taken)
+    state = (run.time, run.assigned.tolist(), run.requesting_amr, run.cells.tolist(), run.amr_rows.tolist())
     with pytest.raises(InvalidDecision, match=f"task {taken} is not unassigned"):
         run.dispatch(taken)
-    for bad in (-1, 10**6, 1.0, True, "3"):
+    for bad in (-1, 10**6, 1.0, True, "3", None):
         with pytest.raises(InvalidDecision):
             run.dispatch(bad)
-    assert before != (run.time, run.assigned.tolist(), run.requesting_amr)  # the first dispatch went through
+    assert state == (run.time, run.assigned.tolist(), run.requesting_amr, run.cells.tolist(), run.amr_rows.tolist())
+    with pytest.raises(ValueError, match="read-only"):
+        run.assigned[0] = 3  # the live arrays are handed out read-only
+    sim = get_scenario("S1A2").simulation(4)
+    sim.run_std()
     with pytest.raises(ValueError, match="CompiledRun needs"):
-        sim = get_scenario("S1A2").simulation(4)
-        sim.run_std()
         CompiledRun(sim)  # done: no request pending
 
 
@@ -134,6 +136,8 @@ def test_a_compiled_run_pickles_mid_replication():
         run.dispatch(task)
         clone.dispatch(task)
     assert _same_metrics(run.metrics(), clone.metrics()) and clone.simulation().events == run.simulation().events
+    with pytest.raises(RuntimeError, match="no dispatch request is pending"):
+        run.dispatch(0)
 
 
 def play_aec(monkeypatch, jit: bool, obs_type: str) -> list:
