@@ -151,8 +151,9 @@ def test_bounds_on_ray_equal_the_process_backend(local_ray, tiny):
     def strip(rows):  # the solver's seconds are a timing
         return [{k: v for k, v in r.items() if k != "seconds"} for r in rows]
 
-    assert strip(compute_bounds(tiny, seeds, 5.0, progress=False, backend="ray")) == strip(
-        compute_bounds(tiny, seeds, 5.0, progress=False))
+    # A generous wall-clock limit: under load a 5 s limit cut a solve short on one backend (not optimal there).
+    assert strip(compute_bounds(tiny, seeds, 120.0, progress=False, backend="ray")) == strip(
+        compute_bounds(tiny, seeds, 120.0, progress=False))
 
 
 def test_cli_evaluate_json_on_ray_equals_workers_1(local_ray, tiny, capsys):
