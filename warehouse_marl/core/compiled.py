@@ -3,9 +3,9 @@
 :class:`CompiledRun` holds a :class:`~warehouse_marl.core.sim.Simulation`'s state as the arrays of the compiled
 kernel (:mod:`warehouse_marl.core.std_kernel`, numba) and advances it one decision per kernel call, with no
 Python per boundary or contact. It answers what the envs read at every turn (the time, the requesting AMRs,
-the unassigned tasks, the delivery times, each AMR's state row) from those arrays, and builds a full
-:class:`~warehouse_marl.core.sim.Simulation` (:meth:`CompiledRun.simulation`) only when one is asked for
-(rendering, the final metrics, a :class:`~warehouse_marl.core.sim.DispatchRequest`). Its results are the
+the unassigned tasks, the delivery times, each AMR's state row, the metrics) from those arrays, and builds a
+full :class:`~warehouse_marl.core.sim.Simulation` (:meth:`CompiledRun.simulation`) only when one is asked for
+(``env.sim``, rendering, a :class:`~warehouse_marl.core.sim.DispatchRequest`). Its results are the
 simulation's own, event for event (``tests/test_compiled.py``).
 
 It runs where :meth:`CompiledRun.supports` says so: numba installed, the compiled path on

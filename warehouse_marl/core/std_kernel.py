@@ -194,7 +194,7 @@ def _safe_span(a, moved, steps, span, width, radius2):
 
 @numba.njit(cache=True)
 def _jump(a, routes, steps):
-    """Move every AMR ``steps[i]`` cells along its route at once (no contact can happen: :func:`_far`)."""
+    """Move every AMR ``steps[i]`` cells along its route at once (no contact can happen: :func:`_safe_span`)."""
     for i in range(a.shape[1]):
         if steps[i]:
             a[IDX, i] += steps[i]

@@ -414,6 +414,6 @@ def register_aec_envs() -> list[str]:
 
 __all__ = [
     "AMR_FEATURES", "ENV_NAMESPACE", "GLOBAL_FEATURES", "IMAGE_CHANNELS", "OBS_TYPES", "RENDER_MODES",
-    "REWARD_TYPES", "TASK_FEATURES", "TIME_SCALE", "TRAINING_SEED_BASE", "WarehouseAecEnv", "env", "env_id",
-    "raw_env", "register_aec_envs",
+    "REWARD_TYPES", "TASK_FEATURES", "TIME_SCALE", "TRAINING_SEED_BASE", "OrderEnforcing", "WarehouseAecEnv", "env",
+    "env_id", "raw_env", "register_aec_envs",
 ]
