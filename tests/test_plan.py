@@ -194,3 +194,34 @@ def test_plan_and_bounds_handle_more_tasks_than_the_exact_solver_takes():
     assert metrics.delivered == 30 and policy.unproven >= 1 and policy.fallbacks == 0
     row = seed_bound(big, 3, 5.0)
     assert row["bound"] == row["work_bound"] <= metrics.makespan and not row["optimal"]
+
+
+def test_a_held_amr_on_a_pickup_loads_at_once():
+    """A traffic hold stops motion, not handling: found by Hypothesis (the bound once said 34 for a makespan of 33).
+
+    At t = 19 AMR 2 asks while held until 20, standing on the last task's pickup; it loads at once (delivery at
+    19 + 3 + 11 = 33), so the mission must not start it at 20.
+    """
+    from warehouse_marl.core import TrafficRules
+    from warehouse_marl.core.grid import WarehouseMap
+
+    kinds = np.array([[1, 1, 1, 1, 0, 1, 1, 0, 0, 1, 1],
+                      [1, 1, 1, 1, 1, 1, 1, 1, 0, 1, 1],
+                      [1, 0, 1, 1, 1, 1, 1, 0, 1, 0, 3],
+                      [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1],
+                      [1, 1, 1, 1, 0, 1, 0, 1, 1, 1, 1],
+                      [1, 1, 2, 1, 1, 1, 1, 1, 1, 1, 1],
+                      [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]], dtype=np.int8)
+    wmap = WarehouseMap(name="held", header={"name": "held"}, kinds=kinds, sha256="held-amr-on-a-pickup")
+    config = SimConfig(num_amrs=4, num_tasks=5, speed_cells=1, load_steps=3, unload_steps=0,
+                       traffic=TrafficRules(radius_ft=1.5, hold_steps=1, holders="all", handling_contacts="hold",
+                                            parked_contacts="count", event_unit="pair"))
+    sim, std = Simulation(wmap, config, 1), ShortestTravelDistance()
+    for _ in range(4):
+        sim.dispatch(std(sim.request))
+    request = sim.request
+    assert (request.time, request.amr, int(request.hold_until[2])) == (19, 2, 20)  # the case: held, on a pickup
+    mission, amrs, task_ids = mission_at(request)
+    k = int(np.flatnonzero(amrs == 2)[0])
+    assert mission.avail[k] == 19 and mission.lead[k].tolist() == [0]
+    assert work_bound(mission) <= solve(mission).makespan <= sim.run(std).makespan == 33

@@ -720,7 +720,9 @@ def mission_at(request: DispatchRequest) -> tuple[Mission, np.ndarray, np.ndarra
     """The traffic-free mission still ahead at a dispatch request.
 
     Every AMR that is not parked is a mission AMR. An idle one is free at the
-    request's time (or when its traffic hold ends) where it stands. A busy one
+    request's time where it stands; in a traffic hold, its first leg starts
+    when the hold ends (a hold stops motion only: an AMR standing on a pickup
+    starts loading at once, held or not). A busy one
     first finishes its current task along its committed route: ``ceil(cells /
     speed)`` steps of motion from the end of its hold, the rest of its loading,
     carrying and unloading; it is then free at that task's drop-off, and that
@@ -757,32 +759,36 @@ def mission_at(request: DispatchRequest) -> tuple[Mission, np.ndarray, np.ndarra
 
     service = config.load_steps + steps(dist(tasks.dropoff_cells, tasks.pickup_cells)) + config.unload_steps
     floor = int(request.delivery_times.max(initial=0))
-    amrs, avail, where = [], [], []
+    amrs, avail, where, held = [], [], [], []
     for i, state in enumerate(request.states.tolist()):
         if state == AmrState.PARKED:
             continue
-        free = max(t, int(request.hold_until[i]))  # motion can start then
+        hold = max(int(request.hold_until[i]) - t, 0)  # a hold stops motion only: handling goes on during it
         if state == AmrState.IDLE:
-            ready, cell = free, int(request.cells[i])
+            ready, cell = t, int(request.cells[i])
+            held.append(hold)  # its first leg, if it has to move, starts after the hold
         else:
             task = int(request.task_of[i])
             cell = int(tasks.dropoff_cells[task])
-            if state == AmrState.TO_PICKUP:
-                ready = free + int(steps(len(request.routes[i]))) + int(service[task])
+            route = len(request.routes[i])
+            if state == AmrState.TO_PICKUP:  # handling starts at the boundary after the last cell
+                ready = t + (hold + int(steps(route)) if route else 0) + int(service[task])
             elif state == AmrState.LOADING:  # then carry, once both the load and any hold are over
                 carry = int(steps(dist([cell], [int(tasks.pickup_cells[task])])[0]))
-                ready = max(int(request.handling_until[i]), int(request.hold_until[i])) + carry + config.unload_steps
+                ready = max(int(request.handling_until[i]), t + hold if carry else 0) + carry + config.unload_steps
             elif state == AmrState.CARRYING:
-                ready = free + int(steps(len(request.routes[i]))) + config.unload_steps
+                ready = t + (hold + int(steps(route)) if route else 0) + config.unload_steps
             else:  # UNLOADING
                 ready = int(request.handling_until[i])
             floor = max(floor, ready)
+            held.append(0)  # free at its drop-off once its delivery is done; no hold known then
         amrs.append(i)
         avail.append(ready)
         where.append(cell)
     ids = np.flatnonzero(request.assigned < 0)
     pickups, dropoffs = tasks.pickup_cells[ids], tasks.dropoff_cells[ids]
     lead = steps(dist(pickups[None, :], np.asarray(where)[:, None]))  # (m, n)
+    lead = np.where(lead > 0, lead + np.asarray(held, np.int64)[:, None], 0)  # a held idle AMR moves after its hold
     between = steps(dist(pickups[None, :], dropoffs[:, None]))  # (n, n)
     mission = Mission(avail=np.asarray(avail, np.int64), lead=lead.reshape(len(amrs), len(ids)),
                       between=between.reshape(len(ids), len(ids)), service=service[ids].astype(np.int64), floor=floor)
