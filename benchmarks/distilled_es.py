@@ -53,14 +53,7 @@ class OffsetScorerPolicy(ScorerPolicy):
         ids, rows, context = self.encoder.encode(request)
         if len(ids) == 1:
             return int(ids[0])
-        s, w = self.scorer, self.scorer._w
-        x = np.concatenate([rows, np.broadcast_to(context, (len(rows), len(context)))], axis=1)
-        x = (x - s._shift) * s._scale
-        h = np.maximum(x @ s._enc0_t + w["enc.0.bias"], 0.0)
-        h = np.maximum(h @ s._enc2_t + w["enc.2.bias"], 0.0)
-        pool = np.concatenate([h.mean(axis=0), h.max(axis=0)])
-        z = np.concatenate([h, np.broadcast_to(pool, (len(h), len(pool)))], axis=1)
-        z = np.maximum(z @ s._head0_t + w["head.0.bias"], 0.0)
+        z, x = self.scorer.last_hidden(rows, context)
         return int(ids[int(np.argmax(z @ self._last + x @ self._linear))])
 
 

@@ -86,7 +86,7 @@ class CompiledRun:
         """Whether ``sim`` can run compiled: numba, the switch on, a dense connected table holding every task
         location, and a request pending."""
         table = sim.route_table
-        if sim.done or sim.queue == () or not table.dense or not table.connected or compiled_kernel() is None:
+        if sim.requesting_amr is None or not table.dense or not table.connected or compiled_kernel() is None:
             return False
         index = table.target_index
         return bool((index[sim.tasks.pickup_cells] >= 0).all() and (index[sim.tasks.dropoff_cells] >= 0).all())

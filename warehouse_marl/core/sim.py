@@ -366,12 +366,11 @@ class KernelState:
     :attr:`Simulation.events` holds them.
     """
 
-    __slots__ = ("kernel", "p", "radius2", "a", "routes", "queue", "close", "assigned", "delivery", "events",
-                 "_args")
+    __slots__ = ("kernel", "p", "a", "routes", "queue", "close", "assigned", "delivery", "events", "_args")
 
     def __init__(self, kernel, p, radius2, a, routes, queue, close, assigned, delivery, tasks: TaskSet,
                  table: RouteTable):
-        self.kernel, self.p, self.radius2, self.a, self.routes = kernel, p, radius2, a, routes
+        self.kernel, self.p, self.a, self.routes = kernel, p, a, routes
         self.queue, self.close, self.assigned, self.delivery = queue, close, assigned, delivery
         self.events: list[tuple[int, int, int, str]] = []
         self._args = (p, radius2, a, routes, queue, close, assigned, delivery, tasks.pickup_cells,

@@ -81,6 +81,14 @@ class FeatureEncoder:
         self.size = self._task_start + max_tasks * len(TASK_FEATURES)
         self._static_tasks = np.zeros((0, len(TASK_FEATURES)), np.float32)
         self._kernel_args = None  # (run, compiled encoder, its arguments) for the last compiled run encoded
+        # The compiled encoder's scales and block layout (envs/features_kernel.py's ``scales`` and ``layout``).
+        self._kernel_constants = (
+            np.array([self._row_scale, self._col_scale, self._dist_scale, self._handling_scale, self._hold_scale,
+                      TIME_SCALE], np.float64),
+            np.array([self._amr_start, self._task_start, len(AMR_FEATURES), len(TASK_FEATURES), width, _ROW, _COL,
+                      _STATE0, _HELD, _ROUTE_LEFT, _HANDLING_LEFT, _HOLD_LEFT, _TARGET_ROW, _TARGET_COL,
+                      _T["distance_to_pickup"], _T["age"]], np.int64),
+        )
 
     def __getstate__(self) -> dict:
         """Pickle without the compiled encoder and its run (looked up again on first use)."""
@@ -180,15 +188,10 @@ class FeatureEncoder:
         if self._kernel_args is None or self._kernel_args[0] is not run:
             from warehouse_marl.envs import features_kernel  # numba: present wherever a CompiledRun is
 
-            scales = np.array([self._row_scale, self._col_scale, self._dist_scale, self._handling_scale,
-                               self._hold_scale, TIME_SCALE], np.float64)
-            layout = np.array([self._amr_start, self._task_start, len(AMR_FEATURES), len(TASK_FEATURES),
-                               self.map.shape[1], _ROW, _COL, _STATE0, _HELD, _ROUTE_LEFT, _HANDLING_LEFT, _HOLD_LEFT,
-                               _TARGET_ROW, _TARGET_COL, _T["distance_to_pickup"], _T["age"]], np.int64)
             table = run.route_table
             # The run's live arrays (the same objects for its whole replication), then the constants.
             args = (*run.kernel_arrays(), run.tasks.pickup_cells, run.tasks.dropoff_cells, table.target_index,
-                    table.target_dist, self._static_tasks, scales, layout)
+                    table.target_dist, self._static_tasks, *self._kernel_constants)
             self._kernel_args = (run, features_kernel.encode, args)
         _, encode, args = self._kernel_args
         return encode(np.empty(self.size, np.float32), i, *args)

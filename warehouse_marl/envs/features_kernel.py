@@ -10,11 +10,8 @@ from __future__ import annotations
 
 import numba
 
-from warehouse_marl.core.std_kernel import (CELL, HANDLE, HOLD, IDX, LENGTH, P_DELIVERED, P_DONE, P_SPEED, P_SUBSTEP,
-                                            STATE, TASK)
-
-# AmrState values (warehouse_marl.core.sim.AmrState).
-_TO_PICKUP, _LOADING, _CARRYING, _UNLOADING = 1, 2, 3, 4
+from warehouse_marl.core.std_kernel import (_CARRYING, _LOADING, _TO_PICKUP, _UNLOADING, CELL, HANDLE, HOLD, IDX,
+                                            LENGTH, P_DELIVERED, P_DONE, P_SPEED, P_SUBSTEP, STATE, TASK)
 
 
 @numba.njit(cache=True)

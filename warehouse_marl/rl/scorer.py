@@ -62,6 +62,12 @@ class NumpyScorer:
             rows: ``(M, F)`` candidate features.
             context: ``(C,)`` the request's context (``F + C == num_inputs``).
         """
+        z, _ = self.last_hidden(rows, context)
+        return z @ self._head2 + self._w["head.2.bias"][0]
+
+    def last_hidden(self, rows: np.ndarray, context: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(z, x)``: the head's last hidden layer ``(M, hidden)``, which the output layer scores, and the
+        standardised inputs ``(M, num_inputs)`` (arguments as :meth:`scores`)."""
         m = len(rows)
         x = np.concatenate([rows, np.broadcast_to(context, (m, len(context)))], axis=1)
         x = (x - self._shift) * self._scale
@@ -70,8 +76,7 @@ class NumpyScorer:
         h = np.maximum(h @ self._enc2_t + w["enc.2.bias"], 0.0)
         pool = np.concatenate([h.mean(axis=0), h.max(axis=0)])
         z = np.concatenate([h, np.broadcast_to(pool, (m, len(pool)))], axis=1)
-        z = np.maximum(z @ self._head0_t + w["head.0.bias"], 0.0)
-        return z @ self._head2 + w["head.2.bias"][0]
+        return np.maximum(z @ self._head0_t + w["head.0.bias"], 0.0), x
 
 
 __all__ = ["SCORER_TENSORS", "NumpyScorer"]
