@@ -10,8 +10,23 @@ from __future__ import annotations
 
 import numba
 
-from warehouse_marl.core.std_kernel import (_CARRYING, _LOADING, _TO_PICKUP, _UNLOADING, CELL, HANDLE, HOLD, IDX,
-                                            LENGTH, P_DELIVERED, P_DONE, P_SPEED, P_SUBSTEP, STATE, TASK)
+from warehouse_marl.core.std_kernel import (
+    _CARRYING,
+    _LOADING,
+    _TO_PICKUP,
+    _UNLOADING,
+    CELL,
+    HANDLE,
+    HOLD,
+    IDX,
+    LENGTH,
+    P_DELIVERED,
+    P_DONE,
+    P_SPEED,
+    P_SUBSTEP,
+    STATE,
+    TASK,
+)
 
 
 @numba.njit(cache=True)
