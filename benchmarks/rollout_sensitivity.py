@@ -1,18 +1,27 @@
-"""Where the rollout's makespan gain comes from, and how much of its label a no-look-ahead scorer could learn.
+"""Where the rollout's makespan gain comes from, and how much of its label depends on the exact future.
 
 1. **one stage of look-ahead**: the rollout's decisions only at t = 0 (STD after), only after t = 0 (STD at
    t = 0), and everywhere, as mean makespan over STD's on the first ``--seeds`` dev seeds of S1A2 and S2A4.
-   If look-ahead at any one stage gains nearly as much as everywhere, the gain is mostly the search itself:
-   the best of some 20 continuations of a deterministic, traffic-sensitive simulation.
-2. **label noise**: at the t = 0 request of ``--requests`` training-seed replications of S2A4, every candidate's
-   rollout value (makespan of the STD continuation, the rollout's label) against its mean makespan over 8
-   perturbed continuations (STD with a random task 15% of the time): the correlation across candidates and
-   the spread of each. A low correlation means the label is mostly specific to the one exact continuation,
-   which nothing observable at decision time predicts.
+2. **label structure**: at ``--requests`` requests of S2A4 training seeds (after 0 to 9 STD decisions), every
+   candidate's rollout label (the makespan of its one exact STD continuation) against its mean makespan over 8
+   perturbed continuations. Two perturbations:
+   - *timing*: each AMR is held for 0 to J steps (uniform, each its own) at the request's time, then STD as
+     usual (``StdContinuations(task, delays)``): the same rule, a slightly different timing of the traffic;
+   - *choices*: STD with a uniformly random unassigned task 15% of the time (``NoisySTD``): the continuation's
+     rule changes too, so its mean also scores how a candidate fares under worse later choices.
+   Printed: the correlation across candidates of the label with the perturbed mean, of two independent
+   perturbed means (how repeatable that mean is), and STD's choice minus the best candidate, by the label and
+   by a perturbed mean (the best picked on an independent mean, so that picking the best of noisy values does
+   not count as a gain).
+3. **a rollout that cannot use the exact future**: the rollout, but each candidate scored by its mean over 8
+   timing-perturbed continuations (J = 2) instead of its exact one (``Rollout(jitter=2, samples=8)``), on the
+   same dev seeds as part 1. What it
+   keeps of the rollout's gain does not come from one exact continuation, so a dispatcher without look-ahead
+   is not ruled out from it by the chaos of the simulation.
 
 Usage::
 
-    python benchmarks/rollout_sensitivity.py [--seeds 30] [--requests 12]
+    python benchmarks/rollout_sensitivity.py [--seeds 30] [--requests 40]
 """
 
 from __future__ import annotations
@@ -50,55 +59,85 @@ class NoisySTD:
         return std_task(request)
 
 
+def timing_mean(continuations, task: int, jitter: int, rng: np.random.Generator, num_amrs: int,
+                samples: int = 8) -> float:
+    """Mean makespan of ``samples`` continuations of ``task``, each AMR held 0..``jitter`` steps at the start."""
+    return float(np.mean([continuations(task, rng.integers(0, jitter + 1, num_amrs)).makespan
+                          for _ in range(samples)]))
+
+
+def choice_mean(root, task: int, seed: int, samples: int = 8) -> float:
+    """Mean makespan of ``samples`` continuations of ``task`` under ``NoisySTD(0.15)``."""
+    values = []
+    for k in range(samples):
+        sim = root.fork()
+        sim.dispatch(task)
+        values.append(sim.run(NoisySTD(0.15, seed * 100 + k)).makespan)
+    return float(np.mean(values))
+
+
 def main() -> None:
-    """Print both tables."""
+    """Print the three parts."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=30, help="dev seeds per scenario for part 1 (default: 30)")
-    parser.add_argument("--requests", type=int, default=12, help="t = 0 requests for part 2 (default: 12)")
+    parser.add_argument("--seeds", type=int, default=30, help="dev seeds per scenario for parts 1 and 3 (default: 30)")
+    parser.add_argument("--requests", type=int, default=40, help="requests for part 2 (default: 40)")
     args = parser.parse_args()
+    from warehouse_marl.core.compiled import StdContinuations
     from warehouse_marl.core.scenarios import get_scenario
     from warehouse_marl.core.seeds import seeds_for, training_seeds
+    from warehouse_marl.policies.lookahead import Rollout
 
     print(f"1. mean makespan / STD's, first {args.seeds} dev seeds")
     stages = {"t = 0 only": lambda r: r.time == 0, "after t = 0 only": lambda r: r.time > 0,
               "everywhere": lambda r: True}
+    std_means = {}
     for sid in ("S1A2", "S2A4"):
         scenario = get_scenario(sid)
         seeds = seeds_for(sid, "dev", args.seeds)
-        std = np.mean([scenario.simulation(s).run_std().makespan for s in seeds])
+        std_means[sid] = std = np.mean([scenario.simulation(s).run_std().makespan for s in seeds])
         cells = [f"{name} {np.mean([scenario.run(StagedRollout(use), s).makespan for s in seeds]) / std:.4f}"
                  for name, use in stages.items()]
         print(f"   {sid}: rollout " + ", ".join(cells))
 
     scenario = get_scenario("S2A4")
-    corr, spread_label, spread_mean, regret_label, regret_mean = [], [], [], [], []
+    perturbations = {"timing J = 1": 1, "timing J = 2": 2, "timing J = 5": 5, "choices 15%": None}
+    stats = {name: {"corr": [], "repeat": [], "regret": []} for name in perturbations}
+    regret_label = []
     for seed in training_seeds(args.requests, 900_000):
-        request = scenario.simulation(seed).request
-        root, ids = request.fork(), request.tasks.ids.tolist()
-        label, smooth = [], []
-        for task in ids:
-            sim = root.fork()
-            sim.dispatch(task)
-            label.append(sim.run_std().makespan)
-            values = []
-            for k in range(8):
-                sim = root.fork()
-                sim.dispatch(task)
-                values.append(sim.run(NoisySTD(0.15, k)).makespan)
-            smooth.append(np.mean(values))
-        label, smooth = np.array(label, float), np.array(smooth)
-        nearest = int(np.argmin(request.distances_to_pickups()))
-        corr.append(np.corrcoef(label, smooth)[0, 1])
-        spread_label.append(label.std())
-        spread_mean.append(smooth.std())
+        sim = scenario.simulation(seed)
+        for _ in range(seed % 10):
+            sim.dispatch(sim.std_choice())
+        root = sim.request.fork()
+        continuations = StdContinuations.of(root)
+        ids = np.flatnonzero(root.assigned < 0).tolist()
+        label = np.array([continuations(t).makespan for t in ids], float)
+        nearest = ids.index(root.std_choice())
         regret_label.append(label[nearest] - label.min())
-        regret_mean.append(smooth[nearest] - smooth.min())
-    print(f"2. S2A4, t = 0 requests of {args.requests} training seeds, every candidate:")
-    print(f"   correlation of the rollout label with the perturbed mean: {np.mean(corr):.2f}")
-    print(f"   std across candidates: label {np.mean(spread_label):.1f} steps, perturbed mean "
-          f"{np.mean(spread_mean):.1f} steps")
-    print(f"   STD's choice minus the best: label {np.mean(regret_label):.1f} steps, perturbed mean "
-          f"{np.mean(regret_mean):.1f} steps")
+        rng = np.random.default_rng(seed)
+        for name, jitter in perturbations.items():
+            if jitter is None:
+                first = np.array([choice_mean(root, t, 2 * seed) for t in ids])
+                second = np.array([choice_mean(root, t, 2 * seed + 1) for t in ids])
+            else:
+                first, second = (np.array([timing_mean(continuations, t, jitter, rng, len(root.state)) for t in ids])
+                                 for _ in range(2))
+            stats[name]["corr"].append(np.corrcoef(label, first)[0, 1])
+            stats[name]["repeat"].append(np.corrcoef(first, second)[0, 1])
+            stats[name]["regret"].append(second[nearest] - second[int(np.argmin(first))])
+    print(f"2. S2A4, {args.requests} requests of training seeds, every candidate "
+          f"(STD's choice minus the best, by the label: {np.mean(regret_label):.1f} steps)")
+    print(f"   {'perturbation':<14} {'corr(label, mean)':>18} {'corr(mean, mean)':>17} {'STD minus best':>15}")
+    for name, s in stats.items():
+        print(f"   {name:<14} {np.nanmean(s['corr']):>18.2f} {np.nanmean(s['repeat']):>17.2f} "
+              f"{np.mean(s['regret']):>12.1f} st")
+
+    print(f"3. mean makespan / STD's, first {args.seeds} dev seeds, each candidate scored by its mean over 8 "
+          f"timing-perturbed continuations (J = 2)")
+    for sid in ("S1A2", "S2A4"):
+        scenario = get_scenario(sid)
+        seeds = seeds_for(sid, "dev", args.seeds)
+        robust = np.mean([scenario.run(Rollout(jitter=2, samples=8), s).makespan for s in seeds])
+        print(f"   {sid}: {robust / std_means[sid]:.4f}")
 
 
 if __name__ == "__main__":

@@ -20,8 +20,8 @@ from hypothesis import assume, given, settings
 
 from tests.strategies import SETTINGS, configs, examples, fits, seeds, warehouse_maps
 from tests.test_jit import end_state
-from warehouse_marl.core import InvalidDecision, Simulation
-from warehouse_marl.core.compiled import CompiledRun
+from warehouse_marl.core import InvalidDecision, Simulation, fork_count
+from warehouse_marl.core.compiled import CompiledRun, StdContinuations
 from warehouse_marl.core.scenarios import get_scenario
 from warehouse_marl.core.seeds import seeds_for
 from warehouse_marl.envs.aec import env as aec_env
@@ -80,6 +80,90 @@ def test_hypothesis_maps_request_by_request(wmap, config, seed):
     assume(CompiledRun.supports(sim))
     ours, theirs = play_both(lambda: Simulation(wmap, config, seed), seed)
     assert ours == theirs
+
+
+def _continuations_match(sim: Simulation) -> None:
+    """Every candidate's StdContinuations metrics equal a fork's ``dispatch`` then ``run_std``, one fork each."""
+    continuations = StdContinuations.of(sim)
+    assert continuations is not None
+    for task in np.flatnonzero(sim.assigned < 0).tolist():
+        before = fork_count()
+        ours = continuations(task)
+        assert fork_count() == before + 1
+        fork = sim.fork()
+        fork.dispatch(task)
+        assert _same_metrics(ours, fork.run_std())
+
+
+@pytest.mark.parametrize("sid", ["S1A2-v0", "S2A3-v0", "S2A4-v0"])
+def test_std_continuations_are_a_forks_dispatch_then_run_std(sid):
+    scenario = get_scenario(sid)
+    for seed in seeds_for(sid, "dev", 3):
+        sim = scenario.simulation(seed)
+        while sim.request is not None:
+            if len(sim.queue) > 1 or sim.time % 3 == 0:  # a sample of requests, several AMRs asking at once among them
+                _continuations_match(sim.request.fork())
+            sim.dispatch(sim.std_choice())
+
+
+def test_delayed_continuations_are_holds_in_the_python_simulation(monkeypatch):
+    """``delays`` is a hold on each AMR from the request's time: the pure-Python simulation with those holds agrees."""
+    scenario, rng, changed = get_scenario("S2A4"), np.random.default_rng(0), 0
+    for seed in seeds_for("S2A4-v0", "dev", 2):
+        sim = scenario.simulation(seed)
+        while sim.request is not None:
+            root = sim.request.fork()
+            continuations = StdContinuations.of(root)
+            delays = rng.integers(0, 4, len(sim.state))
+            task = int(rng.choice(np.flatnonzero(sim.assigned < 0)))
+            ours = continuations(task, delays)
+            monkeypatch.setenv("WAREHOUSE_MARL_JIT", "0")
+            fork = root.fork()
+            fork.hold_until = [max(h, fork.time + int(d)) for h, d in zip(fork.hold_until, delays)]
+            fork.dispatch(task)
+            assert _same_metrics(ours, fork.run_std())
+            monkeypatch.setenv("WAREHOUSE_MARL_JIT", "1")
+            changed += not _same_metrics(ours, continuations(task))
+            sim.dispatch(sim.std_choice())
+    assert changed > 10  # the delays do change continuations
+
+
+@settings(max_examples=examples(60), **SETTINGS)
+@given(warehouse_maps(), configs(), seeds)
+def test_std_continuations_on_hypothesis_maps(wmap, config, seed):
+    assume(fits(wmap, config))
+    try:
+        sim = Simulation(wmap, config, seed)
+    except ValueError:
+        assume(False)
+    assume(CompiledRun.supports(sim))
+    for _ in range(3):
+        if sim.request is None:
+            break
+        _continuations_match(sim)
+        sim.dispatch(sim.std_choice())
+
+
+def test_std_continuations_refuse_a_bad_task_and_leave_the_simulation_alone():
+    sim = get_scenario("S1A2").simulation(4)
+    sim.dispatch(sim.std_choice())
+    taken = int(np.flatnonzero(sim.assigned >= 0)[0])
+    state = (sim.time, sim.assigned.tolist(), sim.queue, list(sim._cells))
+    continuations = StdContinuations.of(sim)
+    for bad in (taken, -1, 10**6, 1.0, True, "3", None):
+        with pytest.raises(InvalidDecision):
+            continuations(bad)
+    for bad in (np.zeros(3, int), np.full(2, 1.5), np.array([1, -1]), [[0, 0]]):
+        with pytest.raises(ValueError, match="delays must be 2 non-negative integers"):
+            continuations(sim.std_choice(), bad)
+    first = continuations(sim.std_choice())
+    assert _same_metrics(first, continuations(sim.std_choice(), np.zeros(2, int)))
+    assert _same_metrics(first, continuations(sim.std_choice()))  # each call starts from the same state
+    assert state == (sim.time, sim.assigned.tolist(), sim.queue, list(sim._cells))
+    sim.run_std()
+    assert StdContinuations.of(sim) is None  # no request pending
+    with pytest.raises(ValueError, match="StdContinuations needs"):
+        StdContinuations(sim)
 
 
 def test_the_packed_moves_are_the_next_hops():

@@ -18,6 +18,7 @@ from warehouse_marl.core.scenarios import custom_scenario, get_scenario  # noqa:
 from warehouse_marl.envs.candidates import CANDIDATE_FEATURES, CONTEXT_FEATURES, TIME_UNIT, CandidateEncoder  # noqa: E402
 from warehouse_marl.policies import make_policy  # noqa: E402
 from warehouse_marl.policies.distilled import DistilledDispatch, models_dir  # noqa: E402
+from warehouse_marl.policies.lookahead import Rollout  # noqa: E402
 from warehouse_marl.rl.distill import CandidateScorer, DistillConfig, load_scorer, numpy_state, train_dispatcher  # noqa: E402
 from warehouse_marl.rl.scorer import NumpyScorer  # noqa: E402
 
@@ -102,13 +103,35 @@ def test_numpy_scorer_checks_its_tensors():
 
 
 # ----------------------------------------------------------------------------- the rollout's hook
-def test_candidate_metrics_hold_the_rollouts_choice():
-    rollout = make_policy("rollout")
+@pytest.mark.parametrize("settings", [{}, {"jitter": 2, "samples": 3}])
+def test_candidate_values_hold_the_rollouts_choice(settings):
+    rollout = Rollout(**settings)
     for request in requests_of("S2A4", 4, 5):
-        outcomes = rollout.candidate_metrics(request)
-        assert list(outcomes) == rollout.candidate_tasks(request)
-        costs = {task: rollout.cost(m, request) for task, m in outcomes.items()}
-        assert rollout(request) == min(costs, key=costs.get)
+        values = rollout.candidate_values(request)
+        assert list(values) == rollout.candidate_tasks(request)
+        assert rollout(request) == min(values, key=values.get)
+        assert rollout.candidate_values(request) == values  # deterministic: the draws are seeded by the request
+
+
+def test_jittered_values_are_the_same_compiled_or_not(monkeypatch):
+    """The kernel's delays and the Python simulation's holds give the same means."""
+    requests = requests_of("S1A2", 3, 4)
+    monkeypatch.setenv("WAREHOUSE_MARL_JIT", "0")
+    python = [Rollout(jitter=3, samples=2).candidate_values(r) for r in requests]
+    monkeypatch.setenv("WAREHOUSE_MARL_JIT", "1")
+    assert [Rollout(jitter=3, samples=2).candidate_values(r) for r in requests] == python
+    exact = [Rollout().candidate_values(r) for r in requests]
+    assert exact != python and all(isinstance(v[0], int) for e in exact for v in e.values())
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"jitter": -1}, "jitter must be an integer >= 0"), ({"samples": 0}, "samples must be an integer >= 1"),
+    ({"samples": 4}, "needs jitter > 0"), ({"jitter": 2, "base": "random"}, "needs the STD base"),
+    ({"jitter": 1.5}, "jitter must be an integer"),
+])
+def test_rollout_rejects_bad_jitter_settings(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        Rollout(**kwargs)
 
 
 # ----------------------------------------------------------------------------- the trainer
@@ -141,6 +164,15 @@ def test_training_writes_a_resumable_run(tiny_run):
     assert meta["training_cost"]["rollout_labels"] == int(rows[1]["labels"])
 
 
+def test_a_jittered_teacher_trains_and_counts_its_continuations(tmp_path):
+    config = tiny(rounds=1, teacher_jitter=2, teacher_samples=3)
+    meta = train_dispatcher(config, tmp_path, Rollout(jitter=2, samples=3), progress=False)
+    cost = meta["training_cost"]
+    # one fork of each request, then 3 per candidate
+    assert cost["forks"] > 3 * cost["rollout_labels"] and (cost["forks"] - cost["rollout_labels"]) % 3 == 0
+    assert meta["config"]["teacher_jitter"] == 2 and cost["sim_steps"] > 0
+
+
 def test_model_is_weights_only_and_dispatches(tiny_run):
     out, _, _ = tiny_run
     state = torch.load(out / "model.pt", weights_only=True)
@@ -166,6 +198,7 @@ def test_a_finished_or_foreign_run_is_refused(tiny_run, tmp_path):
     ({"rounds": 0}, "DistillConfig.rounds"), ({"beta": 1.5}, "DistillConfig.beta"),
     ({"temperature": 0.0}, "DistillConfig.temperature"), ({"scenarios": ()}, "at least one scenario"),
     ({"seed": -1}, "DistillConfig.seed"), ({"workers": True}, "DistillConfig.workers"),
+    ({"teacher_jitter": -1}, "DistillConfig.teacher_jitter"), ({"teacher_samples": 3}, "needs teacher_jitter > 0"),
 ])
 def test_config_rejects_bad_values(change, match):
     with pytest.raises(ValueError, match=match):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from warehouse_marl.cli._common import EXIT_OK, UsageError, _positive_int, _seed, resolve_scenarios
+from warehouse_marl.cli._common import EXIT_OK, UsageError, _non_negative_int, _positive_int, _seed, resolve_scenarios
 
 
 def add_parser(sub) -> None:
@@ -39,6 +39,12 @@ def add_parser(sub) -> None:
     td.add_argument("--loss", choices=("soft", "regression"), default="soft",
                     help="soft: cross-entropy to a softmax of the rollout's per-candidate values; regression: "
                     "squared error to the candidates' centred values (default: soft)")
+    td.add_argument("--teacher-jitter", type=_non_negative_int, default=0,
+                    help="0: each candidate's label is its exact STD continuation; J > 0: its mean over "
+                    "--teacher-samples continuations with every AMR held 0 to J steps at the request's time "
+                    "(Rollout(jitter=J); default: 0)")
+    td.add_argument("--teacher-samples", type=_positive_int, default=1,
+                    help="continuations per candidate with --teacher-jitter (default: 1)")
     td.add_argument("--eval-seeds", type=_positive_int, default=30,
                     help="dev seeds per scenario for the learning curve and the best round (default: 30)")
     td.add_argument("--workers", type=_positive_int, default=2,
@@ -53,7 +59,7 @@ def add_parser(sub) -> None:
 def _cmd_train_dispatcher(args: argparse.Namespace) -> int:
     # torch: imported when the subcommand runs, not with the parser.
     from warehouse_marl.cli.train import _command_line
-    from warehouse_marl.policies import make_policy
+    from warehouse_marl.policies.lookahead import Rollout
     from warehouse_marl.rl.distill import DistillConfig, train_dispatcher
 
     scenarios = resolve_scenarios(args.scenario)
@@ -61,10 +67,12 @@ def _cmd_train_dispatcher(args: argparse.Namespace) -> int:
         config = DistillConfig(scenarios=tuple(scenarios), rounds=args.rounds, seeds_per_round=args.seeds_per_round,
                                beta=args.beta, epochs=args.epochs, hidden=args.hidden,
                                learning_rate=args.learning_rate, temperature=args.temperature, loss=args.loss,
+                               teacher_jitter=args.teacher_jitter, teacher_samples=args.teacher_samples,
                                eval_seeds=args.eval_seeds, workers=args.workers, threads=args.threads,
                                seed=args.seed)
-        meta = train_dispatcher(config, args.out, make_policy("rollout"), resume=args.resume,
-                                progress=not args.no_progress, command=_command_line())
+        teacher = Rollout(jitter=config.teacher_jitter, samples=config.teacher_samples)
+        meta = train_dispatcher(config, args.out, teacher, resume=args.resume, progress=not args.no_progress,
+                                command=_command_line())
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     cost = meta["training_cost"]

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from warehouse_marl.core.sim import InvalidDecision, Metrics, Simulation, compiled_kernel, replication_metrics
+from warehouse_marl.core.sim import InvalidDecision, Metrics, Simulation, compiled_kernel, count_fork
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:
@@ -186,10 +186,68 @@ class CompiledRun:
 
     def metrics(self) -> Metrics:
         """The replication's metrics (final once :attr:`done`), read from the arrays."""
-        k, p, a = self._k, self._p, self._state.a
-        return replication_metrics(self._state.delivery, int(p[k.P_DELIVERED]), self.time, a[k.MOVED].tolist(),
-                                   a[k.HELD].tolist(), a[k.PARKED].tolist(), p[k.P_TRAFFIC], p[k.P_CONTACTS],
-                                   p[k.P_TRUNCATED])
+        return self._state.metrics()
 
 
-__all__ = ["CompiledRun"]
+class StdContinuations:
+    """Every candidate's STD continuation from one pending request, by the compiled kernel: the rollout's step.
+
+    The state of ``sim`` is taken once, as the kernel's arrays; each call copies them, dispatches a task to the
+    pending request and runs every later request by STD to the end, inside one kernel run. It returns the
+    same metrics as ``fork = sim.fork(); fork.dispatch(task); fork.run_std()`` (tested), without the Python
+    motion up to the next request and the rebuilding of a simulation from the arrays. ``sim`` is unchanged
+    (later changes to it do not reach this object), and each call counts as one fork in
+    :func:`~warehouse_marl.core.sim.fork_count`, as the forks it replaces did.
+
+    Build it with :meth:`of`, which answers ``None`` where :meth:`CompiledRun.supports` does not hold.
+    """
+
+    def __init__(self, sim: Simulation):
+        if not CompiledRun.supports(sim):
+            raise ValueError("StdContinuations needs what CompiledRun.supports checks (a pending request, numba, "
+                             "the compiled path on, a dense connected route table holding every task location)")
+        kernel = compiled_kernel()
+        self._state = sim._kernel_state(kernel)
+        self._state.p[kernel.P_STATUS] = kernel.STATUS_REQUEST
+        self._assigned = sim.assigned.copy()
+
+    @classmethod
+    def of(cls, sim: Simulation) -> StdContinuations | None:
+        """The continuations of ``sim``'s pending request, or ``None`` where the compiled kernel cannot run them."""
+        return cls(sim) if CompiledRun.supports(sim) else None
+
+    def __call__(self, task: int, delays: np.ndarray | None = None) -> Metrics:
+        """The finished replication's metrics after dispatching ``task`` (an unassigned task id).
+
+        Args:
+            task: The task dispatched to the pending request.
+            delays: ``(num_amrs,)`` non-negative steps: AMR ``i`` makes no move before the request's time plus
+                ``delays[i]`` (as if held; a hold already longer stays). A perturbation of the timing, for
+                studies of how much a continuation depends on its exact timing
+                (``benchmarks/rollout_sensitivity.py``); ``None``: the exact continuation.
+
+        Raises:
+            InvalidDecision: ``task`` is not an unassigned task id.
+            ValueError: ``delays`` is not one non-negative integer per AMR.
+        """
+        if isinstance(task, (bool, np.bool_)) or not isinstance(task, (int, np.integer)):
+            raise InvalidDecision(f"expected a task id (int), got {task!r}")
+        if not 0 <= task < len(self._assigned) or self._assigned[task] >= 0:
+            raise InvalidDecision(f"task {task} is not unassigned "
+                                  f"(unassigned: {np.flatnonzero(self._assigned < 0).tolist()})")
+        state = self._state.copy()
+        if delays is not None:
+            delays = np.asarray(delays)
+            if delays.shape != (state.a.shape[1],) or delays.dtype.kind not in "iu" or (delays < 0).any():
+                raise ValueError(f"delays must be {state.a.shape[1]} non-negative integers (one per AMR), "
+                                 f"got {delays!r}")
+            k = state.kernel
+            np.maximum(state.a[k.HOLD], state.p[k.P_SUBSTEP] // state.p[k.P_SPEED] + delays, out=state.a[k.HOLD])
+        count_fork()
+        state.run(int(task))
+        if state.status != state.kernel.STATUS_DONE:  # supports() rules it out
+            raise RuntimeError("the compiled kernel found a goal outside the route table")
+        return state.metrics()
+
+
+__all__ = ["CompiledRun", "StdContinuations"]

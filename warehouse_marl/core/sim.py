@@ -139,6 +139,13 @@ def fork_count() -> int:
     return _forks_made
 
 
+def count_fork() -> None:
+    """Count one fork in :func:`fork_count`: for look-ahead that copies a simulation's state by other means
+    (:class:`~warehouse_marl.core.compiled.StdContinuations`)."""
+    global _forks_made
+    _forks_made += 1
+
+
 class InvalidDecision(ValueError):
     """A policy returned something that is not a valid dispatch decision."""
 
@@ -393,6 +400,23 @@ class KernelState:
         """How the last run ended: the kernel's ``STATUS_*``."""
         return int(self.p[self.kernel.P_STATUS])
 
+    def copy(self) -> KernelState:
+        """An independent copy: the mutable arrays copied, the read-only ones (tasks, route table) shared, no events."""
+        twin = object.__new__(KernelState)
+        twin.kernel, twin.events = self.kernel, []
+        for name in ("p", "a", "routes", "queue", "close", "assigned", "delivery"):
+            setattr(twin, name, getattr(self, name).copy())
+        twin._args = (twin.p, self._args[1], twin.a, twin.routes, twin.queue, twin.close, twin.assigned,
+                      twin.delivery, *self._args[8:])
+        return twin
+
+    def metrics(self) -> Metrics:
+        """The replication's metrics from the arrays (final once the kernel's run ended)."""
+        k, p, a = self.kernel, self.p, self.a
+        return replication_metrics(self.delivery, int(p[k.P_DELIVERED]), int(p[k.P_SUBSTEP] // p[k.P_SPEED]),
+                                   a[k.MOVED].tolist(), a[k.HELD].tolist(), a[k.PARKED].tolist(), p[k.P_TRAFFIC],
+                                   p[k.P_CONTACTS], p[k.P_TRUNCATED])
+
     def run(self, task: int, stop: bool = False) -> None:
         """Dispatch ``task`` to the pending request (-1: none), then run to the end, or to the next request (``stop``)."""
         k = self.kernel
@@ -500,8 +524,7 @@ class Simulation:
         leaves this simulation untouched and vice versa. Under the same
         deterministic policy both have identical futures.
         """
-        global _forks_made
-        _forks_made += 1
+        count_fork()
         return self._copy()
 
     def _copy(self) -> Simulation:
@@ -520,8 +543,7 @@ class Simulation:
         """The simulation a complete :class:`DispatchRequest` describes (:meth:`DispatchRequest.fork`)."""
         if request.config is None or request.all_tasks is None or request.in_contact is None:
             raise ValueError("this DispatchRequest does not carry the simulation state (not made by Simulation)")
-        global _forks_made
-        _forks_made += 1
+        count_fork()
         sim = object.__new__(cls)
         wmap, config, n = request.map, request.config, len(request.cells)
         sim.map, sim.config, sim.seed = wmap, config, request.seed

@@ -14,6 +14,12 @@ delivery times) or ``"flow"`` (the sum of delivery times, i.e. the mean flow
 time times the task count; ties broken by makespan). Remaining ties go to the
 base policy's choice, then to the lower task id.
 
+With ``jitter > 0`` a candidate's value is its mean over ``samples``
+continuations whose timing is perturbed (every AMR held 0 to ``jitter`` steps at
+the request's time): a rollout that cannot pick a candidate for what happens in
+its one exact future (``benchmarks/rollout_sensitivity.py``), and a smoother
+teacher for a learned dispatcher (``warehouse-marl train-dispatcher``).
+
 It uses information a deployed rule or learned dispatcher does not have (the
 simulator as a model of the future, the other AMRs' exact timers), so the
 leaderboard marks it as a look-ahead entry (forks per decision).
@@ -27,6 +33,7 @@ from typing import Literal
 import numpy as np
 
 from warehouse_marl.core import DispatchRequest, Metrics, Simulation
+from warehouse_marl.core.compiled import StdContinuations
 from warehouse_marl.policies.registry import make_policy
 
 OBJECTIVES = ("makespan", "flow")
@@ -43,7 +50,7 @@ class Rollout:
 
     Args:
         base: The base policy: a registered name (``"std"``: the request-free
-            fast path :meth:`Simulation.run_std`) or a policy object. A
+            fast path :class:`~warehouse_marl.core.compiled.StdContinuations`) or a policy object. A
             stateful base is ``reset`` at the start of every continuation.
         objective: ``"makespan"`` or ``"flow"`` (module docstring).
         candidates: Try only the ``candidates`` nearest pickups (grid steps
@@ -53,14 +60,22 @@ class Rollout:
             the budget is spent. ``None``: no budget. A decision cut short by the budget
             depends on the machine's speed; such decisions are counted in :attr:`budget_stops`.
         name: The policy's name in results (default ``"rollout"`` or ``"rollout-flow"``).
+        jitter: 0: each candidate's value is its one exact continuation. ``J > 0``: the mean of ``samples``
+            continuations, in each of which every AMR makes no move for 0 to ``J`` steps from the request's
+            time (uniform, each its own draw; STD base only). The draws come from a generator seeded by
+            ``seed`` and the request (replication seed, time, AMR), so the policy stays deterministic.
+        samples: Continuations per candidate with ``jitter > 0`` (1 without).
+        seed: Seed of the jitter draws.
 
     Attributes:
         decisions: Requests answered this replication.
         forks: Forks made this replication (one of the request, then one per candidate tried).
         budget_stops: Decisions whose search the budget cut short, this replication.
+        continuation_steps: Time steps simulated in the continuations, this replication.
 
     Raises:
-        ValueError: An unknown objective, ``candidates < 1`` or a non-positive budget.
+        ValueError: An unknown objective, ``candidates < 1``, a non-positive budget, a negative ``jitter``,
+            ``samples < 1``, ``samples > 1`` without jitter, or jitter with a base other than STD.
         KeyError: An unknown base policy name (the message lists the known ones).
     """
 
@@ -71,6 +86,9 @@ class Rollout:
         candidates: int | None = None,
         budget_s: float | None = None,
         name: str | None = None,
+        jitter: int = 0,
+        samples: int = 1,
+        seed: int = 0,
     ):
         if objective not in OBJECTIVES:
             raise ValueError(f"rollout objective must be one of {OBJECTIVES}, got {objective!r}")
@@ -86,18 +104,23 @@ class Rollout:
             if not callable(base):
                 raise ValueError(f"rollout base must be a policy name or a callable policy, got {base!r}")
             self.base_name, self.base = getattr(base, "name", type(base).__name__), base
+        for label, value, low in (("jitter", jitter, 0), ("samples", samples, 1), ("seed", seed, 0)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValueError(f"rollout {label} must be an integer >= {low}, got {value!r}")
+        if samples > 1 and not jitter:
+            raise ValueError(f"rollout samples={samples} needs jitter > 0 (unperturbed continuations are all alike)")
+        if jitter and self.base is not None:
+            raise ValueError(f"rollout jitter needs the STD base, got base {self.base_name!r}")
+        self.jitter, self.samples, self.seed = jitter, samples, seed
         self.objective = objective
         self.candidates = candidates
         self.budget_s = budget_s
         self.name = name or ("rollout" if objective == "makespan" else "rollout-flow")
-        self.decisions = self.forks = self.budget_stops = 0
+        self.decisions = self.forks = self.budget_stops = self.continuation_steps = 0
 
     def reset(self, rng: np.random.Generator) -> None:
         """Start a replication: the counters go back to zero (the policy is deterministic)."""
-        self.decisions = self.forks = self.budget_stops = 0
-
-    def _finish(self, sim: Simulation) -> Metrics:
-        return sim.run_std() if self.base is None else sim.run(self.base)
+        self.decisions = self.forks = self.budget_stops = self.continuation_steps = 0
 
     def candidate_tasks(self, request: DispatchRequest) -> list[int]:
         """The tasks to try, in the order tried: the base's choice first, then nearest pickup first."""
@@ -112,36 +135,60 @@ class Rollout:
             order = order[: self.candidates]
         return [first] + [t for t in order if t != first]
 
-    def _try(self, root: Simulation, task: int) -> Metrics:
-        """The finished replication of a fork of ``root`` (the request's fork) after dispatching ``task``."""
-        sim = root.fork()
-        sim.dispatch(task)
-        self.forks += 1
-        return self._finish(sim)
+    def _values(self, request: DispatchRequest, root: Simulation):
+        """``task -> (objective, tie-breaker)`` of the continuations of ``root`` (the request's fork) after
+        dispatching ``task``; each continuation counts as a fork. Compiled (:class:`StdContinuations`) where the
+        base is STD and the kernel runs."""
+        fast = StdContinuations.of(root) if self.base is None else None
+        cap, t = request.config.max_steps, root.time
 
-    def candidate_metrics(self, request: DispatchRequest, tasks: list[int] | None = None) -> dict[int, Metrics]:
-        """Every candidate's finished replication: the values the rollout compares, for all candidates at once.
+        def finish(task: int, delays=None) -> Metrics:
+            self.forks += 1
+            if fast is not None:
+                metrics = fast(task, delays)
+            else:
+                sim = root.fork()
+                if delays is not None:  # the same holds as StdContinuations' delays (tested)
+                    sim.hold_until = [max(h, t + int(d)) for h, d in zip(sim.hold_until, delays)]
+                sim.dispatch(task)
+                metrics = sim.run_std() if self.base is None else sim.run(self.base)
+            self.continuation_steps += metrics.makespan - t
+            return metrics
+
+        if not self.jitter:
+            return lambda task: _cost(finish(task), self.objective, cap)
+        rng = np.random.default_rng([self.seed, int(request.seed), int(request.time), int(request.amr)])
+        num_amrs = len(request.cells)
+
+        def mean(task: int) -> tuple[float, float]:
+            costs = [_cost(finish(task, rng.integers(0, self.jitter + 1, num_amrs)), self.objective, cap)
+                     for _ in range(self.samples)]
+            return tuple(float(v) for v in np.mean(costs, axis=0))
+
+        return mean
+
+    def candidate_values(self, request: DispatchRequest, tasks: list[int] | None = None) -> dict[int, tuple]:
+        """Every candidate's value, the objective then its tie-breaker (lower is better): what the rollout
+        compares, for all candidates at once.
 
         The hook for learning from the rollout (soft labels, :mod:`warehouse_marl.rl.distill`): each task is
-        dispatched in a fork of the request and the replication finished under the base policy, as
-        :meth:`__call__` does, but without the per-decision budget, and every outcome is returned. It does
-        not count as a decision; the forks are counted in :attr:`forks`.
+        tried as :meth:`__call__` tries it (the same values, so the rollout's choice is their first minimum in
+        the order tried), but without the per-decision budget. It does not count as a decision; the forks are
+        counted in :attr:`forks` and the steps simulated in :attr:`continuation_steps`.
 
         Args:
             request: The dispatch request.
             tasks: The tasks to try; default :meth:`candidate_tasks` (the base's choice first).
 
         Returns:
-            ``{task id: Metrics}`` in the order tried; :meth:`cost` turns one into the rollout's objective.
+            ``{task id: (objective, tie-breaker)}`` in the order tried: integers, or with ``jitter`` the means
+            over the samples.
         """
         tasks = self.candidate_tasks(request) if tasks is None else list(tasks)
         root = request.fork()
         self.forks += 1
-        return {task: self._try(root, task) for task in tasks}
-
-    def cost(self, metrics: Metrics, request: DispatchRequest) -> tuple[int, int]:
-        """The rollout's objective of a finished replication, then its tie-breaker (lower is better)."""
-        return _cost(metrics, self.objective, request.config.max_steps)
+        value = self._values(request, root)
+        return {task: value(task) for task in tasks}
 
     def __call__(self, request: DispatchRequest) -> int:
         self.decisions += 1
@@ -151,13 +198,13 @@ class Rollout:
         start = time.process_time()
         root = request.fork()
         self.forks += 1
-        cap = request.config.max_steps
+        value = self._values(request, root)
         best, best_cost = tasks[0], None
         for k, task in enumerate(tasks):
             if self.budget_s is not None and k > 0 and time.process_time() - start > self.budget_s:
                 self.budget_stops += 1
                 break
-            cost = _cost(self._try(root, task), self.objective, cap)
+            cost = value(task)
             if best_cost is None or cost < best_cost:
                 best, best_cost = task, cost
         return best

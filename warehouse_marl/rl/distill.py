@@ -82,6 +82,10 @@ class DistillConfig:
         tie_weight: Weight of the teacher's tie-breaker (flow time / num_tasks, i.e. MFT) next to the makespan.
         loss: ``"soft"``: cross-entropy to the soft targets; ``"regression"``: squared error to the
             candidates' centred values (:func:`fit`).
+        teacher_jitter: The teacher's ``Rollout(jitter=...)``: 0, each candidate valued by its exact STD
+            continuation; ``J > 0``, by its mean over ``teacher_samples`` continuations with every AMR held 0 to
+            ``J`` steps at the request's time (labels that do not hinge on one exact future).
+        teacher_samples: The teacher's ``Rollout(samples=...)``: continuations per candidate with jitter.
         eval_seeds: Dev seeds per scenario for the learning curve and the choice of the best round.
         seed: Seed of the scorer's initialisation, the batches and DAgger's draws.
         workers: Processes labelling and evaluating (1: in this process).
@@ -100,6 +104,8 @@ class DistillConfig:
     temperature: float = 2.0
     tie_weight: float = 0.1
     loss: str = "soft"
+    teacher_jitter: int = 0
+    teacher_samples: int = 1
     eval_seeds: int = 30
     seed: int = 0
     workers: int = 2
@@ -114,6 +120,12 @@ class DistillConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"DistillConfig.{name} must be an integer >= 1, got {value!r}")
+        for name, low in (("teacher_jitter", 0), ("teacher_samples", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValueError(f"DistillConfig.{name} must be an integer >= {low}, got {value!r}")
+        if self.teacher_samples > 1 and not self.teacher_jitter:
+            raise ValueError("DistillConfig.teacher_samples > 1 needs teacher_jitter > 0")
         if self.seeds_per_round >= SEED_STRIDE:
             raise ValueError(f"DistillConfig.seeds_per_round must be < {SEED_STRIDE}, got {self.seeds_per_round}")
         if not 0 <= self.beta <= 1:

@@ -2,13 +2,13 @@
 
 :func:`label_replications` runs replications under a mix of the teacher and the learner (DAgger: the
 learner's own states get labelled) and, at every request with a choice, asks the teacher for every
-candidate's outcome. The teacher is anything with the two methods of
+candidate's value. The teacher is anything with the method and counters of
 :class:`~warehouse_marl.policies.lookahead.Rollout` used here (the rl layer never imports policies; the
 command line passes ``make_policy("rollout")``):
 
-* ``candidate_metrics(request) -> {task: Metrics}``: every candidate's finished replication, in the
-  teacher's order of preference on ties;
-* ``cost(metrics, request) -> (objective, tie-breaker)``: lower is better.
+* ``candidate_values(request) -> {task: (objective, tie-breaker)}``: every candidate's value, lower is better,
+  in the teacher's order of preference on ties;
+* ``forks`` and ``continuation_steps``: counters of the forks made and the time steps simulated (the run's cost).
 
 :func:`evaluate_scorer` runs the learner alone on given seeds. Both are plain functions of picklable
 arguments, for a process pool.
@@ -156,10 +156,10 @@ def label_replications(
             if len(ids) == 1:
                 sim.dispatch(int(ids[0]))
                 continue
-            outcomes = teacher.candidate_metrics(request)
-            forks += len(outcomes) + 1
-            by_task = {task: teacher.cost(m, request) for task, m in outcomes.items()}
-            sim_steps += sum(m.makespan - request.time for m in outcomes.values())
+            forks_before, steps_before = teacher.forks, teacher.continuation_steps
+            by_task = teacher.candidate_values(request)
+            forks += teacher.forks - forks_before
+            sim_steps += teacher.continuation_steps - steps_before
             best = min(by_task, key=lambda task: by_task[task])  # the first minimum in the teacher's order
             position = {int(t): k for k, t in enumerate(ids)}
             rows.append(features)
