@@ -137,7 +137,7 @@ def test_rollout_rejects_bad_jitter_settings(kwargs, match):
 # ----------------------------------------------------------------------------- the trainer
 def tiny(**changes):
     settings = dict(scenarios=("S1A2-v0",), rounds=2, seeds_per_round=2, epochs=1, eval_seeds=2, workers=1,
-                    hidden=8)
+                    hidden=8, teacher_jitter=0, teacher_samples=1)  # the teacher: make_policy("rollout")
     return DistillConfig(**{**settings, **changes})
 
 
@@ -171,6 +171,11 @@ def test_a_jittered_teacher_trains_and_counts_its_continuations(tmp_path):
     # one fork of each request, then 3 per candidate
     assert cost["forks"] > 3 * cost["rollout_labels"] and (cost["forks"] - cost["rollout_labels"]) % 3 == 0
     assert meta["config"]["teacher_jitter"] == 2 and cost["sim_steps"] > 0
+
+
+def test_a_teacher_unlike_the_config_is_refused(tmp_path):
+    with pytest.raises(ValueError, match="not the config's teacher_jitter"):
+        train_dispatcher(tiny(teacher_jitter=2, teacher_samples=8), tmp_path, make_policy("rollout"), progress=False)
 
 
 def test_model_is_weights_only_and_dispatches(tiny_run):
@@ -210,6 +215,10 @@ def test_cli_rejects_bad_values(capsys, tmp_path):
     err = capsys.readouterr().err
     assert "DistillConfig.beta" in err and len(err.strip().splitlines()) == 1
     assert main(["train-dispatcher", "--out", str(tmp_path), "--scenario", "nope"]) == 2
+    capsys.readouterr()
+    assert main(["train-dispatcher", "--out", str(tmp_path), "--teacher-jitter", "0", "--teacher-samples", "3"]) == 2
+    assert "teacher_samples > 1 needs teacher_jitter > 0" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())  # nothing written
 
 
 # ----------------------------------------------------------------------------- loading a model

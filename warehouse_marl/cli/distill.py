@@ -14,37 +14,37 @@ def add_parser(sub) -> None:
         help="train the distilled dispatcher: imitate the rollout's per-candidate values with DAgger",
         description="Distil the rollout dispatcher (look-ahead through the simulator) into a candidate scorer "
         "that decides without look-ahead (make_policy('distilled')): label the requests of the teacher's and "
-        "then the learner's replications with every candidate's rollout makespan, fit the scorer to soft "
-        "targets, score it on dev seeds, repeat. Writes model.pt (weights only), config.json, rounds.csv, "
+        "then the learner's replications with every candidate's rollout value (by default its mean makespan over "
+        "8 timing-perturbed continuations), fit the scorer to those values, score it on dev seeds, repeat. Writes model.pt (weights only), config.json, rounds.csv, "
         "learning_curve.png, checkpoint.pt and data/ into --out. The defaults reproduce the shipped model "
         "(baselines/distilled/README.md). Needs torch: pip install \"warehouse-marl[rl]\".",
     )
     td.add_argument("--out", required=True, help="the run's folder")
     td.add_argument("--scenario", default="S1A2,S2A3,S2A4",
                     help="comma-separated scenarios trained on together, one model for all (default: S1A2,S2A3,S2A4)")
-    td.add_argument("--rounds", type=_positive_int, default=11,
+    td.add_argument("--rounds", type=_positive_int, default=12,
                     help="DAgger rounds: round 0 labels the rollout's replications, later ones the learner's "
-                    "(default: 11)")
-    td.add_argument("--seeds-per-round", type=_positive_int, default=100,
-                    help="training seeds labelled per scenario per round (default: 100)")
+                    "(default: 12)")
+    td.add_argument("--seeds-per-round", type=_positive_int, default=300,
+                    help="training seeds labelled per scenario per round (default: 300)")
     td.add_argument("--beta", type=float, default=0.0,
                     help="probability of dispatching the teacher's choice in rounds after the first, in [0, 1] "
                     "(default: 0)")
-    td.add_argument("--epochs", type=_positive_int, default=6,
-                    help="passes over all labels so far, per round (default: 6)")
-    td.add_argument("--hidden", type=_positive_int, default=64, help="width of the scorer's layers (default: 64)")
+    td.add_argument("--epochs", type=_positive_int, default=8,
+                    help="passes over all labels so far, per round (default: 8)")
+    td.add_argument("--hidden", type=_positive_int, default=128, help="width of the scorer's layers (default: 128)")
     td.add_argument("--learning-rate", type=float, default=1e-3, help="Adam step size, > 0 (default: 0.001)")
     td.add_argument("--temperature", type=float, default=2.0,
                     help="makespan steps per logit of the soft targets, > 0 (default: 2)")
-    td.add_argument("--loss", choices=("soft", "regression"), default="soft",
+    td.add_argument("--loss", choices=("soft", "regression"), default="regression",
                     help="soft: cross-entropy to a softmax of the rollout's per-candidate values; regression: "
-                    "squared error to the candidates' centred values (default: soft)")
-    td.add_argument("--teacher-jitter", type=_non_negative_int, default=0,
+                    "squared error to the candidates' centred values (default: regression)")
+    td.add_argument("--teacher-jitter", type=_non_negative_int, default=2,
                     help="0: each candidate's label is its exact STD continuation; J > 0: its mean over "
                     "--teacher-samples continuations with every AMR held 0 to J steps at the request's time "
-                    "(Rollout(jitter=J); default: 0)")
-    td.add_argument("--teacher-samples", type=_positive_int, default=1,
-                    help="continuations per candidate with --teacher-jitter (default: 1)")
+                    "(Rollout(jitter=J); default: 2)")
+    td.add_argument("--teacher-samples", type=_positive_int, default=None,
+                    help="continuations per candidate with --teacher-jitter (default: 8, or 1 with --teacher-jitter 0)")
     td.add_argument("--eval-seeds", type=_positive_int, default=30,
                     help="dev seeds per scenario for the learning curve and the best round (default: 30)")
     td.add_argument("--workers", type=_positive_int, default=2,
@@ -63,11 +63,12 @@ def _cmd_train_dispatcher(args: argparse.Namespace) -> int:
     from warehouse_marl.rl.distill import DistillConfig, train_dispatcher
 
     scenarios = resolve_scenarios(args.scenario)
+    samples = args.teacher_samples if args.teacher_samples is not None else (8 if args.teacher_jitter else 1)
     try:
         config = DistillConfig(scenarios=tuple(scenarios), rounds=args.rounds, seeds_per_round=args.seeds_per_round,
                                beta=args.beta, epochs=args.epochs, hidden=args.hidden,
                                learning_rate=args.learning_rate, temperature=args.temperature, loss=args.loss,
-                               teacher_jitter=args.teacher_jitter, teacher_samples=args.teacher_samples,
+                               teacher_jitter=args.teacher_jitter, teacher_samples=samples,
                                eval_seeds=args.eval_seeds, workers=args.workers, threads=args.threads,
                                seed=args.seed)
         teacher = Rollout(jitter=config.teacher_jitter, samples=config.teacher_samples)

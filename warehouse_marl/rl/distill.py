@@ -4,7 +4,8 @@ Read top to bottom, a run (:func:`train_dispatcher`) is:
 
 1. round 0 labels the teacher's own replications: at every request with a choice, the teacher (the
    ``rollout`` dispatcher) tries every unassigned task in a fork, finishes the replication under STD and
-   reports each candidate's makespan and flow time (:func:`~warehouse_marl.rl.distill_data.label_replications`);
+   reports each candidate's makespan and flow time, or with ``teacher_jitter`` their means over
+   timing-perturbed continuations (:func:`~warehouse_marl.rl.distill_data.label_replications`);
 2. the scorer (:class:`CandidateScorer`, permutation-equivariant over the tasks) is fitted to soft targets,
    a softmax over the candidates of ``-(makespan + tie_weight * MFT) / temperature`` (the teacher's
    per-candidate values, not only its choice), on every label so far;
@@ -19,9 +20,10 @@ After every round the run writes ``checkpoint.pt`` (weights, optimiser, round, t
 ``model.pt`` (the weights of the round best on the dev seeds, a ``state_dict`` of tensors) and
 ``config.json`` (this config, the feature names, the run's cost and dev results).
 
-Cost: labelling is the teacher's forks (about 10 ms of CPU per request in the paper's scenarios) and runs
-in ``workers`` processes (it scales with cores); fitting is a small MLP on one thread (a GPU would not
-help: the batches are tiny).
+Cost: labelling is the teacher's continuations (about 1 ms of CPU per request in the paper's scenarios with
+exact labels, compiled: :class:`~warehouse_marl.core.compiled.StdContinuations`; ``teacher_samples`` times
+that with jitter) and runs in ``workers`` processes (it scales with cores); fitting is a small MLP on one
+thread (a GPU would not help: the batches are tiny), and it grows with the labels, so it is most of a long run.
 """
 
 from __future__ import annotations
@@ -93,19 +95,19 @@ class DistillConfig:
     """
 
     scenarios: tuple[str, ...] = ("S1A2-v0", "S2A3-v0", "S2A4-v0")
-    rounds: int = 11
-    seeds_per_round: int = 100
+    rounds: int = 12
+    seeds_per_round: int = 300
     beta: float = 0.0
-    epochs: int = 6
+    epochs: int = 8
     batch_size: int = 64
     learning_rate: float = 1e-3
     weight_decay: float = 1e-5
-    hidden: int = 64
+    hidden: int = 128
     temperature: float = 2.0
     tie_weight: float = 0.1
-    loss: str = "soft"
-    teacher_jitter: int = 0
-    teacher_samples: int = 1
+    loss: str = "regression"
+    teacher_jitter: int = 2
+    teacher_samples: int = 8
     eval_seeds: int = 30
     seed: int = 0
     workers: int = 2
@@ -450,6 +452,10 @@ def train_dispatcher(
     """
     from tqdm.auto import tqdm
 
+    settings = (getattr(teacher, "jitter", config.teacher_jitter), getattr(teacher, "samples", config.teacher_samples))
+    if settings != (config.teacher_jitter, config.teacher_samples):
+        raise ValueError(f"the teacher's jitter and samples {settings} are not the config's teacher_jitter and "
+                         f"teacher_samples {(config.teacher_jitter, config.teacher_samples)}")
     out = Path(out)
     checkpoint_path = out / "checkpoint.pt"
     if checkpoint_path.exists() and not resume:
