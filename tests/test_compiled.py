@@ -68,16 +68,22 @@ def test_paper_scenarios_request_by_request(sid):
         assert ours == theirs
 
 
-@settings(max_examples=examples(200), **SETTINGS)
-@given(warehouse_maps(), configs(), seeds)
-def test_hypothesis_maps_request_by_request(wmap, config, seed):
-    """Every traffic rule, speed, handling time and fleet up to 16, on connected maps (where a run is supported)."""
+def supported_simulation(wmap, config, seed) -> Simulation:
+    """A Hypothesis example's simulation, where the compiled run supports it (the example is skipped elsewhere)."""
     assume(fits(wmap, config))
     try:
         sim = Simulation(wmap, config, seed)
     except ValueError:
         assume(False)
     assume(CompiledRun.supports(sim))
+    return sim
+
+
+@settings(max_examples=examples(200), **SETTINGS)
+@given(warehouse_maps(), configs(), seeds)
+def test_hypothesis_maps_request_by_request(wmap, config, seed):
+    """Every traffic rule, speed, handling time and fleet up to 16, on connected maps (where a run is supported)."""
+    supported_simulation(wmap, config, seed)
     ours, theirs = play_both(lambda: Simulation(wmap, config, seed), seed)
     assert ours == theirs
 
@@ -131,12 +137,7 @@ def test_delayed_continuations_are_holds_in_the_python_simulation(monkeypatch):
 @settings(max_examples=examples(60), **SETTINGS)
 @given(warehouse_maps(), configs(), seeds)
 def test_std_continuations_on_hypothesis_maps(wmap, config, seed):
-    assume(fits(wmap, config))
-    try:
-        sim = Simulation(wmap, config, seed)
-    except ValueError:
-        assume(False)
-    assume(CompiledRun.supports(sim))
+    sim = supported_simulation(wmap, config, seed)
     for _ in range(3):
         if sim.request is None:
             break
