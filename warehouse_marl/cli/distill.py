@@ -14,9 +14,10 @@ def add_parser(sub) -> None:
         help="train the distilled dispatcher: imitate the rollout's per-candidate values with DAgger",
         description="Distil the rollout dispatcher (look-ahead through the simulator) into a candidate scorer "
         "that decides without look-ahead (make_policy('distilled')): label the requests of the teacher's and "
-        "then the learner's replications with every candidate's rollout value (by default its mean makespan over "
-        "8 timing-perturbed continuations), fit the scorer to those values, score it on dev seeds, repeat. Writes model.pt (weights only), config.json, rounds.csv, "
-        "learning_curve.png, checkpoint.pt and data/ into --out. The defaults reproduce the shipped model "
+        "then the learner's replications with every candidate's rollout value (by default its mean makespan "
+        "over 8 timing-perturbed continuations), fit the scorer to those values, score it on dev seeds, repeat. "
+        "Writes model.pt (weights only), config.json, rounds.csv, learning_curve.png, checkpoint.pt and data/ "
+        "into --out. The defaults reproduce the shipped model "
         "(baselines/distilled/README.md). Needs torch: pip install \"warehouse-marl[rl]\".",
     )
     td.add_argument("--out", required=True, help="the run's folder")

@@ -69,7 +69,8 @@ class Rollout:
 
     Attributes:
         decisions: Requests answered this replication.
-        forks: Forks made this replication (one of the request, then one per candidate tried).
+        forks: Forks made this replication (one of the request, then one per continuation: per candidate tried,
+            times ``samples``).
         budget_stops: Decisions whose search the budget cut short, this replication.
         continuation_steps: Time steps simulated in the continuations, this replication.
 

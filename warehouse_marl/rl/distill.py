@@ -6,9 +6,10 @@ Read top to bottom, a run (:func:`train_dispatcher`) is:
    ``rollout`` dispatcher) tries every unassigned task in a fork, finishes the replication under STD and
    reports each candidate's makespan and flow time, or with ``teacher_jitter`` their means over
    timing-perturbed continuations (:func:`~warehouse_marl.rl.distill_data.label_replications`);
-2. the scorer (:class:`CandidateScorer`, permutation-equivariant over the tasks) is fitted to soft targets,
-   a softmax over the candidates of ``-(makespan + tie_weight * MFT) / temperature`` (the teacher's
-   per-candidate values, not only its choice), on every label so far;
+2. the scorer (:class:`CandidateScorer`, permutation-equivariant over the tasks) is fitted to the teacher's
+   per-candidate values, not only its choice, on every label so far: ``loss="regression"`` (the default)
+   to their centred values, ``"soft"`` to a softmax over the candidates of
+   ``-(makespan + tie_weight * MFT) / temperature``;
 3. it is scored on dev seeds (the learning curve: mean makespan over STD's, per scenario);
 4. each later round runs the *learner* on new training seeds (the teacher's choice with probability
    ``beta``) and labels the states it visits, so the scorer learns to recover from its own mistakes;

@@ -4,7 +4,7 @@
 learner's own states get labelled) and, at every request with a choice, asks the teacher for every
 candidate's value. The teacher is anything with the method and counters of
 :class:`~warehouse_marl.policies.lookahead.Rollout` used here (the rl layer never imports policies; the
-command line passes ``make_policy("rollout")``):
+command line passes ``Rollout(jitter=..., samples=...)`` as the run's config says):
 
 * ``candidate_values(request) -> {task: (objective, tie-breaker)}``: every candidate's value, lower is better,
   in the teacher's order of preference on ties;
