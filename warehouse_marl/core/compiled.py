@@ -20,6 +20,16 @@ import numpy as np
 from warehouse_marl.core.sim import InvalidDecision, Metrics, Simulation, compiled_kernel, count_fork
 
 
+def _unassigned_task(task, assigned: np.ndarray, where: str = "") -> int:
+    """``task`` as an int if it is an unassigned task id; else :class:`InvalidDecision` (``where`` prefixes it)."""
+    if isinstance(task, (bool, np.bool_)) or not isinstance(task, (int, np.integer)):
+        raise InvalidDecision(f"{where}expected a task id (int), got {task!r}")
+    task = int(task)
+    if not 0 <= task < len(assigned) or assigned[task] >= 0:
+        raise InvalidDecision(f"{where}task {task} is not unassigned (unassigned: {np.flatnonzero(assigned < 0).tolist()})")
+    return task
+
+
 def _read_only(array: np.ndarray) -> np.ndarray:
     view = array.view()
     view.setflags(write=False)
@@ -156,12 +166,7 @@ class CompiledRun:
         amr = self.requesting_amr
         if amr is None:
             raise RuntimeError("no dispatch request is pending")
-        if isinstance(task, (bool, np.bool_)) or not isinstance(task, (int, np.integer)):
-            raise InvalidDecision(f"t={self.time}, amr_{amr}: expected a task id (int), got {task!r}")
-        task = int(task)
-        if not 0 <= task < len(self.tasks) or self.assigned[task] >= 0:
-            unassigned = np.flatnonzero(self.assigned < 0).tolist()
-            raise InvalidDecision(f"t={self.time}, amr_{amr}: task {task} is not unassigned (unassigned: {unassigned})")
+        task = _unassigned_task(task, self.assigned, f"t={self.time}, amr_{amr}: ")
         self._sim = None
         self._state.run(task, stop=True)
         if self._state.status == self._k.STATUS_FALLBACK:  # supports() rules it out
@@ -206,6 +211,9 @@ class StdContinuations:
         if not CompiledRun.supports(sim):
             raise ValueError("StdContinuations needs what CompiledRun.supports checks (a pending request, numba, "
                              "the compiled path on, a dense connected route table holding every task location)")
+        self._take(sim)
+
+    def _take(self, sim: Simulation) -> None:
         kernel = compiled_kernel()
         self._state = sim._kernel_state(kernel)
         self._state.p[kernel.P_STATUS] = kernel.STATUS_REQUEST
@@ -214,7 +222,11 @@ class StdContinuations:
     @classmethod
     def of(cls, sim: Simulation) -> StdContinuations | None:
         """The continuations of ``sim``'s pending request, or ``None`` where the compiled kernel cannot run them."""
-        return cls(sim) if CompiledRun.supports(sim) else None
+        if not CompiledRun.supports(sim):
+            return None
+        continuations = object.__new__(cls)  # supports() just held: no second check
+        continuations._take(sim)
+        return continuations
 
     def __call__(self, task: int, delays: np.ndarray | None = None) -> Metrics:
         """The finished replication's metrics after dispatching ``task`` (an unassigned task id).
@@ -230,11 +242,7 @@ class StdContinuations:
             InvalidDecision: ``task`` is not an unassigned task id.
             ValueError: ``delays`` is not one non-negative integer per AMR.
         """
-        if isinstance(task, (bool, np.bool_)) or not isinstance(task, (int, np.integer)):
-            raise InvalidDecision(f"expected a task id (int), got {task!r}")
-        if not 0 <= task < len(self._assigned) or self._assigned[task] >= 0:
-            raise InvalidDecision(f"task {task} is not unassigned "
-                                  f"(unassigned: {np.flatnonzero(self._assigned < 0).tolist()})")
+        task = _unassigned_task(task, self._assigned)
         state = self._state.copy()
         if delays is not None:
             delays = np.asarray(delays)
@@ -244,7 +252,7 @@ class StdContinuations:
             k = state.kernel
             np.maximum(state.a[k.HOLD], state.p[k.P_SUBSTEP] // state.p[k.P_SPEED] + delays, out=state.a[k.HOLD])
         count_fork()
-        state.run(int(task))
+        state.run(task)
         if state.status != state.kernel.STATUS_DONE:  # supports() rules it out
             raise RuntimeError("the compiled kernel found a goal outside the route table")
         return state.metrics()
