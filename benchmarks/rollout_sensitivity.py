@@ -6,7 +6,8 @@
    candidate's rollout label (the makespan of its one exact STD continuation) against its mean makespan over 8
    perturbed continuations. Two perturbations:
    - *timing*: each AMR is held for 0 to J steps (uniform, each its own) at the request's time, then STD as
-     usual (``StdContinuations(task, delays)``): the same rule, a slightly different timing of the traffic;
+     usual (``Rollout(jitter=J, samples=8).candidate_values``): the same rule, a slightly different timing of
+     the traffic;
    - *choices*: STD with a uniformly random unassigned task 15% of the time (``NoisySTD``): the continuation's
      rule changes too, so its mean also scores how a candidate fares under worse later choices.
    Printed: the correlation across candidates of the label with the perturbed mean, of two independent
@@ -59,11 +60,10 @@ class NoisySTD:
         return std_task(request)
 
 
-def timing_mean(continuations, task: int, jitter: int, rng: np.random.Generator, num_amrs: int,
-                samples: int = 8) -> float:
-    """Mean makespan of ``samples`` continuations of ``task``, each AMR held 0..``jitter`` steps at the start."""
-    return float(np.mean([continuations(task, rng.integers(0, jitter + 1, num_amrs)).makespan
-                          for _ in range(samples)]))
+def makespans(rollout, request) -> np.ndarray:
+    """Each candidate's makespan by ``rollout.candidate_values`` (a mean with jitter), in the request's task order."""
+    values = rollout.candidate_values(request)
+    return np.array([values[t][0] for t in request.tasks.ids.tolist()], float)
 
 
 def choice_mean(root, task: int, seed: int, samples: int = 8) -> float:
@@ -82,7 +82,6 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=30, help="dev seeds per scenario for parts 1 and 3 (default: 30)")
     parser.add_argument("--requests", type=int, default=40, help="requests for part 2 (default: 40)")
     args = parser.parse_args()
-    from warehouse_marl.core.compiled import StdContinuations
     from warehouse_marl.core.scenarios import get_scenario
     from warehouse_marl.core.seeds import seeds_for, training_seeds
     from warehouse_marl.policies.lookahead import Rollout
@@ -107,20 +106,18 @@ def main() -> None:
         sim = scenario.simulation(seed)
         for _ in range(seed % 10):
             sim.dispatch(sim.std_choice())
-        root = sim.request.fork()
-        continuations = StdContinuations.of(root)
-        ids = np.flatnonzero(root.assigned < 0).tolist()
-        label = np.array([continuations(t).makespan for t in ids], float)
+        request = sim.request
+        root = request.fork()
+        ids = request.tasks.ids.tolist()
+        label = makespans(Rollout(), request)
         nearest = ids.index(root.std_choice())
         regret_label.append(label[nearest] - label.min())
-        rng = np.random.default_rng(seed)
         for name, jitter in perturbations.items():
             if jitter is None:
                 first = np.array([choice_mean(root, t, 2 * seed) for t in ids])
                 second = np.array([choice_mean(root, t, 2 * seed + 1) for t in ids])
-            else:
-                first, second = (np.array([timing_mean(continuations, t, jitter, rng, len(root.state)) for t in ids])
-                                 for _ in range(2))
+            else:  # two independent means: the jitter draws seeded apart
+                first, second = (makespans(Rollout(jitter=jitter, samples=8, seed=k), request) for k in (0, 1))
             stats[name]["corr"].append(np.corrcoef(label, first)[0, 1])
             stats[name]["repeat"].append(np.corrcoef(first, second)[0, 1])
             stats[name]["regret"].append(second[nearest] - second[int(np.argmin(first))])
