@@ -24,18 +24,19 @@ import numpy as np
 
 from warehouse_marl.core.scenarios import get_scenario
 from warehouse_marl.core.seeds import seeds_for, training_seeds
+from warehouse_marl.envs.candidates import CandidateEncoder
 from warehouse_marl.policies.distilled import models_dir
 from warehouse_marl.rl.distill import load_scorer
 from warehouse_marl.rl.distill_data import ScorerPolicy
 
-_scorer = None  # the shipped scorer, loaded once per worker process
+_scorer = None  # the shipped scorer and its config, loaded once per worker process
 _std: dict[tuple[str, int], int] = {}  # STD's makespan per (scenario, seed), per worker process
 
 
 def shipped():
     global _scorer
     if _scorer is None:
-        _scorer = load_scorer(models_dir())[0]
+        _scorer = load_scorer(models_dir())
     return _scorer
 
 
@@ -43,8 +44,8 @@ class OffsetScorerPolicy(ScorerPolicy):
     """The shipped scorer with ``theta`` added: offsets of the head's last layer, then a linear term on the inputs."""
 
     def __init__(self, theta: np.ndarray):
-        scorer = shipped()
-        super().__init__(scorer, name="distilled-es")
+        scorer, config = shipped()
+        super().__init__(scorer, CandidateEncoder(config["candidate_features"]), name="distilled-es")
         self._last = scorer._head2 + theta[: scorer.hidden]
         self._linear = theta[scorer.hidden :]
 
@@ -83,12 +84,13 @@ def main(argv=None) -> None:
     parser.add_argument("--workers", type=int, default=2, help="processes (default 2)")
     args = parser.parse_args(argv)
     sid = get_scenario(args.scenario).id
-    dim = shipped().hidden + shipped().num_inputs
+    scorer = shipped()[0]
+    dim = scorer.hidden + scorer.num_inputs
     rng = np.random.default_rng(0)
     theta = np.zeros(dim)
     train = [(sid, int(s)) for s in training_seeds(args.seeds * args.generations, start=5_000_000)]
     dev = [(sid, int(s)) for s in seeds_for(sid, "dev", args.dev)]
-    print(f"ES on {sid}: {dim} parameters ({shipped().hidden} last-layer offsets + {shipped().num_inputs} linear), "
+    print(f"ES on {sid}: {dim} parameters ({scorer.hidden} last-layer offsets + {scorer.num_inputs} linear), "
           f"{2 * args.pairs} candidates x {args.seeds} training seeds a generation, sigma {args.sigma}, "
           f"lr {args.lr}; fitness = mean makespan / STD's (lower is better)")
     started = time.perf_counter()

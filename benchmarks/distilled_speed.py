@@ -49,7 +49,6 @@ def main() -> None:
     torch.set_num_threads(1)
     from warehouse_marl.core.scenarios import get_scenario
     from warehouse_marl.core.seeds import seeds_for
-    from warehouse_marl.envs.candidates import CandidateEncoder
     from warehouse_marl.policies import make_policy
 
     n = 1 if args.quick else args.seeds
@@ -58,9 +57,10 @@ def main() -> None:
     for sid in SCENARIOS:
         scenario = get_scenario(sid)
         seeds = seeds_for(sid, "dev", n)
-        encoder, features_ms = CandidateEncoder(), []
+        features_ms = []
         for name in ("std", "distilled", "rollout"):
             timed = Timed(make_policy(name))
+            encoder = getattr(timed.policy, "encoder", None)  # the distilled model's own features
             for seed in seeds:
                 sim = scenario.simulation(seed)
                 timed.reset(None)

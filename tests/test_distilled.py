@@ -14,8 +14,16 @@ import torch  # noqa: E402
 
 from warehouse_marl.cli import main  # noqa: E402
 from warehouse_marl.core import DispatchRequest, fork_count, std_task  # noqa: E402
+from warehouse_marl.core.config import TrafficRules  # noqa: E402
 from warehouse_marl.core.scenarios import custom_scenario, get_scenario  # noqa: E402
-from warehouse_marl.envs.candidates import CANDIDATE_FEATURES, CONTEXT_FEATURES, TIME_UNIT, CandidateEncoder  # noqa: E402
+from warehouse_marl.envs import candidates  # noqa: E402
+from warehouse_marl.envs.candidates import (  # noqa: E402
+    CANDIDATE_FEATURES,
+    CONTEXT_FEATURES,
+    LEGACY_FEATURES,
+    TIME_UNIT,
+    CandidateEncoder,
+)
 from warehouse_marl.policies import make_policy  # noqa: E402
 from warehouse_marl.policies.distilled import DistilledDispatch, models_dir  # noqa: E402
 from warehouse_marl.policies.lookahead import Rollout  # noqa: E402
@@ -66,6 +74,64 @@ def test_free_times_of_busy_amrs_are_positive():
     assert others and (free[others] > 0).all()
     for k in others:
         assert cells[k] == request.all_tasks.dropoff_cells[request.task_of[k]]
+
+
+def test_encoder_gives_the_features_asked_for():
+    request = requests_of("S2A4", 3, 6)[-1]
+    _, every, context = CandidateEncoder().encode(request)
+    _, legacy, legacy_context = CandidateEncoder(LEGACY_FEATURES).encode(request)
+    np.testing.assert_array_equal(legacy, every[:, : len(LEGACY_FEATURES)])
+    np.testing.assert_array_equal(legacy_context, context)
+    _, two, _ = CandidateEncoder(["first_hold", "approach"]).encode(request)
+    np.testing.assert_array_equal(two, every[:, [CANDIDATE_FEATURES.index("first_hold"), 0]])
+    with pytest.raises(ValueError, match="unknown candidate feature 'teleport'"):
+        CandidateEncoder(["approach", "teleport"])
+    with pytest.raises(ValueError, match="repeat a name"):
+        CandidateEncoder(["approach", "approach"])
+
+
+def first_requester_hold(request, task):
+    """Sub-steps from the request to the first traffic hold of the requester after dispatching ``task``, then STD
+    (``None``: none before the end of the replication)."""
+    sim = request.fork()
+    sim.dispatch(int(task))
+    while True:
+        held = [e for e in sim.events if e[3] == "hold" and request.amr in (e[1], e[2])]
+        if held or sim.request is None:
+            break
+        sim.dispatch(std_task(sim.request))
+    return held[0][0] - request.time * request.config.speed_cells if held else None
+
+
+@pytest.mark.parametrize("rules", [None, TrafficRules(handling_contacts="hold"),
+                                   TrafficRules(parked_contacts="hold", radius_ft=6.0)], ids=["v0", "handling", "parked"])
+def test_hold_features_predict_the_simulations_first_hold(rules):
+    """With two AMRs the other's plan is known to the end of its task and nothing else moves: the first hold the
+    features predict before then is the simulation's first hold of the requester, to the sub-step, and where
+    they predict none the simulation holds it at no sub-step before then."""
+    scenario = get_scenario("S1A2") if rules is None else custom_scenario(
+        Path(__file__).resolve().parent.parent / "maps" / "S1.txt", 2, traffic=rules)
+    hold = CANDIDATE_FEATURES.index("holds_approach"), CANDIDATE_FEATURES.index("holds_carry")
+    first, predicted, checked = CANDIDATE_FEATURES.index("first_hold"), 0, 0
+    encoder = CandidateEncoder()
+    for seed in (1, 2, 3):
+        sim = scenario.simulation(seed)
+        while sim.request is not None:
+            request = sim.request
+            ids, rows, _ = encoder.encode(request)
+            sp = request.config.speed_cells
+            known = int(candidates._other_plans(request, 10**6).at[0])  # sub-steps of the other AMR's plan
+            for k, task in enumerate(ids):
+                at = round(float(rows[k, first]) * TIME_UNIT * sp)
+                actual = first_requester_hold(request, task)
+                if rows[k, hold[0]] + rows[k, hold[1]] > 0 and at < known:
+                    assert actual == at, (seed, request.time, int(task))
+                    predicted += 1
+                else:
+                    assert actual is None or actual >= min(known, at), (seed, request.time, int(task))
+                checked += 1
+            sim.dispatch(std_task(request))
+    assert predicted >= 10 and checked > predicted
 
 
 def test_encoder_rejects_a_request_without_timers():
@@ -204,10 +270,23 @@ def test_a_finished_or_foreign_run_is_refused(tiny_run, tmp_path):
     ({"temperature": 0.0}, "DistillConfig.temperature"), ({"scenarios": ()}, "at least one scenario"),
     ({"seed": -1}, "DistillConfig.seed"), ({"workers": True}, "DistillConfig.workers"),
     ({"teacher_jitter": -1}, "DistillConfig.teacher_jitter"), ({"teacher_samples": 3}, "needs teacher_jitter > 0"),
+    ({"features": ("approach", "teleport")}, "DistillConfig.features: unknown candidate feature 'teleport'"),
 ])
 def test_config_rejects_bad_values(change, match):
     with pytest.raises(ValueError, match=match):
         tiny(**change)
+
+
+def test_a_legacy_model_trains_and_loads_on_its_own_features(tmp_path):
+    """A config without ``features`` (a checkpoint from before the hold features) reads back as the 23 legacy
+    features, and a model trained on them dispatches on exactly those."""
+    config = tiny(rounds=1, features=LEGACY_FEATURES)
+    assert DistillConfig.from_dict({k: v for k, v in config.to_dict().items() if k != "features"}) == config
+    meta = train_dispatcher(config, tmp_path, make_policy("rollout"), progress=False)
+    assert meta["candidate_features"] == list(LEGACY_FEATURES)
+    policy = DistilledDispatch(tmp_path)
+    assert policy.encoder.features == LEGACY_FEATURES and policy.scorer.num_inputs == 23 + len(CONTEXT_FEATURES)
+    assert get_scenario("S1A2").run(policy, 11).delivered == 20
 
 
 def test_cli_rejects_bad_values(capsys, tmp_path):
@@ -236,8 +315,11 @@ def test_load_scorer_errors_name_the_file(tiny_run, tmp_path):
     (bad / "config.json").write_text(json.dumps({**config, "arch": "other"}))
     with pytest.raises(ValueError, match="arch is 'other'"):
         load_scorer(bad)
+    (bad / "config.json").write_text(json.dumps({**config, "candidate_features": ["approach", "teleport"]}))
+    with pytest.raises(ValueError, match="config.json: candidate_features: unknown candidate feature 'teleport'"):
+        load_scorer(bad)
     (bad / "config.json").write_text(json.dumps({**config, "candidate_features": ["approach"]}))
-    with pytest.raises(ValueError, match="candidate_features differ"):
+    with pytest.raises(ValueError, match="model.pt: scorer takes .* inputs, the encoder gives 11"):
         load_scorer(bad)
     (bad / "config.json").write_text(json.dumps(config))
     state = torch.load(out / "model.pt", weights_only=True)
@@ -268,10 +350,9 @@ def test_the_es_benchmark_starts_from_the_shipped_model(capsys, monkeypatch):
     import distilled_es
 
     scenario = get_scenario("S2A4")
-    shipped = DistilledDispatch()
+    shipped, scorer = DistilledDispatch(), distilled_es.shipped()[0]
     for seed in (3, 4):
-        ours = scenario.simulation(seed).run(distilled_es.OffsetScorerPolicy(np.zeros(
-            distilled_es.shipped().hidden + distilled_es.shipped().num_inputs)))
+        ours = scenario.simulation(seed).run(distilled_es.OffsetScorerPolicy(np.zeros(scorer.hidden + scorer.num_inputs)))
         assert ours.summary() == scenario.simulation(seed).run(shipped).summary()
     distilled_es.main(["--generations", "1", "--seeds", "2", "--pairs", "1", "--dev", "2", "--workers", "1"])
     out = capsys.readouterr().out

@@ -15,12 +15,25 @@ divided by :data:`TIME_UNIT`; coordinates are divided by the map's size. Nothing
 so one network serves every map and fleet size of the same kind (the held-out map in
 ``baselines/distilled/README.md``).
 
+The *hold* features are a free-flow collision check of the candidate's plan against the other AMRs' known
+plans, with the traffic rules' contact radius: the requester's hold, route to the pickup, loading, carry and
+unloading, sub-step by sub-step, against each other AMR's hold, remaining route, handling and (before its
+pickup) its carry and unloading; an AMR that arrives mid-step starts handling at the next step boundary, as
+in the simulation. Nothing after an AMR's current task is assumed: its next dispatch decides that. A
+*predicted hold* is a new contact there that the rules would make hold the requester
+(:class:`~warehouse_marl.core.config.TrafficRules`: both travelling, or a handling or parked AMR where those
+contacts hold). Every AMR moves as if nobody were held: no hold is applied, no later dispatch is guessed,
+nothing is searched. With two AMRs the first predicted hold is the simulation's, to the sub-step, while the
+other's plan lasts (tested); with more, a hold between two others can shift their plans.
+
 A *free* AMR is one that will ask for a task next: its *free time* is the estimated steps until it asks (the
 rest of its route, its hold, its handling and, before the pickup, the carry and both handlings; 0 for an
 AMR asking at this boundary) and its *free cell* where it will be then (its task's drop-off, or its cell).
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -50,8 +63,14 @@ CANDIDATE_FEATURES = (
     "dropoff_busy",  # the same around the drop-off
     "route_near_pickup",  # share of other AMRs whose remaining route passes within BUSY_RADIUS ft of the pickup
     "pickup_row", "pickup_col", "dropoff_row", "dropoff_col",  # divided by the map's height and width
+    "holds_approach",  # predicted traffic holds of the requester before the pickup (free-flow check, below)
+    "holds_carry",  # the same from the pickup to the drop-off
+    "first_hold",  # steps to the first predicted hold (to the drop-off's unload end if none)
 )
 """Features of one candidate task, one row per unassigned task (times in :data:`TIME_UNIT`)."""
+
+LEGACY_FEATURES = CANDIDATE_FEATURES[:23]
+"""The candidate features of models trained before the hold features existed (the 23 before ``holds_approach``)."""
 
 CONTEXT_FEATURES = (
     "unassigned_fraction",  # unassigned tasks / num_tasks
@@ -72,6 +91,131 @@ NO_OTHER_STEPS = 500.0
 
 _C = {name: k for k, name in enumerate(CANDIDATE_FEATURES)}
 _X = {name: k for k, name in enumerate(CONTEXT_FEATURES)}
+_HOLDS = ("holds_approach", "holds_carry", "first_hold")
+_TRAVEL, _HANDLE, _PARK, _GONE = 0, 1, 2, 3  # what an AMR does at a sub-step of its plan (_hold_rows)
+
+
+class _Plans:
+    """Plans on a time axis of motion sub-steps (index 0: the request's time): per plan and sub-step the flat
+    cell (-1: unknown, after the plan) and the activity (:data:`_TRAVEL`, ...). Pieces are appended in order."""
+
+    def __init__(self, count: int, horizon: int):
+        self.cells = np.full((count, horizon), -1, np.int64)
+        self.kind = np.full((count, horizon), _GONE, np.int8)
+        self.at = np.zeros(count, np.int64)
+
+    def add(self, i: int, cells, kind: int, n: int = 1) -> None:
+        """Append to plan ``i``: the route ``cells`` (an array), or the one cell ``cells`` for ``n`` sub-steps."""
+        start = int(self.at[i])
+        if np.ndim(cells):
+            n = len(cells)
+        stop = min(start + n, self.cells.shape[1])
+        if stop > start:
+            self.cells[i, start:stop] = cells[: stop - start] if np.ndim(cells) else cells
+            self.kind[i, start:stop] = kind
+        self.at[i] = start + max(n, 0)
+
+    def wait(self, i: int, cell: int, speed: int) -> None:
+        """Append to plan ``i``: standing at ``cell``, still travelling, until the next step boundary (an AMR
+        that arrives mid-step starts its handling at the boundary)."""
+        self.add(i, cell, _TRAVEL, -(int(self.at[i]) - 1) % speed)
+
+
+def _route(table, src: int, goal: int) -> np.ndarray:
+    """The flat cells of the shortest route from ``src`` to ``goal``, ``src`` left out (cached by the table)."""
+    return table.path(int(src), int(goal))[0] if src != goal else np.zeros(0, np.int64)
+
+
+def _other_plans(request: DispatchRequest, horizon: int) -> _Plans:
+    """Each other AMR's known plan (module docstring), cut at ``horizon`` sub-steps: its hold, the rest of its
+    route, its handling and, before its pickup, the carry and the unloading. An asking AMR's plan is its cell
+    now; a parked AMR stays to the horizon."""
+    config, table, t = request.config, request.route_table, int(request.time)
+    sp, every, width = config.speed_cells, request.all_tasks, request.map.shape[1]
+    others = [k for k in range(len(request.cells)) if k != request.amr]
+    plans = _Plans(len(others), horizon)
+    for i, k in enumerate(others):
+        state, task, here = int(request.states[k]), int(request.task_of[k]), int(request.cells[k])
+        hold = max(int(request.hold_until[k]) - t, 0) * sp
+        handle = max(int(request.handling_until[k]) - t, 0) * sp
+        now = {AmrState.TO_PICKUP: _TRAVEL, AmrState.CARRYING: _TRAVEL, AmrState.LOADING: _HANDLE,
+               AmrState.UNLOADING: _HANDLE, AmrState.PARKED: _PARK}.get(state, _GONE)
+        plans.add(i, here, now)
+        route = request.routes[k]
+        route = route[:, 0].astype(np.int64) * width + route[:, 1] if len(route) else np.zeros(0, np.int64)
+        if state == AmrState.PARKED:
+            plans.add(i, here, _PARK, horizon)
+        elif state in (AmrState.TO_PICKUP, AmrState.LOADING):
+            pick, drop = int(every.pickup_cells[task]), int(every.dropoff_cells[task])
+            if state == AmrState.TO_PICKUP:
+                plans.add(i, here, _TRAVEL, hold)
+                plans.add(i, route, _TRAVEL)
+                plans.wait(i, pick, sp)
+                plans.add(i, pick, _HANDLE, config.load_steps * sp)
+            else:
+                plans.add(i, here, _HANDLE, max(hold, handle))
+            plans.add(i, _route(table, pick, drop), _TRAVEL)
+            plans.wait(i, drop, sp)
+            plans.add(i, drop, _HANDLE, config.unload_steps * sp)
+        elif state == AmrState.CARRYING:
+            drop = int(every.dropoff_cells[task])
+            plans.add(i, here, _TRAVEL, hold)
+            plans.add(i, route, _TRAVEL)
+            plans.wait(i, drop, sp)
+            plans.add(i, drop, _HANDLE, config.unload_steps * sp)
+        elif state == AmrState.UNLOADING:
+            plans.add(i, here, _HANDLE, max(hold, handle))
+    return plans
+
+
+def _hold_rows(request: DispatchRequest) -> np.ndarray:
+    """``(M, 3) float32`` the hold features of every candidate (module docstring): holds before the pickup,
+    holds from the pickup on, and steps to the first hold / :data:`TIME_UNIT`."""
+    config, table, rules = request.config, request.route_table, request.config.traffic
+    sp, t, a, width = config.speed_cells, int(request.time), int(request.amr), request.map.shape[1]
+    tasks = request.tasks
+    m = len(tasks.ids)
+    src = int(request.cells[a])
+    hold = max(int(request.hold_until[a]) - t, 0) * sp
+    pickups, drops = tasks.pickup_cells.astype(np.int64), tasks.dropoff_cells.astype(np.int64)
+    def boundary(k):  # the step boundary at or after sub-step k
+        return -(-k // sp) * sp
+
+    split = boundary(hold + table.distances(pickups, src).astype(np.int64)) + 1  # the first sub-step of the loading
+    ends = boundary(split - 1 + config.load_steps * sp + table.distances(drops, pickups)) + config.unload_steps * sp + 1
+    out = np.zeros((m, 3), np.float32)
+    out[:, 2] = ends / sp / TIME_UNIT
+    if len(request.cells) == 1:
+        return out
+    horizon = int(ends.max())
+    ours = _Plans(m, horizon)
+    for j in range(m):
+        ours.add(j, src, _TRAVEL, 1 + hold)
+        ours.add(j, _route(table, src, pickups[j]), _TRAVEL)
+        ours.wait(j, int(pickups[j]), sp)
+        ours.add(j, int(pickups[j]), _HANDLE, config.load_steps * sp)
+        ours.add(j, _route(table, pickups[j], drops[j]), _TRAVEL)
+        ours.wait(j, int(drops[j]), sp)
+        ours.add(j, int(drops[j]), _HANDLE, config.unload_steps * sp)
+    theirs = _other_plans(request, horizon)
+    r1, c1 = np.divmod(ours.cells, width)
+    r2, c2 = np.divmod(theirs.cells, width)
+    d2 = (r1[:, None] - r2[None]) ** 2 + (c1[:, None] - c2[None]) ** 2  # (M, K, T)
+    known = (ours.cells >= 0)[:, None] & (theirs.cells >= 0)[None]
+    close = known & (d2 < rules.radius_ft**2)
+    new = close[:, :, 1:] & ~close[:, :, :-1]
+    a_kind, b_kind = ours.kind[:, None, 1:], theirs.kind[None, :, 1:]
+    handling = (a_kind == _HANDLE) | (b_kind == _HANDLE)
+    parked = (a_kind == _PARK) | (b_kind == _PARK)
+    holds = np.where(handling, rules.handling_contacts == "hold",
+                     np.where(parked, rules.parked_contacts == "hold", b_kind == _TRAVEL))
+    held_at = (new & holds & ((rules.holders == "all") | (a_kind == _TRAVEL))).any(axis=1)  # (M, T - 1)
+    steps = np.arange(1, horizon)
+    out[:, 0] = (held_at & (steps < split[:, None])).sum(axis=1)
+    out[:, 1] = (held_at & (steps >= split[:, None])).sum(axis=1)
+    first = np.where(held_at.any(axis=1), held_at.argmax(axis=1) + 1, ends)
+    out[:, 2] = first / sp / TIME_UNIT
+    return out
 
 
 def _rank(values: np.ndarray) -> np.ndarray:
@@ -86,10 +230,27 @@ class CandidateEncoder:
     """The per-candidate rows and the context vector of a dispatch request (module docstring).
 
     Stateless: one encoder serves any map, fleet and request.
+
+    Args:
+        features: The candidate features to give, by name, in this order (default: every one of
+            :data:`CANDIDATE_FEATURES`; a model lists the ones it was trained on, e.g. :data:`LEGACY_FEATURES`).
+
+    Raises:
+        ValueError: An unknown or repeated feature name (the message names it).
     """
 
-    num_features = len(CANDIDATE_FEATURES)
     num_context = len(CONTEXT_FEATURES)
+
+    def __init__(self, features: Sequence[str] | None = None):
+        self.features = tuple(CANDIDATE_FEATURES if features is None else features)
+        for name in self.features:
+            if name not in _C:
+                raise ValueError(f"unknown candidate feature {name!r} (known: {', '.join(CANDIDATE_FEATURES)})")
+        if len(set(self.features)) != len(self.features):
+            raise ValueError(f"candidate features repeat a name: {list(self.features)}")
+        self.num_features = len(self.features)
+        self._columns = np.array([_C[name] for name in self.features], np.int64)
+        self._holds = any(name in _HOLDS for name in self.features)
 
     def free_times(self, request: DispatchRequest) -> tuple[np.ndarray, np.ndarray]:
         """Every AMR's estimated free time (steps, ``(num_amrs,) float64``) and free cell (``(num_amrs,) int64``).
@@ -133,7 +294,7 @@ class CandidateEncoder:
 
         Returns:
             ``(task_ids, rows, context)``: ``(M,) int64`` the unassigned task ids (the request's order),
-            ``(M, num_features) float32`` one row of :data:`CANDIDATE_FEATURES` each, and
+            ``(M, num_features) float32`` one row of the encoder's :attr:`features` each, and
             ``(num_context,) float32`` the :data:`CONTEXT_FEATURES`.
         """
         config, table, wmap = request.config, request.route_table, request.map
@@ -146,7 +307,7 @@ class CandidateEncoder:
         pickups, drops = tasks.pickup_cells, tasks.dropoff_cells
         approach = table.distances(pickups, int(request.cells[a])) / speed  # (M,)
         carry = table.distances(drops, pickups) / speed  # (M,) elementwise: pickup j to drop-off j
-        rows = np.zeros((m, self.num_features), np.float32)
+        rows = np.zeros((m, len(CANDIDATE_FEATURES)), np.float32)
         rows[:, _C["approach"]] = approach
         rows[:, _C["carry"]] = carry
         rows[:, _C["retrieval"]] = tasks.kinds == TaskKind.RETRIEVAL
@@ -217,8 +378,10 @@ class CandidateEncoder:
         context[_X["row"]] = request.positions[a, 0] / max(height - 1, 1)
         context[_X["col"]] = request.positions[a, 1] / max(width - 1, 1)
         context[_X["time"]] = request.time / TIME_UNIT
-        return ids, rows, context
+        if self._holds:
+            rows[:, [_C[name] for name in _HOLDS]] = _hold_rows(request)
+        return ids, rows[:, self._columns], context
 
 
-__all__ = ["BUSY_RADIUS", "CANDIDATE_FEATURES", "CONTEXT_FEATURES", "NO_OTHER_STEPS", "TIME_UNIT",
-           "CandidateEncoder"]
+__all__ = ["BUSY_RADIUS", "CANDIDATE_FEATURES", "CONTEXT_FEATURES", "LEGACY_FEATURES", "NO_OTHER_STEPS",
+           "TIME_UNIT", "CandidateEncoder"]

@@ -21,6 +21,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from warehouse_marl.envs.candidates import CandidateEncoder
 from warehouse_marl.rl.distill import load_scorer
 from warehouse_marl.rl.distill_data import ScorerPolicy
 
@@ -52,7 +53,7 @@ class DistilledDispatch(ScorerPolicy):
 
     def __init__(self, model_dir: str | os.PathLike | None = None, name: str = "distilled"):
         scorer, self.config = load_scorer(Path(model_dir) if model_dir is not None else models_dir())
-        super().__init__(scorer, name=name)
+        super().__init__(scorer, CandidateEncoder(self.config["candidate_features"]), name=name)
 
 
 __all__ = ["DistilledDispatch", "models_dir"]

@@ -47,7 +47,7 @@ from torch import nn
 
 from warehouse_marl.core.scenarios import Scenario, get_scenario
 from warehouse_marl.core.seeds import all_seeds, training_seeds
-from warehouse_marl.envs.candidates import CANDIDATE_FEATURES, CONTEXT_FEATURES, CandidateEncoder
+from warehouse_marl.envs.candidates import CANDIDATE_FEATURES, CONTEXT_FEATURES, LEGACY_FEATURES, CandidateEncoder
 from warehouse_marl.rl.distill_data import Labels, evaluate_scorer, label_replications
 from warehouse_marl.rl.logs import append_csv
 from warehouse_marl.rl.scorer import SCORER_TENSORS, NumpyScorer
@@ -89,6 +89,9 @@ class DistillConfig:
             continuation; ``J > 0``, by its mean over ``teacher_samples`` continuations with every AMR held 0 to
             ``J`` steps at the request's time (labels that do not hinge on one exact future).
         teacher_samples: The teacher's ``Rollout(samples=...)``: continuations per candidate with jitter.
+        features: The candidate features the scorer sees, by name (default: all of
+            :data:`~warehouse_marl.envs.candidates.CANDIDATE_FEATURES`; a run checkpointed before this field
+            existed reads back as :data:`~warehouse_marl.envs.candidates.LEGACY_FEATURES`).
         eval_seeds: Dev seeds per scenario for the learning curve and the choice of the best round.
         seed: Seed of the scorer's initialisation, the batches and DAgger's draws.
         workers: Processes labelling and evaluating (1: in this process).
@@ -109,6 +112,7 @@ class DistillConfig:
     loss: str = "regression"
     teacher_jitter: int = 2
     teacher_samples: int = 8
+    features: tuple[str, ...] = CANDIDATE_FEATURES
     eval_seeds: int = 30
     seed: int = 0
     workers: int = 2
@@ -116,6 +120,11 @@ class DistillConfig:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "scenarios", tuple(self.scenarios))
+        object.__setattr__(self, "features", tuple(self.features))
+        try:
+            CandidateEncoder(self.features)
+        except ValueError as exc:
+            raise ValueError(f"DistillConfig.features: {exc}") from None
         if not self.scenarios:
             raise ValueError("DistillConfig.scenarios must name at least one scenario")
         for name in ("rounds", "seeds_per_round", "epochs", "batch_size", "hidden", "eval_seeds", "workers",
@@ -148,6 +157,7 @@ class DistillConfig:
         """The config as JSON-ready values."""
         out = dataclasses.asdict(self)
         out["scenarios"] = list(self.scenarios)
+        out["features"] = list(self.features)
         return out
 
     @classmethod
@@ -156,7 +166,7 @@ class DistillConfig:
         unknown = set(data) - {f.name for f in dataclasses.fields(cls)}
         if unknown:
             raise ValueError(f"unknown DistillConfig fields {sorted(unknown)}")
-        return cls(**data)
+        return cls(**{"features": LEGACY_FEATURES, **data})
 
 
 class CandidateScorer(nn.Module):
@@ -224,16 +234,19 @@ def load_scorer(folder: str | os.PathLike) -> tuple[NumpyScorer, dict]:
     if not isinstance(config, dict) or config.get("arch") != ARCH:
         found = config.get("arch") if isinstance(config, dict) else type(config).__name__
         raise ValueError(f"{config_path}: arch is {found!r}, this package reads {ARCH!r}")
-    for key, names in (("candidate_features", CANDIDATE_FEATURES), ("context_features", CONTEXT_FEATURES)):
-        if tuple(config.get(key, ())) != names:
-            raise ValueError(f"{config_path}: {key} differ from this package's encoder (warehouse_marl.envs."
-                             "candidates); the model was trained on other features")
+    if tuple(config.get("context_features", ())) != CONTEXT_FEATURES:
+        raise ValueError(f"{config_path}: context_features differ from this package's encoder (warehouse_marl.envs."
+                         "candidates); the model was trained on other features")
+    try:
+        encoder = CandidateEncoder(config.get("candidate_features", ()))
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{config_path}: candidate_features: {exc}") from None
     state = read_weights(weights_path)
     extra = sorted(set(state) - set(SCORER_TENSORS))
     if extra:
         raise ValueError(f"{weights_path}: unexpected tensors {extra}")
     try:
-        scorer = NumpyScorer(state, num_inputs=len(CANDIDATE_FEATURES) + len(CONTEXT_FEATURES))
+        scorer = NumpyScorer(state, num_inputs=encoder.num_features + encoder.num_context)
     except ValueError as exc:
         raise ValueError(f"{weights_path}: {exc}") from None
     return scorer, config
@@ -372,12 +385,13 @@ def _chunks(seeds: Sequence[int], size: int) -> list[list[int]]:
 
 
 def evaluate_dev(pool: _Pool, scenarios: list[Scenario], seeds: dict[str, Sequence[int]],
-                 state: dict | None, progress=None) -> dict[str, list[dict]]:
-    """Per-seed metrics of a scorer (``None``: STD) on each scenario's given seeds."""
+                 state: dict | None, progress=None, features: Sequence[str] | None = None) -> dict[str, list[dict]]:
+    """Per-seed metrics of a scorer (``None``: STD) on the candidate ``features`` (default: all) on each
+    scenario's given seeds."""
     jobs, keys = [], []
     for sc in scenarios:
         for chunk in _chunks(seeds[sc.id], 10):
-            jobs.append((sc, chunk, state))
+            jobs.append((sc, chunk, state, features))
             keys.append(sc.id)
     results = pool.map(evaluate_scorer, jobs, progress)
     out: dict[str, list[dict]] = {sc.id: [] for sc in scenarios}
@@ -466,7 +480,7 @@ def train_dispatcher(
     out.mkdir(parents=True, exist_ok=True)
     th.set_num_threads(config.threads)
     scenarios = _scenarios(config)
-    encoder = CandidateEncoder()
+    encoder = CandidateEncoder(config.features)
     th.manual_seed(config.seed)
     model = CandidateScorer(encoder.num_features + encoder.num_context, config.hidden)
     optimiser = th.optim.Adam(model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
@@ -501,7 +515,8 @@ def train_dispatcher(
             state = None if r == 0 else numpy_state(model)
             beta = 1.0 if r == 0 else config.beta
             seeds = training_seeds(config.seeds_per_round, start=r * SEED_STRIDE)
-            jobs = [(sc, k, chunk, teacher, state, beta, config.seed * 1_000_003 + r * 1_009 + k * 101 + j)
+            jobs = [(sc, k, chunk, teacher, state, beta, config.seed * 1_000_003 + r * 1_009 + k * 101 + j,
+                     config.features)
                     for k, sc in enumerate(scenarios) for j, chunk in enumerate(_chunks(seeds, 10))]
             bar.set_postfix_str(f"round {r}: labelling")
             new = Labels.concat(pool.map(label_replications, jobs, bar))
@@ -515,7 +530,7 @@ def train_dispatcher(
             rng = np.random.default_rng([config.seed, r])
             loss, agreement = fit(model, optimiser, labels, config, rng)
             bar.set_postfix_str(f"round {r}: dev seeds")
-            dev = evaluate_dev(pool, scenarios, eval_seeds, numpy_state(model), bar)
+            dev = evaluate_dev(pool, scenarios, eval_seeds, numpy_state(model), bar, config.features)
             ratios = {sid: round(_ratio(dev[sid], std_dev[sid]), 4) for sid in dev}
             ratio = round(float(np.mean(list(ratios.values()))), 4)
             wall = time.perf_counter() - started
@@ -544,7 +559,7 @@ def train_dispatcher(
         "arch": ARCH,
         "name": "distilled",
         "teacher": teacher_name,
-        "candidate_features": list(CANDIDATE_FEATURES),
+        "candidate_features": list(config.features),
         "context_features": list(CONTEXT_FEATURES),
         "config": config.to_dict(),
         "best_round": best["round"],

@@ -23,7 +23,7 @@ import numpy as np
 
 from warehouse_marl.core import DispatchRequest
 from warehouse_marl.core.scenarios import Scenario
-from warehouse_marl.envs.candidates import CandidateEncoder
+from warehouse_marl.envs.candidates import CANDIDATE_FEATURES, CONTEXT_FEATURES, CandidateEncoder
 from warehouse_marl.rl.scorer import NumpyScorer
 
 
@@ -111,10 +111,9 @@ class Labels:
                                               "num_tasks")}
 
 
-def empty_labels() -> Labels:
-    """No labelled requests."""
-    enc = CandidateEncoder
-    return Labels(np.zeros((0, enc.num_features), np.float32), np.zeros((0, enc.num_context), np.float32),
+def empty_labels(num_features: int = len(CANDIDATE_FEATURES)) -> Labels:
+    """No labelled requests (rows of ``num_features`` candidate features)."""
+    return Labels(np.zeros((0, num_features), np.float32), np.zeros((0, len(CONTEXT_FEATURES)), np.float32),
                   np.zeros((0, 2)), np.zeros(0, np.int64), np.zeros(1, np.int64), np.zeros(0, np.int64),
                   np.zeros(0, np.int64), {})
 
@@ -127,6 +126,7 @@ def label_replications(
     state: Mapping[str, np.ndarray] | None,
     beta: float,
     rng_seed: int,
+    features: Sequence[str] | None = None,
 ) -> Labels:
     """Run replications, labelling every request that has a choice with the teacher's outcome per candidate.
 
@@ -138,11 +138,13 @@ def label_replications(
         state: The learner's tensors (:class:`NumpyScorer`); ``None``: the teacher drives every decision.
         beta: Probability that the teacher's choice, not the learner's, is dispatched (DAgger's mixing).
         rng_seed: Seed of the mixing draws.
+        features: The candidate features of the labels and the learner (default: all of
+            :data:`~warehouse_marl.envs.candidates.CANDIDATE_FEATURES`).
 
     Returns:
         The labels; ``stats`` counts the work done.
     """
-    encoder = CandidateEncoder()
+    encoder = CandidateEncoder(features)
     learner = ScorerPolicy(NumpyScorer(state), encoder) if state is not None else None
     rng = np.random.default_rng(rng_seed)
     rows, contexts, costs, choices, sizes = [], [], [], [], []
@@ -176,7 +178,7 @@ def label_replications(
         makespans += metrics.makespan
     k = len(choices)
     if not k:
-        labels = empty_labels()
+        labels = empty_labels(encoder.num_features)
     else:
         labels = Labels(np.concatenate(rows).astype(np.float32), np.stack(contexts).astype(np.float32),
                         np.concatenate(costs), np.array(choices, np.int64),
@@ -187,8 +189,10 @@ def label_replications(
     return labels
 
 
-def evaluate_scorer(scenario: Scenario, seeds: Sequence[int], state: Mapping[str, np.ndarray] | None) -> list[dict]:
-    """Per-seed metrics of the learner alone (``state``), or of STD when ``state`` is ``None``.
+def evaluate_scorer(scenario: Scenario, seeds: Sequence[int], state: Mapping[str, np.ndarray] | None,
+                    features: Sequence[str] | None = None) -> list[dict]:
+    """Per-seed metrics of the learner alone (``state``, on the candidate ``features``; default: all), or of
+    STD when ``state`` is ``None``.
 
     Returns:
         One ``{"seed", "makespan", "mft", "traffic", "distance"}`` per seed.
@@ -199,7 +203,7 @@ def evaluate_scorer(scenario: Scenario, seeds: Sequence[int], state: Mapping[str
         if state is None:
             metrics = sim.run_std()
         else:
-            metrics = sim.run(ScorerPolicy(NumpyScorer(state)))
+            metrics = sim.run(ScorerPolicy(NumpyScorer(state), CandidateEncoder(features)))
         out.append({"seed": int(seed), "makespan": metrics.makespan, "mft": metrics.mft, "traffic": metrics.traffic,
                     "distance": metrics.distance})
     return out
