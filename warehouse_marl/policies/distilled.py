@@ -3,8 +3,9 @@
 A learned dispatcher that decides without look-ahead: no fork, no planner, no search at decision time.
 When an AMR asks, every unassigned task becomes a row of features
 (:class:`~warehouse_marl.envs.candidates.CandidateEncoder`: the AEC env's information, every AMR's cell,
-state, route and timers, rearranged per task, e.g. when and where each other AMR will be free and how far
-that is from the task's pickup), a permutation-equivariant network scores every row
+state, route and timers, rearranged per task, e.g. when and where each other AMR will be free, how far
+that is from the task's pickup, and which traffic holds the task's plan would run into against the other AMRs'
+known plans), a permutation-equivariant network scores every row
 (:class:`~warehouse_marl.rl.scorer.NumpyScorer`, a numpy forward pass), and the best-scored task is
 dispatched. The network was trained by imitating the ``rollout`` dispatcher's per-candidate values with
 DAgger (``warehouse-marl train-dispatcher``, :mod:`warehouse_marl.rl.distill`); its model card is
