@@ -229,11 +229,16 @@ def _rank(values: np.ndarray) -> np.ndarray:
 class CandidateEncoder:
     """The per-candidate rows and the context vector of a dispatch request (module docstring).
 
-    Stateless: one encoder serves any map, fleet and request.
+    One encoder serves any map, fleet and request (it keeps nothing between requests).
 
     Args:
         features: The candidate features to give, by name, in this order (default: every one of
             :data:`CANDIDATE_FEATURES`; a model lists the ones it was trained on, e.g. :data:`LEGACY_FEATURES`).
+
+    Attributes:
+        features: The candidate features given, in order.
+        num_features: Their count (the width of :meth:`encode`'s rows).
+        num_context: The count of :data:`CONTEXT_FEATURES`.
 
     Raises:
         ValueError: An unknown or repeated feature name (the message names it).
