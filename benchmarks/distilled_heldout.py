@@ -29,9 +29,9 @@ def run(scenario, seeds, name):
     from warehouse_marl.policies import make_policy
     from warehouse_marl.policies.distilled import DistilledDispatch
 
+    policy = DistilledDispatch(name) if isinstance(name, Path) else make_policy(name)  # reset by every run
     out = []
     for seed in seeds:
-        policy = DistilledDispatch(name) if isinstance(name, Path) else make_policy(name)
         metrics = scenario.run(policy, seed)
         out.append({m: float(getattr(metrics, m)) for m in MEASURES})
     return out

@@ -168,9 +168,10 @@ def _other_plans(request: DispatchRequest, horizon: int) -> _Plans:
     return plans
 
 
-def _hold_rows(request: DispatchRequest) -> np.ndarray:
+def _hold_rows(request: DispatchRequest, approach: np.ndarray, carry: np.ndarray) -> np.ndarray:
     """``(M, 3) float32`` the hold features of every candidate (module docstring): holds before the pickup,
-    holds from the pickup on, and steps to the first hold / :data:`TIME_UNIT`."""
+    holds from the pickup on, and steps to the first hold / :data:`TIME_UNIT`. ``approach`` and ``carry`` are
+    the candidates' grid steps from the requester to the pickup and from the pickup to the drop-off."""
     config, table, rules = request.config, request.route_table, request.config.traffic
     sp, t, a, width = config.speed_cells, int(request.time), int(request.amr), request.map.shape[1]
     tasks = request.tasks
@@ -181,8 +182,8 @@ def _hold_rows(request: DispatchRequest) -> np.ndarray:
     def boundary(k):  # the step boundary at or after sub-step k
         return -(-k // sp) * sp
 
-    split = boundary(hold + table.distances(pickups, src).astype(np.int64)) + 1  # the first sub-step of the loading
-    ends = boundary(split - 1 + config.load_steps * sp + table.distances(drops, pickups)) + config.unload_steps * sp + 1
+    split = boundary(hold + approach.astype(np.int64)) + 1  # the first sub-step of the loading
+    ends = boundary(split - 1 + config.load_steps * sp + carry.astype(np.int64)) + config.unload_steps * sp + 1
     out = np.zeros((m, 3), np.float32)
     out[:, 2] = ends / sp / TIME_UNIT
     if len(request.cells) == 1:
@@ -310,8 +311,9 @@ class CandidateEncoder:
         m, n, a = len(ids), len(request.cells), int(request.amr)
         height, width = wmap.shape
         pickups, drops = tasks.pickup_cells, tasks.dropoff_cells
-        approach = table.distances(pickups, int(request.cells[a])) / speed  # (M,)
-        carry = table.distances(drops, pickups) / speed  # (M,) elementwise: pickup j to drop-off j
+        approach_cells = table.distances(pickups, int(request.cells[a]))  # (M,)
+        carry_cells = table.distances(drops, pickups)  # (M,) elementwise: pickup j to drop-off j
+        approach, carry = approach_cells / speed, carry_cells / speed
         rows = np.zeros((m, len(CANDIDATE_FEATURES)), np.float32)
         rows[:, _C["approach"]] = approach
         rows[:, _C["carry"]] = carry
@@ -384,7 +386,7 @@ class CandidateEncoder:
         context[_X["col"]] = request.positions[a, 1] / max(width - 1, 1)
         context[_X["time"]] = request.time / TIME_UNIT
         if self._holds:
-            rows[:, [_C[name] for name in _HOLDS]] = _hold_rows(request)
+            rows[:, [_C[name] for name in _HOLDS]] = _hold_rows(request, approach_cells, carry_cells)
         return ids, rows[:, self._columns], context
 
 
