@@ -1,8 +1,9 @@
 """How much of the rollout's gain is near-term traffic, and how much of it the hold features see.
 
 1. **a rollout that sees traffic only H steps ahead**: every candidate is dispatched in a fork and STD runs
-   with the traffic rules for H steps; the rest is a *traffic-free STD projection* (each AMR, when free, takes
-   the nearest unassigned pickup, its times the grid steps plus the handling, nobody held), and the candidate
+   with the traffic rules for H steps; the rest is a *traffic-free STD projection* on the request's
+   traffic-free mission (``warehouse_marl.core.mission.mission_at``: each AMR, when free, takes the nearest
+   unassigned pickup, nobody held), and the candidate
    with the least projected makespan is dispatched. H = 0 is the projection alone; the full rollout (H to the
    end) is ``make_policy("rollout")``. Mean makespan over STD's on the first ``--seeds`` dev seeds of S2A4.
 2. **how well the hold features predict holds** (``CandidateEncoder``'s ``holds_approach``, ``holds_carry``,
@@ -27,28 +28,29 @@ import argparse
 import numpy as np
 
 
-def std_projection(request, encoder) -> np.ndarray:
-    """Each candidate's makespan if the requester takes it and then STD dispatches the rest without traffic."""
-    config, table = request.config, request.route_table
-    speed, handling = float(config.speed_cells), config.load_steps + config.unload_steps
-    free, cells = encoder.free_times(request)
-    a, t = int(request.amr), int(request.time)
-    pickups, drops = request.tasks.pickup_cells.astype(np.int64), request.tasks.dropoff_cells.astype(np.int64)
-    carry = table.distances(drops, pickups) / speed
-    hold = max(int(request.hold_until[a]) - t, 0)
-    out = np.zeros(len(pickups))
-    for j in range(len(pickups)):
-        f, c = free.copy(), cells.copy()
-        f[a] = hold + table.distance(int(request.cells[a]), int(pickups[j])) / speed + handling + carry[j]
-        c[a] = drops[j]
-        left = [i for i in range(len(pickups)) if i != j]
+def std_projection(request) -> np.ndarray:
+    """Each candidate's makespan if the requester takes it and then STD dispatches the rest without traffic: on
+    the request's traffic-free mission (:func:`~warehouse_marl.core.mission.mission_at`), every AMR, when free,
+    takes the nearest unassigned pickup (ties to the lowest AMR, then task), scored by
+    :func:`~warehouse_marl.core.mission.makespan_of`."""
+    from warehouse_marl.core.mission import makespan_of, mission_at
+
+    mission, amrs, ids = mission_at(request)
+    me = int(np.flatnonzero(amrs == request.amr)[0])
+    out = np.zeros(len(ids))
+    for j in range(len(ids)):
+        plan = [[] for _ in amrs]
+        plan[me].append(j)
+        free = mission.avail.astype(np.int64).copy()
+        free[me] += mission.lead[me, j] + mission.service[j]
+        left = [i for i in range(len(ids)) if i != j]
         while left:
-            k = int(np.argmin(f))
-            steps = table.distances(pickups[left], int(c[k]))
+            k = int(np.argmin(free))
+            steps = mission.between[plan[k][-1], left] if plan[k] else mission.lead[k, left]
             i = left.pop(int(np.argmin(steps)))
-            f[k] += steps.min() / speed + handling + carry[i]
-            c[k] = drops[i]
-        out[j] = t + f.max()
+            free[k] += steps.min() + mission.service[i]
+            plan[k].append(i)
+        out[j] = makespan_of(mission, plan)
     return out
 
 
@@ -62,15 +64,13 @@ class HorizonRollout:
     """The rollout with traffic for ``horizon`` steps, then the traffic-free STD projection (part 1)."""
 
     def __init__(self, horizon: int):
-        from warehouse_marl.envs.candidates import CandidateEncoder
-
-        self.horizon, self.encoder = horizon, CandidateEncoder()
+        self.horizon = horizon
 
     def __call__(self, request) -> int:
         if len(request.tasks.ids) == 1:
             return int(request.tasks.ids[0])
         if not self.horizon:
-            return nearest_first(request, std_projection(request, self.encoder))
+            return nearest_first(request, std_projection(request))
         values = []
         for task in request.tasks.ids.tolist():
             sim = request.fork()
@@ -81,7 +81,7 @@ class HorizonRollout:
                 values.append(sim.metrics().makespan)
             else:
                 later = sim.request
-                values.append(std_projection(later, self.encoder)[int(np.flatnonzero(later.tasks.ids == sim.std_choice())[0])])
+                values.append(std_projection(later)[int(np.flatnonzero(later.tasks.ids == sim.std_choice())[0])])
         return nearest_first(request, np.array(values))
 
 

@@ -120,7 +120,7 @@ def test_hold_features_predict_the_simulations_first_hold(rules):
             request = sim.request
             ids, rows, _ = encoder.encode(request)
             sp = request.config.speed_cells
-            known = int(candidates._other_plans(request, 10**6).at[0])  # sub-steps of the other AMR's plan
+            known = int(candidates._other_plans(request, 10**4).at[0])  # sub-steps of the other AMR's plan
             for k, task in enumerate(ids):
                 at = round(float(rows[k, first]) * TIME_UNIT * sp)
                 actual = first_requester_hold(request, task)
