@@ -3,7 +3,8 @@
 The shipped ``distilled`` scorer was trained to imitate the rollout's per-candidate values. This benchmark asks
 whether searching its parameters on the true objective instead does better: antithetic evolution strategies
 (ES) on the last layer of its head plus a new linear term over its standardised inputs (``hidden + inputs``
-parameters, starting from the shipped model, i.e. from zero offsets). The fitness of a parameter vector is the
+parameters, starting from the shipped model, i.e. from zero offsets; from its first member where the shipped
+model is an ensemble). The fitness of a parameter vector is the
 mean ratio of its makespan to STD's, paired by seed, on a fresh batch of training seeds each generation (never a
 dev or official seed). Every ``--report`` generations the current vector is scored on dev seeds 1 to ``--dev``.
 Nothing is shipped: the model card (``baselines/distilled/README.md``) quotes the output.
@@ -34,9 +35,11 @@ _std: dict[tuple[str, int], int] = {}  # STD's makespan per (scenario, seed), pe
 
 
 def shipped():
+    """The shipped scorer (its first member, for an ensemble) and its config."""
     global _scorer
     if _scorer is None:
-        _scorer = load_scorer(models_dir())
+        scorer, config = load_scorer(models_dir())
+        _scorer = scorer.member(0), config
     return _scorer
 
 
@@ -46,7 +49,7 @@ class OffsetScorerPolicy(ScorerPolicy):
     def __init__(self, theta: np.ndarray):
         scorer, config = shipped()
         super().__init__(scorer, CandidateEncoder(config["candidate_features"]), name="distilled-es")
-        self._last = scorer._head2 + theta[: scorer.hidden]
+        self._last = scorer._head2[0, :, 0] + theta[: scorer.hidden]
         self._linear = theta[scorer.hidden :]
 
     def __call__(self, request) -> int:

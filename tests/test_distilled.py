@@ -28,7 +28,8 @@ from warehouse_marl.policies import make_policy  # noqa: E402
 from warehouse_marl.policies.distilled import DistilledDispatch, models_dir  # noqa: E402
 from warehouse_marl.policies.lookahead import Rollout  # noqa: E402
 from warehouse_marl.rl.distill import CandidateScorer, DistillConfig, load_scorer, numpy_state, train_dispatcher  # noqa: E402
-from warehouse_marl.rl.scorer import NumpyScorer  # noqa: E402
+from warehouse_marl.rl.distill_data import ScorerPolicy  # noqa: E402
+from warehouse_marl.rl.scorer import NumpyScorer, stack_members  # noqa: E402
 
 HELD_OUT_MAP = Path(__file__).resolve().parent.parent / "baselines" / "distilled" / "S2H.txt"
 
@@ -158,6 +159,26 @@ def test_numpy_scorer_equals_the_torch_network():
     np.testing.assert_allclose(scorer.scores(rows, context), expected, rtol=1e-4, atol=1e-5)
 
 
+def test_an_ensemble_scores_the_mean_of_its_members():
+    torch.manual_seed(2)
+    models = [CandidateScorer(len(CANDIDATE_FEATURES) + len(CONTEXT_FEATURES), 16) for _ in range(3)]
+    ensemble = NumpyScorer(stack_members([numpy_state(m) for m in models]))
+    assert ensemble.members == 3 and ensemble.hidden == 16
+    _, rows, context = CandidateEncoder().encode(requests_of("S2A4", 3, 1)[0])
+    x = torch.as_tensor(np.concatenate([rows, np.broadcast_to(context, (len(rows), len(context)))], axis=1)[None],
+                        dtype=torch.float32)
+    with torch.no_grad():
+        expected = np.mean([m(x)[0].numpy() for m in models], axis=0)
+    np.testing.assert_allclose(ensemble.scores(rows, context), expected, rtol=1e-4, atol=1e-5)
+    with torch.no_grad():
+        np.testing.assert_allclose(ensemble.member(2).scores(rows, context), models[2](x)[0].numpy(), rtol=1e-4,
+                                   atol=1e-5)
+    with pytest.raises(ValueError, match="single network"):
+        ensemble.last_hidden(rows, context)
+    with pytest.raises(ValueError, match="differ in the shape of 'in_mean'"):
+        stack_members([numpy_state(models[0]), numpy_state(CandidateScorer(5, 16))])
+
+
 def test_numpy_scorer_checks_its_tensors():
     state = numpy_state(CandidateScorer(len(CANDIDATE_FEATURES) + len(CONTEXT_FEATURES), 8))
     with pytest.raises(ValueError, match="lack the tensors"):
@@ -203,7 +224,8 @@ def test_rollout_rejects_bad_jitter_settings(kwargs, match):
 # ----------------------------------------------------------------------------- the trainer
 def tiny(**changes):
     settings = dict(scenarios=("S1A2-v0",), rounds=2, seeds_per_round=2, epochs=1, eval_seeds=2, workers=1,
-                    hidden=8, teacher_jitter=0, teacher_samples=1)  # the teacher: make_policy("rollout")
+                    hidden=8, teacher_jitter=0, teacher_samples=1,  # the teacher: make_policy("rollout")
+                    refit_members=0)
     return DistillConfig(**{**settings, **changes})
 
 
@@ -253,6 +275,30 @@ def test_model_is_weights_only_and_dispatches(tiny_run):
     assert metrics.delivered == 20 and policy.decisions == 20
 
 
+def test_a_finished_run_resumes_into_its_refit(tmp_path):
+    """Resuming a run whose rounds are done, with ``refit_members``, runs only the refit: a fresh ensemble on
+    the run's labels, which ships (stacked tensors, loaded by the policy) and is scored on the dev seeds."""
+    train_dispatcher(tiny(rounds=1), tmp_path, make_policy("rollout"), progress=False)
+    meta = train_dispatcher(tiny(rounds=1, refit_members=2, refit_epochs=1), tmp_path, make_policy("rollout"),
+                            resume=True, progress=False)
+    with (tmp_path / "rounds.csv").open(newline="") as handle:
+        assert len(list(csv.DictReader(handle))) == 1  # no new round
+    assert meta["shipped"] == "refit ensemble of 2" and meta["refit"]["labels"] == meta["training_cost"]["rollout_labels"]
+    assert meta["dev_eval"]["mean"] == meta["refit"]["dev_ratio"]
+    state = torch.load(tmp_path / "model.pt", weights_only=True)
+    assert state["enc.0.weight"].shape[0] == 2 and not torch.equal(state["enc.0.weight"][0], state["enc.0.weight"][1])
+    policy = DistilledDispatch(tmp_path)
+    assert policy.scorer.members == 2 and get_scenario("S1A2").run(policy, 11).delivered == 20
+    with pytest.raises(ValueError, match="done its 1 rounds and its refit"):
+        train_dispatcher(tiny(rounds=1, refit_members=2, refit_epochs=1), tmp_path, make_policy("rollout"),
+                         resume=True, progress=False)
+    # the same computation as a straight run with the refit (how the shipped model was made: rounds, then --resume)
+    straight = tmp_path / "straight"
+    train_dispatcher(tiny(rounds=1, refit_members=2, refit_epochs=1), straight, make_policy("rollout"), progress=False)
+    again = torch.load(straight / "model.pt", weights_only=True)
+    assert state.keys() == again.keys() and all(torch.equal(state[k], again[k]) for k in state)
+
+
 def test_a_finished_or_foreign_run_is_refused(tiny_run, tmp_path):
     out, _, _ = tiny_run
     with pytest.raises(ValueError, match="holds a run"):
@@ -271,6 +317,7 @@ def test_a_finished_or_foreign_run_is_refused(tiny_run, tmp_path):
     ({"seed": -1}, "DistillConfig.seed"), ({"workers": True}, "DistillConfig.workers"),
     ({"teacher_jitter": -1}, "DistillConfig.teacher_jitter"), ({"teacher_samples": 3}, "needs teacher_jitter > 0"),
     ({"features": ("approach", "teleport")}, "DistillConfig.features: unknown candidate feature 'teleport'"),
+    ({"refit_members": -1}, "DistillConfig.refit_members"), ({"refit_clip": 0.0}, "DistillConfig.refit_clip"),
 ])
 def test_config_rejects_bad_values(change, match):
     with pytest.raises(ValueError, match=match):
@@ -344,13 +391,29 @@ def test_shipped_model_is_deterministic():
     assert scenario.run(make_policy("distilled"), 8).summary() == scenario.run(make_policy("distilled"), 8).summary()
 
 
+def test_the_refit_benchmark_scores_fresh_fits_of_a_runs_labels(tiny_run, capsys, monkeypatch):
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parent.parent / "benchmarks"))
+    import distilled_refit
+
+    out, _, _ = tiny_run
+    distilled_refit.main(["--run", str(out), "--clip", "none,30", "--members", "2", "--epochs", "1", "--dev", "2",
+                          "--baseline", str(out), "--workers", "1"])
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("2 rounds of labels") and len(lines) == 2 + 1 + 2 * 3
+    assert lines[-1].startswith("clip 30, ensemble of 2") and lines[3].startswith("clip none, member 0")
+    ratios = [float(v) for line in lines[2:] for v in line.split()[-2:]]
+    assert all(0.5 < r < 1.5 for r in ratios)
+
+
 def test_the_es_benchmark_starts_from_the_shipped_model(capsys, monkeypatch):
-    """Zero offsets are the shipped scorer, choice for choice; one tiny generation runs and reports on dev seeds."""
+    """Zero offsets are the shipped scorer (its first member), choice for choice; one tiny generation runs and
+    reports on dev seeds."""
     monkeypatch.syspath_prepend(str(Path(__file__).resolve().parent.parent / "benchmarks"))
     import distilled_es
 
     scenario = get_scenario("S2A4")
-    shipped, scorer = DistilledDispatch(), distilled_es.shipped()[0]
+    scorer, config = distilled_es.shipped()
+    shipped = ScorerPolicy(scorer, CandidateEncoder(config["candidate_features"]))
     for seed in (3, 4):
         ours = scenario.simulation(seed).run(distilled_es.OffsetScorerPolicy(np.zeros(scorer.hidden + scorer.num_inputs)))
         assert ours.summary() == scenario.simulation(seed).run(shipped).summary()

@@ -48,6 +48,14 @@ def add_parser(sub) -> None:
                     help="continuations per candidate with --teacher-jitter (default: 8, or 1 with --teacher-jitter 0)")
     td.add_argument("--eval-seeds", type=_positive_int, default=30,
                     help="dev seeds per scenario for the learning curve and the best round (default: 30)")
+    td.add_argument("--refit-members", type=_non_negative_int, default=4,
+                    help="after the last round, fit this many fresh scorers to all the labels and ship their "
+                    "ensemble (0: ship the best round; default: 4)")
+    td.add_argument("--refit-epochs", type=_positive_int, default=12,
+                    help="passes over all the labels per refit member, one-cycle step size (default: 12)")
+    td.add_argument("--refit-clip", type=float, default=30.0,
+                    help="the refit's targets clip each candidate's value at the best plus this many makespan "
+                    "steps, > 0 (default: 30)")
     td.add_argument("--workers", type=_positive_int, default=2,
                     help="processes labelling and evaluating; labelling scales with cores (default: 2)")
     td.add_argument("--threads", type=_positive_int, default=1, help="torch CPU threads for the fit (default: 1)")
@@ -70,7 +78,9 @@ def _cmd_train_dispatcher(args: argparse.Namespace) -> int:
                                beta=args.beta, epochs=args.epochs, hidden=args.hidden,
                                learning_rate=args.learning_rate, temperature=args.temperature, loss=args.loss,
                                teacher_jitter=args.teacher_jitter, teacher_samples=samples,
-                               eval_seeds=args.eval_seeds, workers=args.workers, threads=args.threads,
+                               eval_seeds=args.eval_seeds, refit_members=args.refit_members,
+                               refit_epochs=args.refit_epochs, refit_clip=args.refit_clip, workers=args.workers,
+                               threads=args.threads,
                                seed=args.seed)
         teacher = Rollout(jitter=config.teacher_jitter, samples=config.teacher_samples)
         meta = train_dispatcher(config, args.out, teacher, resume=args.resume, progress=not args.no_progress,
@@ -78,8 +88,9 @@ def _cmd_train_dispatcher(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     cost = meta["training_cost"]
+    shipped = f"Best round {meta['best_round']}" if meta["refit"] is None else meta["shipped"].capitalize()
     print(f"Trained {config.rounds} rounds on {', '.join(scenarios)} in {cost['wall_s'] / 60:.1f} min "
-          f"({cost['workers']} workers): {cost['rollout_labels']} rollout labels, {cost['forks']} forks. Best round "
-          f"{meta['best_round']}: dev makespan / STD {meta['dev_eval']['mean']:.4f} "
-          f"{meta['dev_eval']['makespan_ratio_to_std']}. Wrote {args.out}/model.pt, config.json, learning_curve.png.")
+          f"({cost['workers']} workers): {cost['rollout_labels']} rollout labels, {cost['forks']} forks. {shipped}: "
+          f"dev makespan / STD {meta['dev_eval']['mean']:.4f} {meta['dev_eval']['makespan_ratio_to_std']}. "
+          f"Wrote {args.out}/model.pt, config.json, learning_curve.png.")
     return EXIT_OK

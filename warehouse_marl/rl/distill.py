@@ -13,18 +13,27 @@ Read top to bottom, a run (:func:`train_dispatcher`) is:
 3. it is scored on dev seeds (the learning curve: mean makespan over STD's, per scenario);
 4. each later round runs the *learner* on new training seeds (the teacher's choice with probability
    ``beta``) and labels the states it visits, so the scorer learns to recover from its own mistakes;
-   steps 2-3 follow.
+   steps 2-3 follow;
+5. the *refit* (``refit_members > 0``, the default): after the last round, ``refit_members`` fresh scorers,
+   each from its own initialisation, are fitted to every round's labels at once
+   (:func:`refit_member`: a one-cycle step size, the regression's values clipped ``refit_clip`` steps above
+   the best), and their ensemble, the mean of their scores, is what ships. A scorer warm-started round
+   after round has fitted each round's labels a few passes at a time, the early rounds' most; a fresh fit
+   to all of them at the end weighs them alike.
 
 After every round the run writes ``checkpoint.pt`` (weights, optimiser, round, timings; read back with
 ``weights_only=True``) and the round's labels (``data/round_<k>.npz``), appends ``rounds.csv`` and redraws
-``learning_curve.png``; ``resume=True`` continues from the last finished round. The shipped files are
-``model.pt`` (the weights of the round best on the dev seeds, a ``state_dict`` of tensors) and
-``config.json`` (this config, the feature names, the run's cost and dev results).
+``learning_curve.png``; ``resume=True`` continues from the last finished round, or runs only the refit of a
+run whose rounds are done. The shipped files are ``model.pt`` (the refit ensemble's tensors, stacked on a
+leading member axis, :func:`~warehouse_marl.rl.scorer.stack_members`; without the refit, the weights of the
+round best on the dev seeds; either a ``state_dict`` of tensors) and ``config.json`` (this config, the
+feature names, the run's cost and the shipped model's dev results).
 
 Cost: labelling is the teacher's continuations (about 1 ms of CPU per request in the paper's scenarios with
 exact labels, compiled: :class:`~warehouse_marl.core.compiled.StdContinuations`; ``teacher_samples`` times
 that with jitter) and runs in ``workers`` processes (it scales with cores); fitting is a small MLP on one
 thread (a GPU would not help: the batches are tiny), and it grows with the labels, so it is most of a long run.
+The refit members run in ``workers`` processes, one member each.
 """
 
 from __future__ import annotations
@@ -50,7 +59,7 @@ from warehouse_marl.core.seeds import all_seeds, training_seeds
 from warehouse_marl.envs.candidates import CANDIDATE_FEATURES, CONTEXT_FEATURES, LEGACY_FEATURES, CandidateEncoder
 from warehouse_marl.rl.distill_data import Labels, evaluate_scorer, label_replications
 from warehouse_marl.rl.logs import append_csv
-from warehouse_marl.rl.scorer import SCORER_TENSORS, NumpyScorer
+from warehouse_marl.rl.scorer import SCORER_TENSORS, NumpyScorer, stack_members
 from warehouse_marl.rl.weights import read_weights
 
 ARCH = "candidate-deepset-v1"
@@ -93,6 +102,13 @@ class DistillConfig:
             :data:`~warehouse_marl.envs.candidates.CANDIDATE_FEATURES`; a run checkpointed before this field
             existed reads back as :data:`~warehouse_marl.envs.candidates.LEGACY_FEATURES`).
         eval_seeds: Dev seeds per scenario for the learning curve and the choice of the best round.
+        refit_members: After the last round, fit this many fresh scorers to every round's labels and ship
+            their ensemble (the mean of their scores) instead of the best round (0: the best round ships).
+        refit_epochs: Passes over all the labels per refit member, the step size following a one-cycle
+            schedule that peaks at ``learning_rate``.
+        refit_clip: The refit's regression targets clip each candidate's value at the request's best plus
+            this many makespan steps: how much worse than that a poor candidate is does not matter to the
+            choice, and its squared error would dominate the fit.
         seed: Seed of the scorer's initialisation, the batches and DAgger's draws.
         workers: Processes labelling and evaluating (1: in this process).
         threads: Torch CPU threads for the fit.
@@ -114,6 +130,9 @@ class DistillConfig:
     teacher_samples: int = 8
     features: tuple[str, ...] = CANDIDATE_FEATURES
     eval_seeds: int = 30
+    refit_members: int = 4
+    refit_epochs: int = 12
+    refit_clip: float = 30.0
     seed: int = 0
     workers: int = 2
     threads: int = 1
@@ -127,12 +146,12 @@ class DistillConfig:
             raise ValueError(f"DistillConfig.features: {exc}") from None
         if not self.scenarios:
             raise ValueError("DistillConfig.scenarios must name at least one scenario")
-        for name in ("rounds", "seeds_per_round", "epochs", "batch_size", "hidden", "eval_seeds", "workers",
-                     "threads"):
+        for name in ("rounds", "seeds_per_round", "epochs", "batch_size", "hidden", "eval_seeds", "refit_epochs",
+                     "workers", "threads"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"DistillConfig.{name} must be an integer >= 1, got {value!r}")
-        for name, low in (("teacher_jitter", 0), ("teacher_samples", 1)):
+        for name, low in (("teacher_jitter", 0), ("teacher_samples", 1), ("refit_members", 0)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise ValueError(f"DistillConfig.{name} must be an integer >= {low}, got {value!r}")
@@ -142,7 +161,7 @@ class DistillConfig:
             raise ValueError(f"DistillConfig.seeds_per_round must be < {SEED_STRIDE}, got {self.seeds_per_round}")
         if not 0 <= self.beta <= 1:
             raise ValueError(f"DistillConfig.beta must be in [0, 1], got {self.beta!r}")
-        for name in ("learning_rate", "temperature"):
+        for name in ("learning_rate", "temperature", "refit_clip"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"DistillConfig.{name} must be > 0, got {getattr(self, name)!r}")
         for name in ("weight_decay", "tie_weight"):
@@ -162,11 +181,12 @@ class DistillConfig:
 
     @classmethod
     def from_dict(cls, data: dict) -> DistillConfig:
-        """The config of :meth:`to_dict` (unknown keys are an error naming them)."""
+        """The config of :meth:`to_dict` (unknown keys are an error naming them; a config from before a field
+        existed reads back as that run was: legacy features, no refit)."""
         unknown = set(data) - {f.name for f in dataclasses.fields(cls)}
         if unknown:
             raise ValueError(f"unknown DistillConfig fields {sorted(unknown)}")
-        return cls(**{"features": LEGACY_FEATURES, **data})
+        return cls(**{"features": LEGACY_FEATURES, "refit_members": 0, **data})
 
 
 class CandidateScorer(nn.Module):
@@ -265,17 +285,21 @@ REGRESSION_SCALE = 10.0
 """Makespan steps per unit of the regression targets (``loss="regression"``)."""
 
 
-def _advantages(costs: np.ndarray, num_tasks: int, config: DistillConfig) -> np.ndarray:
-    """Regression targets of one request's candidates: minus each value's difference to their mean, scaled."""
+def _advantages(costs: np.ndarray, num_tasks: int, config: DistillConfig, clip: float | None = None) -> np.ndarray:
+    """Regression targets of one request's candidates: minus each value's difference to their mean, scaled;
+    with ``clip``, each value first clipped at the best value plus ``clip`` steps."""
     value = costs[:, 0] + config.tie_weight * costs[:, 1] / num_tasks
+    if clip is not None:
+        value = np.minimum(value, value.min() + clip)
     return -(value - value.mean()) / REGRESSION_SCALE
 
 
-def _groups(labels: Labels, config: DistillConfig) -> dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+def _groups(labels: Labels, config: DistillConfig,
+            clip: float | None = None) -> dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """The labels grouped by candidate count: ``{M: (inputs (K, M, D), targets (K, M), choices (K,))}``.
 
     The targets are the soft targets (:func:`_targets`) or, for ``loss="regression"``, the advantages
-    (:func:`_advantages`).
+    (:func:`_advantages`, values clipped at ``clip`` steps above the best when given).
     """
     sizes = np.diff(labels.offsets)
     out = {}
@@ -285,9 +309,13 @@ def _groups(labels: Labels, config: DistillConfig) -> dict[int, tuple[np.ndarray
         rows = labels.rows[index]  # (K, M, F)
         context = np.broadcast_to(labels.contexts[ks][:, None, :], (len(ks), m, labels.contexts.shape[1]))
         inputs = np.concatenate([rows, context], axis=2).astype(np.float32)
-        target = _targets if config.loss == "soft" else _advantages
-        targets = np.stack([target(labels.costs[labels.offsets[k]: labels.offsets[k] + m], int(labels.num_tasks[k]),
-                                   config) for k in ks]).astype(np.float32)
+        if config.loss == "soft":
+            targets = [_targets(labels.costs[labels.offsets[k]: labels.offsets[k] + m], int(labels.num_tasks[k]),
+                                config) for k in ks]
+        else:
+            targets = [_advantages(labels.costs[labels.offsets[k]: labels.offsets[k] + m], int(labels.num_tasks[k]),
+                                   config, clip) for k in ks]
+        targets = np.stack(targets).astype(np.float32)
         out[m] = (inputs, targets, labels.choices[ks])
     return out
 
@@ -301,23 +329,29 @@ def _standardise(model: CandidateScorer, labels: Labels) -> None:
 
 
 def fit(model: CandidateScorer, optimiser: th.optim.Optimizer, labels: Labels, config: DistillConfig,
-        rng: np.random.Generator) -> tuple[float, float]:
-    """``config.epochs`` passes over ``labels``; (mean loss, agreement).
+        rng: np.random.Generator, *, epochs: int | None = None, clip: float | None = None,
+        one_cycle: bool = False) -> tuple[float, float]:
+    """``epochs`` (default: ``config.epochs``) passes over ``labels``; (mean loss, agreement).
 
     The loss is the soft targets' cross-entropy (``config.loss == "soft"``) or, for ``"regression"``, the
     mean squared error between the scores and the advantages, both centred over the candidates (the score
-    then estimates a candidate's value, up to a constant, rather than its odds of being the teacher's argmin).
+    then estimates a candidate's value, up to a constant, rather than its odds of being the teacher's argmin);
+    ``clip`` clips the values of the regression's targets (:func:`_advantages`). With ``one_cycle`` the step
+    size follows a one-cycle schedule over the passes, peaking at ``config.learning_rate`` (the refit).
     The agreement is the share of requests, in the last pass, where the scorer's top candidate is the
     teacher's choice or ties with it in the teacher's values.
     """
-    groups = {m: tuple(th.as_tensor(a) for a in g) for m, g in _groups(labels, config).items()}
+    epochs = config.epochs if epochs is None else epochs
+    groups = {m: tuple(th.as_tensor(a) for a in g) for m, g in _groups(labels, config, clip).items()}
     batches = [(m, idx) for m, (inputs, _, _) in groups.items()
                for idx in np.array_split(np.arange(len(inputs)), max(1, len(inputs) // config.batch_size))]
+    schedule = th.optim.lr_scheduler.OneCycleLR(optimiser, max_lr=config.learning_rate, pct_start=0.05,
+                                                total_steps=epochs * len(batches)) if one_cycle else None
     model.train()
     loss_sum = agree = seen = 0.0
-    for epoch in range(config.epochs):
+    for epoch in range(epochs):
         order = rng.permutation(len(batches))
-        last = epoch == config.epochs - 1
+        last = epoch == epochs - 1
         for b in order:
             m, idx = batches[b]
             perm = groups[m]
@@ -331,6 +365,8 @@ def fit(model: CandidateScorer, optimiser: th.optim.Optimizer, labels: Labels, c
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
+            if schedule is not None:
+                schedule.step()
             if last:
                 with th.no_grad():
                     top = logits.argmax(-1)
@@ -404,8 +440,9 @@ def _ratio(mine: list[dict], std: list[dict]) -> float:
     return float(np.mean([r["makespan"] for r in mine]) / np.mean([r["makespan"] for r in std]))
 
 
-def learning_curve(rounds_csv: Path, out: Path) -> None:
-    """Plot the dev-seed makespan ratio to STD (per scenario and mean) against training wall time."""
+def learning_curve(rounds_csv: Path, out: Path, refit: dict | None = None) -> None:
+    """Plot the dev-seed makespan ratio to STD (per scenario and mean) against training wall time, and the
+    refit ensemble's (``refit``: its ``wall_s``, ``dev_ratio`` and ``dev_ratios``) as stars."""
     import matplotlib  # slow to import; only the plot needs it
 
     matplotlib.use("Agg", force=False)
@@ -420,8 +457,13 @@ def learning_curve(rounds_csv: Path, out: Path) -> None:
     ax = fig.add_subplot()
     per = [json.loads(r["dev_ratios"]) for r in rows]
     for sid in per[0]:
-        ax.plot(wall, [p[sid] for p in per], marker=".", alpha=0.6, label=sid)
+        line, = ax.plot(wall, [p[sid] for p in per], marker=".", alpha=0.6, label=sid)
+        if refit is not None:
+            ax.plot([refit["wall_s"] / 60], [refit["dev_ratios"][sid]], marker="*", ms=11, color=line.get_color())
     ax.plot(wall, [float(r["dev_ratio"]) for r in rows], marker="o", color="black", label="mean")
+    if refit is not None:
+        ax.plot([refit["wall_s"] / 60], [refit["dev_ratio"]], marker="*", ms=13, color="black", ls="",
+                label=f"refit ensemble of {refit['members']} (stars)")
     ax.axhline(1.0, color="grey", lw=0.8, ls="--")
     ax.set_xlabel("training wall time (min)")
     ax.set_ylabel("mean makespan / STD's (dev seeds)")
@@ -434,8 +476,31 @@ def learning_curve(rounds_csv: Path, out: Path) -> None:
 
 def _resumable(config: dict) -> dict:
     """The settings a resumed run must share with its checkpoint (rounds may grow; workers and threads
-    change only the speed)."""
-    return {k: v for k, v in config.items() if k not in ("rounds", "workers", "threads")}
+    change only the speed; the refit comes after the rounds)."""
+    return {k: v for k, v in config.items()
+            if k not in ("rounds", "workers", "threads", "refit_members", "refit_epochs", "refit_clip")}
+
+
+def _read_round(out: Path, r: int) -> Labels:
+    """Round ``r``'s labels from the run's ``data/round_<r>.npz``."""
+    with np.load(out / "data" / f"round_{r}.npz") as data:
+        return Labels(**{k: data[k] for k in data.files if k != "stats"}, stats=json.loads(str(data["stats"])))
+
+
+def refit_member(out: str, rounds: int, config: dict, member: int) -> dict[str, np.ndarray]:
+    """One member of the refit ensemble (a worker's job): a fresh scorer, seeded by the run's seed and
+    ``member``, fitted for ``refit_epochs`` one-cycle passes to the clipped values of rounds ``0..rounds-1``'s
+    labels in ``out/data``. Returns its tensors."""
+    config = DistillConfig.from_dict(config)
+    th.set_num_threads(config.threads)
+    th.manual_seed(config.seed * 1_000_003 + 7_919 * (member + 1))
+    labels = Labels.concat([_read_round(Path(out), r) for r in range(rounds)])
+    model = CandidateScorer(labels.rows.shape[1] + labels.contexts.shape[1], config.hidden)
+    _standardise(model, labels)
+    optimiser = th.optim.Adam(model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
+    fit(model, optimiser, labels, config, np.random.default_rng([config.seed, rounds, member]),
+        epochs=config.refit_epochs, clip=config.refit_clip, one_cycle=True)
+    return numpy_state(model)
 
 
 def train_dispatcher(
@@ -484,33 +549,34 @@ def train_dispatcher(
     th.manual_seed(config.seed)
     model = CandidateScorer(encoder.num_features + encoder.num_context, config.hidden)
     optimiser = th.optim.Adam(model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
-    start_round, elapsed, best = 0, 0.0, None
+    start_round, elapsed, best, refit = 0, 0.0, None, None
     parts: list[Labels] = []
     if resume:
         ckpt = th.load(checkpoint_path, weights_only=True)
         saved = DistillConfig.from_dict(json.loads(ckpt["config"])).to_dict()  # fields added since: defaults
         if _resumable(saved) != _resumable(config.to_dict()):
             raise ValueError(f"{checkpoint_path}: the run's config differs from this one in more than rounds, "
-                             f"workers and threads ({ckpt['config']})")
-        if int(ckpt["round"]) + 1 >= config.rounds:
-            raise ValueError(f"{checkpoint_path}: the run has done its {int(ckpt['round']) + 1} rounds; pass more "
-                             f"rounds (--rounds) to go on")
+                             f"workers, threads and the refit ({ckpt['config']})")
+        done = int(ckpt["round"]) + 1 >= config.rounds
+        refit = json.loads(ckpt["refit"]) if done and ckpt.get("refit") else None
+        if done and (refit is not None or not config.refit_members):
+            raise ValueError(f"{checkpoint_path}: the run has done its {int(ckpt['round']) + 1} rounds"
+                             f"{' and its refit' if refit else ''}; pass more rounds (--rounds) to go on")
         model.load_state_dict(ckpt["model"])
         optimiser.load_state_dict(ckpt["optimiser"])
         start_round, elapsed = int(ckpt["round"]) + 1, float(ckpt["elapsed"])
         best = json.loads(ckpt["best"]) if ckpt["best"] else None
-        for r in range(start_round):
-            with np.load(out / "data" / f"round_{r}.npz") as data:
-                parts.append(Labels(**{k: data[k] for k in data.files if k != "stats"},
-                                    stats=json.loads(str(data["stats"]))))
+        parts = [_read_round(out, r) for r in range(start_round)]
     eval_seeds = {sc.id: dev_split(sc.id, config.eval_seeds)[0] for sc in scenarios}
     pool = _Pool(config.workers)
     started = time.perf_counter() - elapsed
     try:
         std_dev = evaluate_dev(pool, scenarios, eval_seeds, None)
-        per_round = len(scenarios) * -(-config.seeds_per_round // 10) + sum(-(-len(s) // 10) for s in eval_seeds.values())
-        bar = tqdm(total=(config.rounds - start_round) * per_round, disable=not progress, desc="train-dispatcher",
-                   unit="job", dynamic_ncols=True)
+        dev_jobs = sum(-(-len(s) // 10) for s in eval_seeds.values())
+        per_round = len(scenarios) * -(-config.seeds_per_round // 10) + dev_jobs
+        refit_jobs = config.refit_members + dev_jobs if config.refit_members else 0
+        bar = tqdm(total=(config.rounds - start_round) * per_round + refit_jobs, disable=not progress,
+                   desc="train-dispatcher", unit="job", dynamic_ncols=True)
         for r in range(start_round, config.rounds):
             state = None if r == 0 else numpy_state(model)
             beta = 1.0 if r == 0 else config.beta
@@ -549,12 +615,31 @@ def train_dispatcher(
             _atomic_save({"model": model.state_dict(), "optimiser": optimiser.state_dict(), "round": r,
                           "elapsed": wall, "best": json.dumps(best),
                           "config": json.dumps(config.to_dict(), sort_keys=True)}, checkpoint_path)
+        if config.refit_members:
+            bar.set_postfix_str(f"refit: {config.refit_members} members")
+            states = pool.map(refit_member, [(str(out), config.rounds, config.to_dict(), k)
+                                             for k in range(config.refit_members)], bar)
+            ensemble = stack_members(states)
+            bar.set_postfix_str("refit: dev seeds")
+            dev = evaluate_dev(pool, scenarios, eval_seeds, ensemble, bar, config.features)
+            ratios = {sid: round(_ratio(dev[sid], std_dev[sid]), 4) for sid in dev}
+            refit = {"members": config.refit_members, "epochs": config.refit_epochs, "clip": config.refit_clip,
+                     "labels": sum(len(p) for p in parts), "wall_s": round(time.perf_counter() - started, 1),
+                     "dev_ratio": round(float(np.mean(list(ratios.values()))), 4), "dev_ratios": ratios}
+            _atomic_save({k: th.as_tensor(v) for k, v in ensemble.items()}, out / "model.pt")
+            ckpt = th.load(checkpoint_path, weights_only=True)
+            _atomic_save({**ckpt, "refit": json.dumps(refit)}, checkpoint_path)
+            learning_curve(out / "rounds.csv", out / "learning_curve.png", refit)
+            bar.write(f"refit: an ensemble of {config.refit_members} fresh scorers on {refit['labels']} labels, dev "
+                      f"makespan / STD {refit['dev_ratio']:.4f} {ratios} ({refit['wall_s'] / 60:.1f} min)")
         bar.close()
     finally:
         pool.close()
     stats = Labels.concat(parts).stats if parts else {}
     with (out / "rounds.csv").open(newline="") as handle:
         wall = float(list(csv.DictReader(handle))[-1]["wall_s"])
+    shipped = best if refit is None else refit
+    wall = wall if refit is None else refit["wall_s"]
     meta = {
         "arch": ARCH,
         "name": "distilled",
@@ -563,8 +648,10 @@ def train_dispatcher(
         "context_features": list(CONTEXT_FEATURES),
         "config": config.to_dict(),
         "best_round": best["round"],
-        "dev_eval": {"seeds_per_scenario": config.eval_seeds, "makespan_ratio_to_std": best["dev_ratios"],
-                     "mean": best["dev_ratio"]},
+        "shipped": "best round" if refit is None else f"refit ensemble of {refit['members']}",
+        "refit": refit,
+        "dev_eval": {"seeds_per_scenario": config.eval_seeds, "makespan_ratio_to_std": shipped["dev_ratios"],
+                     "mean": shipped["dev_ratio"]},
         "training_cost": {"wall_s": wall, "workers": config.workers, "torch_threads": config.threads,
                           "replications": stats.get("replications", 0), "decisions": stats.get("decisions", 0),
                           "rollout_labels": stats.get("labelled", 0), "forks": stats.get("forks", 0),
