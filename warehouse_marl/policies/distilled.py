@@ -5,11 +5,11 @@ When an AMR asks, every unassigned task becomes a row of features
 (:class:`~warehouse_marl.envs.candidates.CandidateEncoder`: the AEC env's information, every AMR's cell,
 state, route and timers, rearranged per task, e.g. when and where each other AMR will be free, how far
 that is from the task's pickup, and which traffic holds the task's plan would run into against the other AMRs'
-known plans), a permutation-equivariant network scores every row
-(:class:`~warehouse_marl.rl.scorer.NumpyScorer`, a numpy forward pass), and the best-scored task is
-dispatched. The network was trained by imitating the ``rollout`` dispatcher's per-candidate values with
-DAgger (``warehouse-marl train-dispatcher``, :mod:`warehouse_marl.rl.distill`); its model card is
-``baselines/distilled/README.md``.
+known plans), a permutation-equivariant network scores every row (the shipped model averages the scores of an
+ensemble of four such networks; :class:`~warehouse_marl.rl.scorer.NumpyScorer`, a numpy forward pass), and
+the best-scored task is dispatched. The networks were trained by imitating the ``rollout`` dispatcher's
+per-candidate values with DAgger, then refitted to all its labels (``warehouse-marl train-dispatcher``,
+:mod:`warehouse_marl.rl.distill`); the model card is ``baselines/distilled/README.md``.
 
 The model is a weights file (``model.pt``, a ``state_dict`` loaded with ``torch.load(weights_only=True)``,
 never a pickle) and a ``config.json``, in ``baselines/distilled/``, shipped inside the wheel. One model
