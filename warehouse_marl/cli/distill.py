@@ -15,7 +15,8 @@ def add_parser(sub) -> None:
         description="Distil the rollout dispatcher (look-ahead through the simulator) into a candidate scorer "
         "that decides without look-ahead (make_policy('distilled')): label the requests of the teacher's and "
         "then the learner's replications with every candidate's rollout value (by default its mean makespan "
-        "over 8 timing-perturbed continuations), fit the scorer to those values, score it on dev seeds, repeat. "
+        "over 8 timing-perturbed continuations), fit the scorer to those values, score it on dev seeds, repeat; "
+        "then fit fresh scorers to all the labels and ship their ensemble (the refit). "
         "Writes model.pt (weights only), config.json, rounds.csv, learning_curve.png, checkpoint.pt and data/ "
         "into --out. The defaults reproduce the shipped model "
         "(baselines/distilled/README.md). Needs torch: pip install \"warehouse-marl[rl]\".",
@@ -60,7 +61,8 @@ def add_parser(sub) -> None:
                     help="processes labelling and evaluating; labelling scales with cores (default: 2)")
     td.add_argument("--threads", type=_positive_int, default=1, help="torch CPU threads for the fit (default: 1)")
     td.add_argument("--seed", type=_seed, default=0, help="seed of the network, batches and DAgger draws (default: 0)")
-    td.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    td.add_argument("--resume", action="store_true",
+                    help="continue the run in --out from its checkpoint (a run whose rounds are done: its refit only)")
     td.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     td.set_defaults(handler=_cmd_train_dispatcher)
 
