@@ -467,7 +467,8 @@ def learning_curve(rounds_csv: Path, out: Path, refit: dict | None = None) -> No
     ax.axhline(1.0, color="grey", lw=0.8, ls="--")
     ax.set_xlabel("training wall time (min)")
     ax.set_ylabel("mean makespan / STD's (dev seeds)")
-    ax.set_title("distilled dispatcher: DAgger rounds of the rollout's labels", fontsize=10)
+    ax.set_title("distilled dispatcher: DAgger rounds of the rollout's labels" + (", then the refit" if refit else ""),
+                 fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
