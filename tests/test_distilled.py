@@ -187,6 +187,8 @@ def test_numpy_scorer_checks_its_tensors():
         NumpyScorer({**state, "enc.2.bias": np.zeros(3)})
     with pytest.raises(ValueError, match="the encoder gives 5"):
         NumpyScorer(state, num_inputs=5)
+    with pytest.raises(ValueError, match="'enc.0.weight' has 1 dimensions, expected 2"):
+        NumpyScorer({**state, "enc.0.weight": np.zeros(3)})
 
 
 # ----------------------------------------------------------------------------- the rollout's hook

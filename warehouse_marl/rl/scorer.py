@@ -75,7 +75,7 @@ class NumpyScorer:
         if single:
             w = {k: v[None] for k, v in w.items()}
         if w["enc.0.weight"].ndim != 3:
-            raise ValueError(f"scorer tensor 'enc.0.weight' has {w['enc.0.weight'].ndim - 1} dimensions, "
+            raise ValueError(f"scorer tensor 'enc.0.weight' has {w['enc.0.weight'].ndim} dimensions, "
                              "expected 2 (or 3 for an ensemble)")
         members, hidden, d = w["enc.0.weight"].shape
         expected = {"in_mean": (d,), "in_std": (d,), "enc.0.bias": (hidden,), "enc.2.weight": (hidden, hidden),
