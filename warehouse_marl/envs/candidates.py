@@ -92,6 +92,7 @@ NO_OTHER_STEPS = 500.0
 _C = {name: k for k, name in enumerate(CANDIDATE_FEATURES)}
 _X = {name: k for k, name in enumerate(CONTEXT_FEATURES)}
 _HOLDS = ("holds_approach", "holds_carry", "first_hold")
+_HOLD_COLUMNS = [_C[name] for name in _HOLDS]
 _TRAVEL, _HANDLE, _PARK, _GONE = 0, 1, 2, 3  # what an AMR does at a sub-step of its plan (_hold_rows)
 
 
@@ -386,7 +387,7 @@ class CandidateEncoder:
         context[_X["col"]] = request.positions[a, 1] / max(width - 1, 1)
         context[_X["time"]] = request.time / TIME_UNIT
         if self._holds:
-            rows[:, [_C[name] for name in _HOLDS]] = _hold_rows(request, approach_cells, carry_cells)
+            rows[:, _HOLD_COLUMNS] = _hold_rows(request, approach_cells, carry_cells)
         return ids, rows[:, self._columns], context
 
 

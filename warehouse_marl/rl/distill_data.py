@@ -197,13 +197,11 @@ def evaluate_scorer(scenario: Scenario, seeds: Sequence[int], state: Mapping[str
     Returns:
         One ``{"seed", "makespan", "mft", "traffic", "distance"}`` per seed.
     """
+    policy = ScorerPolicy(NumpyScorer(state), CandidateEncoder(features)) if state is not None else None
     out = []
     for seed in seeds:
         sim = scenario.simulation(seed)
-        if state is None:
-            metrics = sim.run_std()
-        else:
-            metrics = sim.run(ScorerPolicy(NumpyScorer(state), CandidateEncoder(features)))
+        metrics = sim.run_std() if policy is None else sim.run(policy)  # run resets the policy
         out.append({"seed": int(seed), "makespan": metrics.makespan, "mft": metrics.mft, "traffic": metrics.traffic,
                     "distance": metrics.distance})
     return out
