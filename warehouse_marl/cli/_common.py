@@ -1,4 +1,4 @@
-"""What every subcommand shares: the parser class, argparse types, exit statuses, and name resolution.
+"""What every subcommand shares: the parser class, argparse types, the options, exit statuses, and name resolution.
 
 The standard library only at import; the registries (and with them numpy and
 the simulator) are imported when a ``--scenario`` or ``--policy`` value is
@@ -83,6 +83,38 @@ def _memory_size(text: str) -> int | None:
     if not math.isfinite(value) or value * scale < 64 * 1024**2:
         raise argparse.ArgumentTypeError(f"must be at least 64M, got {text}")
     return int(value * scale)
+
+
+def add_workers(parser: argparse.ArgumentParser, help: str, *, default: int = 1, metavar: str | None = "K") -> None:
+    """Add ``--workers``: how many worker processes (an integer >= 1).
+
+    Args:
+        parser: The subcommand's parser.
+        help: What the workers do, without the default (``" (default: N)"`` is appended).
+        default: The number of workers without the flag.
+        metavar: The value's name in the usage line (``None``: argparse's, ``WORKERS``).
+    """
+    parser.add_argument("--workers", type=_positive_int, default=default, metavar=metavar,
+                        help=f"{help} (default: {default})")
+
+
+def add_json(parser: argparse.ArgumentParser, help: str) -> None:
+    """Add ``--json``: print the results as JSON on stdout (``help`` says what the JSON holds)."""
+    parser.add_argument("--json", action="store_true", help=help)
+
+
+PROGRESS_HELP = "do not show the progress bar (on stderr)"
+"""The help of ``--no-progress`` where a subcommand does not word it otherwise."""
+
+
+def add_progress(parser: argparse.ArgumentParser, help: str = PROGRESS_HELP) -> None:
+    """Add ``--no-progress``: no progress bar on stderr (read back as ``not args.no_progress``)."""
+    parser.add_argument("--no-progress", action="store_true", help=help)
+
+
+def add_run_folder(parser: argparse.ArgumentParser) -> None:
+    """Add the required ``--out``: the training run's folder (``train`` and ``train-dispatcher``)."""
+    parser.add_argument("--out", required=True, help="the run's folder")
 
 
 _DEFAULT_MAX_RETRIES = 3  # warehouse_marl.evaluation.backends.DEFAULT_MAX_RETRIES (not imported: --help stays light)

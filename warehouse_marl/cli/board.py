@@ -17,6 +17,8 @@ from warehouse_marl.cli._common import (
     _positive_int,
     _positive_seconds,
     add_backend_arguments,
+    add_progress,
+    add_workers,
     backend_from_args,
     backend_session,
 )
@@ -73,14 +75,8 @@ def _add_submit_parser(sub) -> None:
         help="a weights file, passed by absolute path to make_policy (the harness never loads it); its sha256 is "
         "recorded in the entry",
     )
-    su.add_argument(
-        "--workers",
-        type=_positive_int,
-        default=1,
-        metavar="K",
-        help="worker processes for the policy (and for STD), with --backend process; the entry's numbers are "
-        "identical for any K (default: 1)",
-    )
+    add_workers(su, "worker processes for the policy (and for STD), with --backend process; the entry's numbers are "
+                "identical for any K")
     add_backend_arguments(su, "the policy's and STD's replications")
     su.add_argument("--overwrite", action="store_true", help="replace an existing entry of the same name")
     su.add_argument(
@@ -121,7 +117,7 @@ def _add_submit_parser(sub) -> None:
         f"rejected (default: {DEFAULT_MEMORY_LIMIT // 1024**3}G)",
     )
     _add_leaderboard_dir(su)
-    su.add_argument("--no-progress", action="store_true", help="do not show the progress bar (on stderr)")
+    add_progress(su)
     su.set_defaults(handler=_cmd_submit)
 
 
@@ -157,8 +153,7 @@ def _add_leaderboard_parser(sub) -> None:
         "nothing is written, exit 1",
     )
     check.add_argument("--full", action="store_true", help="as --check-sample, with every seed of every entry")
-    le.add_argument("--workers", type=_positive_int, default=1, metavar="K",
-                    help="worker processes for --check-sample and --full, with --backend process (default: 1)")
+    add_workers(le, "worker processes for --check-sample and --full, with --backend process")
     add_backend_arguments(le, "the re-runs of --check-sample and --full")
     le.set_defaults(handler=_cmd_leaderboard)
 
@@ -177,12 +172,11 @@ def _add_verify_parser(sub) -> None:
     ve.add_argument("entry", help="the entry's JSON file")
     ve.add_argument("--policy", required=True, metavar="FILE", help="the entry's policy file (.py)")
     ve.add_argument("--weights", default=None, metavar="FILE", help="the entry's weights file, if it has one")
-    ve.add_argument("--workers", type=_positive_int, default=1, metavar="K",
-                    help="worker processes, with --backend process (default: 1)")
+    add_workers(ve, "worker processes, with --backend process")
     add_backend_arguments(ve, "the re-run")
     ve.add_argument("--sample", type=_positive_int, default=None, metavar="N",
                     help="re-run only the first N seeds per scenario (quicker; STD's means are then not compared)")
-    ve.add_argument("--no-progress", action="store_true", help="do not show the progress bar (on stderr)")
+    add_progress(ve)
     ve.set_defaults(handler=_cmd_verify)
 
 

@@ -14,6 +14,9 @@ from warehouse_marl.cli._common import (
     _positive_int,
     _positive_seconds,
     add_backend_arguments,
+    add_json,
+    add_progress,
+    add_workers,
     backend_from_args,
     backend_session,
     resolve_scenarios,
@@ -40,13 +43,12 @@ def add_parser(sub) -> None:
     bo.add_argument("--time-limit", type=_positive_seconds, default=60.0, metavar="S",
                     help="solver seconds per seed; a seed not solved in time keeps the best proven bound "
                     "(default: 60)")
-    bo.add_argument("--workers", type=_positive_int, default=1, metavar="K",
-                    help="worker processes, with --backend process; the rows are identical for any K (default: 1)")
+    add_workers(bo, "worker processes, with --backend process; the rows are identical for any K")
     add_backend_arguments(bo, "the seeds' solves")
     bo.add_argument("--write", action="store_true",
                     help="merge the rows into the shipped bounds file (maps/bounds.json), atomically")
-    bo.add_argument("--json", action="store_true", help="print the rows as JSON instead of tables")
-    bo.add_argument("--no-progress", action="store_true", help="do not show the progress bar (on stderr)")
+    add_json(bo, "print the rows as JSON instead of tables")
+    add_progress(bo)
     bo.set_defaults(handler=_cmd_bounds)
 
 

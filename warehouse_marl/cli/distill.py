@@ -4,7 +4,17 @@ from __future__ import annotations
 
 import argparse
 
-from warehouse_marl.cli._common import EXIT_OK, UsageError, _non_negative_int, _positive_int, _seed, resolve_scenarios
+from warehouse_marl.cli._common import (
+    EXIT_OK,
+    UsageError,
+    _non_negative_int,
+    _positive_int,
+    _seed,
+    add_progress,
+    add_run_folder,
+    add_workers,
+    resolve_scenarios,
+)
 
 
 def add_parser(sub) -> None:
@@ -21,7 +31,7 @@ def add_parser(sub) -> None:
         "into --out. The defaults reproduce the shipped model "
         "(baselines/distilled/README.md). Needs torch: pip install \"warehouse-marl[rl]\".",
     )
-    td.add_argument("--out", required=True, help="the run's folder")
+    add_run_folder(td)
     td.add_argument("--scenario", default="S1A2,S2A3,S2A4",
                     help="comma-separated scenarios trained on together, one model for all (default: S1A2,S2A3,S2A4)")
     td.add_argument("--rounds", type=_positive_int, default=12,
@@ -57,13 +67,12 @@ def add_parser(sub) -> None:
     td.add_argument("--refit-clip", type=float, default=30.0,
                     help="the refit's targets clip each candidate's value at the best plus this many makespan "
                     "steps, > 0 (default: 30)")
-    td.add_argument("--workers", type=_positive_int, default=2,
-                    help="processes labelling and evaluating; labelling scales with cores (default: 2)")
+    add_workers(td, "processes labelling and evaluating; labelling scales with cores", default=2, metavar=None)
     td.add_argument("--threads", type=_positive_int, default=1, help="torch CPU threads for the fit (default: 1)")
     td.add_argument("--seed", type=_seed, default=0, help="seed of the network, batches and DAgger draws (default: 0)")
     td.add_argument("--resume", action="store_true",
                     help="continue the run in --out from its checkpoint (a run whose rounds are done: its refit only)")
-    td.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    add_progress(td, "no progress bar on stderr")
     td.set_defaults(handler=_cmd_train_dispatcher)
 
 

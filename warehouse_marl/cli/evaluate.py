@@ -15,6 +15,9 @@ from warehouse_marl.cli._common import (
     UsageError,
     _positive_int,
     add_backend_arguments,
+    add_json,
+    add_progress,
+    add_workers,
     backend_from_args,
     backend_session,
     resolve_policies,
@@ -69,23 +72,11 @@ def add_parsers(sub) -> None:
             "'dev': the development seeds, for tuning (default: official)"
         ),
     )
-    ev.add_argument(
-        "--workers",
-        type=_positive_int,
-        default=1,
-        metavar="K",
-        help="worker processes (with --backend process); results are identical for any K (default: 1)",
-    )
+    add_workers(ev, "worker processes (with --backend process); results are identical for any K")
     add_backend_arguments(ev)
-    ev.add_argument(
-        "--json",
-        action="store_true",
-        help=(
-            "print the results as JSON on stdout (means, stds and every replication) instead of tables; "
-            "an undefined value (the MFT of a replication that delivered nothing) is null"
-        ),
-    )
-    ev.add_argument("--no-progress", action="store_true", help="do not show the progress bar (on stderr)")
+    add_json(ev, "print the results as JSON on stdout (means, stds and every replication) instead of tables; an "
+             "undefined value (the MFT of a replication that delivered nothing) is null")
+    add_progress(ev)
     ev.set_defaults(handler=_cmd_evaluate)
 
     sc = sub.add_parser(

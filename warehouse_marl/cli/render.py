@@ -11,6 +11,7 @@ from warehouse_marl.cli._common import (
     _positive_fps,
     _positive_int,
     _seed,
+    add_progress,
     resolve_policies,
     resolve_scenarios,
 )
@@ -32,7 +33,7 @@ def add_parser(sub) -> None:
     re_.add_argument("--fps", type=_positive_fps, default=10.0, help="frames per second of the video (default: 10)")
     re_.add_argument("--every", type=_positive_int, default=1,
                      help="time steps between frames (default: 1, a frame per time step)")
-    re_.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    add_progress(re_, "no progress bar on stderr")
     re_.set_defaults(handler=_cmd_render)
 
 

@@ -6,7 +6,15 @@ import argparse
 import sys
 from pathlib import Path
 
-from warehouse_marl.cli._common import EXIT_OK, UsageError, _positive_int, _seed, resolve_scenarios
+from warehouse_marl.cli._common import (
+    EXIT_OK,
+    UsageError,
+    _positive_int,
+    _seed,
+    add_progress,
+    add_run_folder,
+    resolve_scenarios,
+)
 
 
 def add_parsers(sub) -> None:
@@ -25,7 +33,7 @@ def add_parsers(sub) -> None:
                     "no aids (default: cpu)")
     tr.add_argument("--arch", choices=("compact", "paper"), default=None, help="network (default: the recipe's)")
     tr.add_argument("--timesteps", type=_positive_int, default=100_000, help="env steps to train (default: 100000)")
-    tr.add_argument("--out", required=True, help="the run's folder")
+    add_run_folder(tr)
     tr.add_argument("--view", choices=("global", "egocentric"), default=None,
                     help="observation view (default: the recipe's)")
     tr.add_argument("--mode", choices=("paper", "des"), default=None, help="episode generator (default: the recipe's)")
@@ -69,7 +77,7 @@ def add_parsers(sub) -> None:
                     help="seed of the env, the model and the demonstrations, an integer >= 0 (default: 0)")
     tr.add_argument("--threads", type=_positive_int, default=1, help="torch CPU threads (default: 1)")
     tr.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
-    tr.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    add_progress(tr, "no progress bar on stderr")
     tr.set_defaults(handler=_cmd_train)
 
     so = sub.add_parser(
