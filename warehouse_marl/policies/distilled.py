@@ -23,16 +23,14 @@ import os
 from pathlib import Path
 
 from warehouse_marl.envs.candidates import CandidateEncoder
+from warehouse_marl.policies.models import shipped_models_dir
 from warehouse_marl.rl.distill import load_scorer
 from warehouse_marl.rl.distill_data import ScorerPolicy
 
 
 def models_dir() -> Path:
     """The shipped model's folder (inside the installed package, or the checkout's ``baselines/distilled``)."""
-    packaged = Path(__file__).resolve().parent.parent / "baselines" / "distilled"
-    if packaged.is_dir():
-        return packaged
-    return Path(__file__).resolve().parent.parent.parent / "baselines" / "distilled"
+    return shipped_models_dir("distilled")
 
 
 class DistilledDispatch(ScorerPolicy):

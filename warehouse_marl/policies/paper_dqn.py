@@ -29,16 +29,14 @@ from __future__ import annotations
 from pathlib import Path
 
 from warehouse_marl.core import DispatchRequest
+from warehouse_marl.policies.models import shipped_models_dir
 from warehouse_marl.policies.rollout import RolloutDispatch
 from warehouse_marl.rl.greedy import GreedyDQN  # also importable from here, where it used to live
 
 
 def models_dir() -> Path:
     """The folder of the shipped models (inside the installed package, or the checkout's ``baselines/paper_dqn``)."""
-    packaged = Path(__file__).resolve().parent.parent / "baselines" / "paper_dqn"
-    if packaged.is_dir():
-        return packaged
-    return Path(__file__).resolve().parent.parent.parent / "baselines" / "paper_dqn"
+    return shipped_models_dir("paper_dqn")
 
 
 class PaperDQNPolicy(RolloutDispatch):
