@@ -16,9 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.helpers import TINY_ROWS, map_text
 from warehouse_marl.cli import main
-from warehouse_marl.core import scenarios as scenarios_mod
 from warehouse_marl.core.scenarios import get_scenario
 from warehouse_marl.evaluation import backends, evaluate, run_replication, seeds_for, submission
 from warehouse_marl.evaluation.bounds import compute_bounds
@@ -30,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 RANDOM_FILE = ROOT / "leaderboard" / "baselines" / "random.py"
 STD_FILE = ROOT / "leaderboard" / "baselines" / "std.py"
 FAST = Limits(decision_s=5.0, setup_s=30.0, total_s=120.0)
-TINY_MAP = map_text(*TINY_ROWS, name="raytiny", source="tests/test_backends.py", notes="a tiny map for Ray tests")
+TINY_NAME = "raytiny"  # the conftest fixtures' scenario here: raytinyA2-v0
 
 
 # --------------------------------------------------------------------------- fixtures
@@ -47,20 +45,6 @@ def local_ray():
              runtime_env={"env_vars": {"PYTHONPATH": path}})  # the workers import this module's policies
     yield ray
     ray.shutdown()
-
-
-@pytest.fixture(scope="module")
-def tiny_scenario(tmp_path_factory):
-    path = tmp_path_factory.mktemp("map") / "raytiny.txt"
-    path.write_text(TINY_MAP)
-    return scenarios_mod.custom_scenario(path, 2)
-
-
-@pytest.fixture
-def tiny(tiny_scenario, monkeypatch):
-    """The tiny 2-AMR scenario (``raytinyA2-v0``), registered for this test only."""
-    monkeypatch.setitem(scenarios_mod._SCENARIOS, tiny_scenario.id, tiny_scenario)
-    return tiny_scenario
 
 
 def register(monkeypatch, name: str, factory, **kwargs) -> None:

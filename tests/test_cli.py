@@ -32,17 +32,6 @@ TINY_MAP = map_text(*TINY_ROWS, name="tiny", source="tests/test_cli.py",
                     notes="a tiny map for fast CLI tests")
 
 
-@pytest.fixture
-def tiny(tmp_path, monkeypatch):
-    """A 2-AMR scenario on the tiny map, registered as ``tinyA2-v0`` for this test only."""
-    path = tmp_path / "tiny.txt"
-    path.write_text(TINY_MAP)
-    scenario = scenarios_mod.custom_scenario(path, 2)
-    assert scenario.id == "tinyA2-v0"
-    monkeypatch.setitem(scenarios_mod._SCENARIOS, scenario.id, scenario)
-    return scenario
-
-
 def run_cli(capsys, *argv):
     """``main(argv)`` in this process: (exit status, stdout, stderr)."""
     code = main(list(argv))

@@ -22,8 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers import TINY_ROWS, map_text, snapshot
-from warehouse_marl.core import scenarios as scenarios_mod
+from tests.helpers import snapshot
 from warehouse_marl.evaluation import seeds_for, submission
 from warehouse_marl.evaluation import leaderboard as lb
 from warehouse_marl.evaluation.sandbox import Limits, SubmissionRejected, load_policy_factory, run_policy_file, \
@@ -35,15 +34,13 @@ STD_FILE = BOARD / "baselines" / "std.py"
 FAST = Limits(decision_s=5.0, setup_s=30.0, total_s=120.0)
 NUM_SEEDS = 3
 
-TINY_MAP = map_text(*TINY_ROWS, name="hostiletiny", source="tests/test_hostile.py",
-                    notes="a tiny map for fast hostile-submission tests")
+TINY_NAME = "hostiletiny"  # the conftest fixtures' scenario here: hostiletinyA2-v0
 
 
 @pytest.fixture(scope="module")
-def tiny(tmp_path_factory):
-    path = tmp_path_factory.mktemp("map") / "hostiletiny.txt"
-    path.write_text(TINY_MAP)
-    return scenarios_mod.custom_scenario(path, 2)
+def tiny(tiny_scenario):
+    """conftest's tiny scenario, unregistered and for the whole module (the harness takes the object)."""
+    return tiny_scenario
 
 
 @pytest.fixture(scope="module")

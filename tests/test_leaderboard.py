@@ -17,9 +17,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers import TINY_ROWS, map_text, snapshot
+from tests.helpers import snapshot
 from warehouse_marl.policies import registry as policy_registry
-from warehouse_marl.core import scenarios as scenarios_mod
 from warehouse_marl.cli import main
 from warehouse_marl.evaluation import evaluate, seeds_for
 from warehouse_marl.evaluation import bounds as bounds_mod
@@ -34,23 +33,7 @@ RANDOM_FILE = BOARD / "baselines" / "random.py"
 EXAMPLE_FILE = BOARD / "examples" / "nearest_idle_aware.py"
 FAST = Limits(decision_s=5.0, setup_s=30.0, total_s=120.0)
 
-TINY_MAP = map_text(*TINY_ROWS, name="lbtiny", source="tests/test_leaderboard.py",
-                    notes="a tiny map for fast leaderboard tests")
-
-
-@pytest.fixture(scope="module")
-def tiny_scenario(tmp_path_factory):
-    """A 2-AMR scenario on the tiny map (``lbtinyA2-v0``), made once for the module."""
-    path = tmp_path_factory.mktemp("map") / "lbtiny.txt"
-    path.write_text(TINY_MAP)
-    return scenarios_mod.custom_scenario(path, 2)
-
-
-@pytest.fixture
-def tiny(tiny_scenario, monkeypatch):
-    """The tiny scenario, registered for this test only (so the map sha256 check applies to it)."""
-    monkeypatch.setitem(scenarios_mod._SCENARIOS, tiny_scenario.id, tiny_scenario)
-    return tiny_scenario
+TINY_NAME = "lbtiny"  # the conftest fixtures' scenario here: lbtinyA2-v0
 
 
 PNG_STUB = b"\x89PNG\r\n\x1a\n(a stand-in chart)"

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers import TINY_ROWS, map_text, snapshot
+from tests.helpers import snapshot
 from warehouse_marl.core import scenarios as scenarios_mod
 from warehouse_marl.cli import main
 from warehouse_marl.evaluation import leaderboard as lb
@@ -22,23 +22,15 @@ RANDOM_FILE = ROOT / "leaderboard" / "baselines" / "random.py"
 FAST = Limits(decision_s=5.0, setup_s=30.0, total_s=120.0)
 N = 3
 
-TINY_MAP = map_text(*TINY_ROWS, name="verifytiny", source="tests/test_verify.py",
-                    notes="a tiny map for fast provenance tests")
-
-
-@pytest.fixture(scope="module")
-def tiny_scenario(tmp_path_factory):
-    path = tmp_path_factory.mktemp("map") / "verifytiny.txt"
-    path.write_text(TINY_MAP)
-    return scenarios_mod.custom_scenario(path, 2)
+TINY_NAME = "verifytiny"  # the conftest fixtures' scenario here: verifytinyA2-v0
 
 
 @pytest.fixture
-def tiny(tiny_scenario, monkeypatch):
-    monkeypatch.setitem(scenarios_mod._SCENARIOS, tiny_scenario.id, tiny_scenario)
+def tiny(tiny, monkeypatch):
+    """conftest's registered tiny scenario, with a stand-in for the leaderboard chart."""
     for owner in (lb, lb.chart):  # submit draws through lb.render_chart, leaderboard --write through lb.chart's
         monkeypatch.setattr(owner, "render_chart", lambda entries: b"\x89PNG\r\n\x1a\n(stand-in)")
-    return tiny_scenario
+    return tiny
 
 
 @pytest.fixture
