@@ -27,8 +27,8 @@ from warehouse_marl.core.scenarios import get_scenario
 from warehouse_marl.core.seeds import seeds_for, training_seeds
 from warehouse_marl.envs.candidates import CandidateEncoder
 from warehouse_marl.policies.distilled import models_dir
-from warehouse_marl.rl.distill import load_scorer
 from warehouse_marl.rl.distill_data import ScorerPolicy
+from warehouse_marl.rl.scorer_files import load_scorer
 
 _scorer = None  # the shipped scorer and its config, loaded once per worker process
 _std: dict[tuple[str, int], int] = {}  # STD's makespan per (scenario, seed), per worker process

@@ -2,7 +2,7 @@
 
 ``warehouse-marl train-dispatcher`` warm-starts one scorer round after round (a few passes over the labels so
 far each time) and, by default, then *refits*: fresh scorers fitted to every round's labels at once, whose
-ensemble ships (:func:`warehouse_marl.rl.distill.refit_member`). This benchmark measures what the refit's
+ensemble ships (:func:`warehouse_marl.rl.distill_fit.refit_member`). This benchmark measures what the refit's
 settings do, on a run folder's saved labels (``data/round_<k>.npz``): for each ``--clip`` (the targets' values
 clipped that many makespan steps above the request's best; ``none``: not clipped) it fits ``--members`` fresh
 scorers (member ``k`` starts from the same initialisation for every clip) for ``--epochs`` passes, and scores
@@ -47,15 +47,18 @@ def main(argv=None) -> None:
     clips = [float("inf") if c.strip() == "none" else float(c) for c in args.clip.split(",")]
 
     from warehouse_marl.core.seeds import all_seeds
-    from warehouse_marl.rl.distill import DistillConfig, _Pool, evaluate_dev, load_scorer, refit_member
+    from warehouse_marl.rl.distill_config import DistillConfig
+    from warehouse_marl.rl.distill_fit import refit_member
+    from warehouse_marl.rl.distill_pool import WorkerPool, evaluate_dev
+    from warehouse_marl.rl.scorer_files import load_scorer
     from warehouse_marl.rl.scorer import stack_members
     from warehouse_marl.rl.weights import read_weights
-    from warehouse_marl.scenarios import get_scenario
+    from warehouse_marl.core.scenarios import get_scenario
 
     config = DistillConfig.from_dict(meta["config"])
     scenarios = [get_scenario(s) for s in config.scenarios]
     seeds = {sc.id: all_seeds(sc.id, "dev")[: args.dev] for sc in scenarios}
-    pool = _Pool(args.workers)
+    pool = WorkerPool(args.workers)
     try:
         std = evaluate_dev(pool, scenarios, seeds, None)
 

@@ -1,8 +1,12 @@
 """The distilled dispatcher: candidate features, the scorer, the rollout's hook, the trainer and the policy."""
 
+import collections
 import csv
 import json
+import re
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -20,16 +24,19 @@ from warehouse_marl.envs import candidates  # noqa: E402
 from warehouse_marl.envs.candidates import (  # noqa: E402
     CANDIDATE_FEATURES,
     CONTEXT_FEATURES,
-    LEGACY_FEATURES,
     TIME_UNIT,
     CandidateEncoder,
 )
 from warehouse_marl.policies import make_policy  # noqa: E402
 from warehouse_marl.policies.distilled import DistilledDispatch, models_dir  # noqa: E402
 from warehouse_marl.policies.lookahead import Rollout  # noqa: E402
-from warehouse_marl.rl.distill import CandidateScorer, DistillConfig, load_scorer, numpy_state, train_dispatcher  # noqa: E402
+from warehouse_marl.rl.distill import train_dispatcher  # noqa: E402
+from warehouse_marl.rl.distill_config import DistillConfig  # noqa: E402
 from warehouse_marl.rl.distill_data import ScorerPolicy  # noqa: E402
+from warehouse_marl.rl.pt_reader import read_pt_arrays  # noqa: E402
 from warehouse_marl.rl.scorer import NumpyScorer, stack_members  # noqa: E402
+from warehouse_marl.rl.scorer_files import load_scorer  # noqa: E402
+from warehouse_marl.rl.scorer_model import CandidateScorer, numpy_state  # noqa: E402
 
 HELD_OUT_MAP = Path(__file__).resolve().parent.parent / "baselines" / "distilled" / "S2H.txt"
 
@@ -68,21 +75,12 @@ def test_encoder_rows_follow_the_request(scenario_id):
         assert nearest.sum() == 1 and int(ids[np.argmax(nearest)]) == std_task(request)
 
 
-def test_free_times_of_busy_amrs_are_positive():
-    request = requests_of("S2A4", 3, 6)[-1]  # after the first four dispatches every other AMR is on a task
-    free, cells = CandidateEncoder().free_times(request)
-    others = [k for k in range(len(free)) if k != request.amr and request.task_of[k] >= 0]
-    assert others and (free[others] > 0).all()
-    for k in others:
-        assert cells[k] == request.all_tasks.dropoff_cells[request.task_of[k]]
-
-
 def test_encoder_gives_the_features_asked_for():
     request = requests_of("S2A4", 3, 6)[-1]
     _, every, context = CandidateEncoder().encode(request)
-    _, legacy, legacy_context = CandidateEncoder(LEGACY_FEATURES).encode(request)
-    np.testing.assert_array_equal(legacy, every[:, : len(LEGACY_FEATURES)])
-    np.testing.assert_array_equal(legacy_context, context)
+    _, first, first_context = CandidateEncoder(CANDIDATE_FEATURES[:20]).encode(request)
+    np.testing.assert_array_equal(first, every[:, :20])
+    np.testing.assert_array_equal(first_context, context)
     _, two, _ = CandidateEncoder(["first_hold", "approach"]).encode(request)
     np.testing.assert_array_equal(two, every[:, [CANDIDATE_FEATURES.index("first_hold"), 0]])
     with pytest.raises(ValueError, match="unknown candidate feature 'teleport'"):
@@ -140,7 +138,7 @@ def test_encoder_rejects_a_request_without_timers():
     bare = DispatchRequest(time=0, amr=0, positions=full.positions, cells=full.cells, states=full.states,
                            held=full.held, routes=full.routes, tasks=full.tasks, map=full.map,
                            route_table=full.route_table)
-    with pytest.raises(ValueError, match="full DispatchRequest"):
+    with pytest.raises(ValueError, match=r"DispatchRequest.*timers"):
         CandidateEncoder().encode(bare)
 
 
@@ -252,6 +250,7 @@ def test_training_writes_a_resumable_run(tiny_run):
     assert first["training_cost"]["replications"] == 2 and meta["training_cost"]["replications"] == 4
     assert meta["best_round"] in (0, 1) and 0.5 < meta["dev_eval"]["mean"] < 1.5
     assert meta["training_cost"]["rollout_labels"] == int(rows[1]["labels"])
+    assert {(out / name).stat().st_mode & 0o777 for name in ("model.pt", "checkpoint.pt")} == {0o644}
 
 
 def test_a_jittered_teacher_trains_and_counts_its_continuations(tmp_path):
@@ -311,6 +310,13 @@ def test_a_finished_or_foreign_run_is_refused(tiny_run, tmp_path):
         train_dispatcher(tiny(rounds=3, temperature=5.0), out, make_policy("rollout"), resume=True, progress=False)
     with pytest.raises(ValueError, match="no checkpoint"):
         train_dispatcher(tiny(), tmp_path / "new", make_policy("rollout"), resume=True, progress=False)
+    old = tmp_path / "old"  # a checkpoint whose config does not list the features its scorer saw
+    shutil.copytree(out, old)
+    ckpt = torch.load(old / "checkpoint.pt", weights_only=True)
+    config = {k: v for k, v in json.loads(ckpt["config"]).items() if k != "features"}
+    torch.save({**ckpt, "config": json.dumps(config)}, old / "checkpoint.pt")
+    with pytest.raises(ValueError, match=r"checkpoint.pt: DistillConfig.features: missing"):
+        train_dispatcher(tiny(rounds=3), old, make_policy("rollout"), resume=True, progress=False)
 
 
 @pytest.mark.parametrize("change, match", [
@@ -326,15 +332,18 @@ def test_config_rejects_bad_values(change, match):
         tiny(**change)
 
 
-def test_a_legacy_model_trains_and_loads_on_its_own_features(tmp_path):
-    """A config without ``features`` (a checkpoint from before the hold features) reads back as the 23 legacy
-    features, and a model trained on them dispatches on exactly those."""
-    config = tiny(rounds=1, features=LEGACY_FEATURES)
-    assert DistillConfig.from_dict({k: v for k, v in config.to_dict().items() if k != "features"}) == config
+def test_a_model_trains_and_loads_on_its_own_features(tmp_path):
+    """A model trained on some of the features dispatches on exactly those; its config reads back, and a config
+    that does not list its features is an error naming the field."""
+    features = CANDIDATE_FEATURES[:20]
+    config = tiny(rounds=1, features=features)
+    assert DistillConfig.from_dict(config.to_dict()) == config
+    with pytest.raises(ValueError, match="DistillConfig.features: missing"):
+        DistillConfig.from_dict({k: v for k, v in config.to_dict().items() if k != "features"})
     meta = train_dispatcher(config, tmp_path, make_policy("rollout"), progress=False)
-    assert meta["candidate_features"] == list(LEGACY_FEATURES)
+    assert meta["candidate_features"] == list(features)
     policy = DistilledDispatch(tmp_path)
-    assert policy.encoder.features == LEGACY_FEATURES and policy.scorer.num_inputs == 23 + len(CONTEXT_FEATURES)
+    assert policy.encoder.features == features and policy.scorer.num_inputs == 20 + len(CONTEXT_FEATURES)
     assert get_scenario("S1A2").run(policy, 11).delivered == 20
 
 
@@ -375,6 +384,82 @@ def test_load_scorer_errors_name_the_file(tiny_run, tmp_path):
     torch.save({**state, "enc.0.weight": torch.zeros(8, 3)}, bad / "model.pt")
     with pytest.raises(ValueError, match="model.pt: scorer"):
         load_scorer(bad)
+
+
+# ----------------------------------------------------------------------------- reading model.pt without torch
+def test_the_numpy_reader_reads_the_shipped_model_as_torch_does():
+    path = models_dir() / "model.pt"
+    ours, theirs = read_pt_arrays(path), torch.load(path, weights_only=True)
+    assert list(ours) == list(theirs)
+    for name, tensor in theirs.items():
+        expected = tensor.numpy()
+        assert ours[name].dtype == expected.dtype and ours[name].shape == expected.shape, name
+        np.testing.assert_array_equal(ours[name], expected)
+    scorer, config = load_scorer(models_dir())
+    assert scorer.members == 4
+    _, rows, context = CandidateEncoder(config["candidate_features"]).encode(requests_of("S2A4", 3, 1)[0])
+    np.testing.assert_array_equal(scorer.scores(rows, context), NumpyScorer(theirs).scores(rows, context))
+
+
+def test_the_numpy_reader_reads_views_shared_storages_and_dtypes(tmp_path):
+    base = torch.arange(24, dtype=torch.float64).reshape(4, 6)
+    state = collections.OrderedDict(
+        transposed=base.t(), window=base[1:, 2:4], again=base, scalar=torch.tensor(3.5), empty=torch.zeros(0, 3),
+        int64=torch.tensor([1, -2]), int32=torch.tensor([7], dtype=torch.int32), bool=torch.tensor([True, False]),
+        half=torch.ones(3, dtype=torch.float16), uint8=torch.tensor([255], dtype=torch.uint8),
+    )
+    torch.save(state, tmp_path / "views.pt")
+    ours = read_pt_arrays(tmp_path / "views.pt")
+    assert list(ours) == list(state)
+    for name, tensor in state.items():
+        assert ours[name].dtype == tensor.numpy().dtype and ours[name].shape == tuple(tensor.shape), name
+        np.testing.assert_array_equal(ours[name], tensor.numpy())
+    assert ours["again"].flags.owndata and not np.shares_memory(ours["again"], ours["transposed"])
+
+
+@pytest.mark.parametrize("obj, match", [
+    (torch.nn.Linear(2, 2), "holds torch.nn.modules.linear.Linear, which the numpy reader does not build"),
+    ({"w": torch.nn.Parameter(torch.ones(2))}, "holds torch._utils._rebuild_parameter"),
+    ({"w": torch.ones(2, dtype=torch.bfloat16)}, "holds torch.BFloat16Storage"),
+    ([torch.ones(2)], "holds a list, not a state_dict of named tensors"),
+    ({}, "holds a dict, not a state_dict of named tensors"),
+    ({"w": 3}, "holds a dict, not a state_dict of named tensors"),
+], ids=["module", "parameter", "bfloat16", "list", "empty", "not-a-tensor"])
+def test_the_numpy_reader_refuses_anything_but_named_tensors(tmp_path, obj, match):
+    path = tmp_path / "weights.pt"
+    torch.save(obj, path)
+    with pytest.raises(ValueError, match=f"^{re.escape(str(path))}: {re.escape(match)}"):
+        read_pt_arrays(path)
+
+
+def test_the_numpy_reader_names_the_file_of_a_damaged_one(tmp_path):
+    raw = (models_dir() / "model.pt").read_bytes()
+    for name, content in (("text.pt", b"not a weights file"), ("half.pt", raw[: len(raw) // 2]),
+                          ("flipped.pt", raw[:500_000] + bytes([raw[500_000] ^ 0xFF]) + raw[500_001:])):
+        (tmp_path / name).write_bytes(content)
+        with pytest.raises(ValueError, match=f"^{re.escape(str(tmp_path / name))}: not a weights file written by"):
+            read_pt_arrays(tmp_path / name)
+    with pytest.raises(ValueError, match="missing.pt: cannot read the weights file"):
+        read_pt_arrays(tmp_path / "missing.pt")
+
+
+def test_the_distilled_policy_runs_without_torch():
+    """With torch blocked, ``make_policy("distilled")`` loads and gives the metrics of the same weights loaded by
+    torch."""
+    code = """
+import json, sys
+sys.modules["torch"] = None  # any import of torch fails
+from warehouse_marl import get_scenario, make_policy
+policy = make_policy("distilled")
+print(json.dumps([get_scenario("S2A4").run(policy, seed).summary() for seed in (1, 2)]))
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    config = json.loads((models_dir() / "config.json").read_text())
+    policy = ScorerPolicy(NumpyScorer(torch.load(models_dir() / "model.pt", weights_only=True)),
+                          CandidateEncoder(config["candidate_features"]))
+    with_torch = [get_scenario("S2A4").run(policy, seed).summary() for seed in (1, 2)]
+    assert json.loads(out.stdout) == json.loads(json.dumps(with_torch))
 
 
 # ----------------------------------------------------------------------------- the shipped model

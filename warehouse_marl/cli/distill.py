@@ -80,7 +80,8 @@ def _cmd_train_dispatcher(args: argparse.Namespace) -> int:
     # torch: imported when the subcommand runs, not with the parser.
     from warehouse_marl.cli.train import _command_line
     from warehouse_marl.policies.lookahead import Rollout
-    from warehouse_marl.rl.distill import DistillConfig, train_dispatcher
+    from warehouse_marl.rl.distill import train_dispatcher
+    from warehouse_marl.rl.distill_config import DistillConfig
 
     scenarios = resolve_scenarios(args.scenario)
     samples = args.teacher_samples if args.teacher_samples is not None else (8 if args.teacher_jitter else 1)

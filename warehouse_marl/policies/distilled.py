@@ -11,10 +11,11 @@ the best-scored task is dispatched. The networks were trained by imitating the `
 per-candidate values with DAgger, then refitted to all its labels (``warehouse-marl train-dispatcher``,
 :mod:`warehouse_marl.rl.distill`); the model card is ``baselines/distilled/README.md``.
 
-The model is a weights file (``model.pt``, a ``state_dict`` loaded with ``torch.load(weights_only=True)``,
-never a pickle) and a ``config.json``, in ``baselines/distilled/``, shipped inside the wheel. One model
-serves every map and fleet (its features do not depend on the map's identity). Needs torch to load the
-weights (``pip install "warehouse-marl[rl]"``); deciding is numpy.
+The model is a weights file (``model.pt``, a ``state_dict`` of tensors written by ``torch.save``) and a
+``config.json``, in ``baselines/distilled/``, shipped inside the wheel. One model serves every map and fleet
+(its features do not depend on the map's identity). Loading and deciding are numpy alone, without torch:
+:func:`~warehouse_marl.rl.scorer_files.load_scorer` reads the tensors out of ``model.pt``
+(:func:`~warehouse_marl.rl.pt_reader.read_pt_arrays`, which builds nothing but named tensors).
 """
 
 from __future__ import annotations
@@ -24,8 +25,8 @@ from pathlib import Path
 
 from warehouse_marl.envs.candidates import CandidateEncoder
 from warehouse_marl.policies.models import shipped_models_dir
-from warehouse_marl.rl.distill import load_scorer
 from warehouse_marl.rl.distill_data import ScorerPolicy
+from warehouse_marl.rl.scorer_files import load_scorer
 
 
 def models_dir() -> Path:

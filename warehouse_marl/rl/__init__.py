@@ -23,8 +23,13 @@ Needs the ``rl`` extra (torch, stable-baselines3, sb3-contrib). Pieces:
   :mod:`~warehouse_marl.rl.logs` (the run's CSV logs and Figure 3).
 - :mod:`warehouse_marl.rl.soup`: ``warehouse-marl soup``, the uniform weight average of fine-tuned runs.
 - :mod:`warehouse_marl.rl.distill`: ``warehouse-marl train-dispatcher``, the rollout distilled into a candidate
-  scorer by DAgger (the ``distilled`` dispatcher); its labels and dev scoring in
-  :mod:`~warehouse_marl.rl.distill_data`, its numpy forward pass in :mod:`~warehouse_marl.rl.scorer`.
+  scorer by DAgger (the ``distilled`` dispatcher); its config in :mod:`~warehouse_marl.rl.distill_config`,
+  its labels and dev scoring in :mod:`~warehouse_marl.rl.distill_data`, the torch network in
+  :mod:`~warehouse_marl.rl.scorer_model`, the fit and refit in :mod:`~warehouse_marl.rl.distill_fit`, the
+  worker processes in :mod:`~warehouse_marl.rl.distill_pool`, the learning curve in
+  :mod:`~warehouse_marl.rl.distill_plot`. Deciding needs no torch: the numpy forward pass is
+  :mod:`~warehouse_marl.rl.scorer`, and :mod:`~warehouse_marl.rl.scorer_files` loads a model folder with
+  :mod:`~warehouse_marl.rl.pt_reader` (a ``torch.save`` file of tensors read with numpy).
 - :mod:`warehouse_marl.rl.toy`: :class:`GoalGridEnv`, a tiny env with the
   dispatching-agent env's spaces, for tests and benchmarks.
 

@@ -16,7 +16,10 @@ arguments, for a process pool.
 
 from __future__ import annotations
 
+import json
+import os
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -109,6 +112,18 @@ class Labels:
         """The arrays, by field name (``np.savez``)."""
         return {k: getattr(self, k) for k in ("rows", "contexts", "costs", "choices", "offsets", "scenario",
                                               "num_tasks")}
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the labels to an ``.npz`` file (the arrays, and ``stats`` as JSON); its folder is made."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(path, **self.arrays(), stats=json.dumps(self.stats))
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> Labels:
+        """The labels :meth:`save` wrote to ``path``."""
+        with np.load(path) as data:
+            return cls(**{k: data[k] for k in data.files if k != "stats"}, stats=json.loads(str(data["stats"])))
 
 
 def empty_labels(num_features: int = len(CANDIDATE_FEATURES)) -> Labels:

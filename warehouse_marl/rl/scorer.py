@@ -1,6 +1,7 @@
 """The candidate scorer's forward pass in numpy: what the ``distilled`` dispatcher runs per decision.
 
-The network (trained in torch by :mod:`warehouse_marl.rl.distill`, :class:`~warehouse_marl.rl.distill.CandidateScorer`)
+The network (trained in torch by :mod:`warehouse_marl.rl.distill`,
+:class:`~warehouse_marl.rl.scorer_model.CandidateScorer`; loaded by :func:`~warehouse_marl.rl.scorer_files.load_scorer`)
 is permutation-equivariant over the candidate tasks: every task's row of
 :data:`~warehouse_marl.envs.candidates.CANDIDATE_FEATURES`, with the request's
 :data:`~warehouse_marl.envs.candidates.CONTEXT_FEATURES` appended, is standardised and embedded by one shared
@@ -19,6 +20,10 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 import numpy as np
+
+ARCH = "candidate-deepset-v1"
+"""The architecture id a scorer's ``config.json`` names (this forward pass; the torch twin is
+:class:`~warehouse_marl.rl.scorer_model.CandidateScorer`)."""
 
 SCORER_TENSORS = ("in_mean", "in_std", "enc.0.weight", "enc.0.bias", "enc.2.weight", "enc.2.bias",
                   "head.0.weight", "head.0.bias", "head.2.weight", "head.2.bias")
@@ -136,4 +141,4 @@ class NumpyScorer:
         return np.maximum(z @ self._head0_t + b["head.0.bias"], 0.0), x
 
 
-__all__ = ["SCORER_TENSORS", "NumpyScorer", "stack_members"]
+__all__ = ["ARCH", "SCORER_TENSORS", "NumpyScorer", "stack_members"]
