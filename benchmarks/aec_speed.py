@@ -63,14 +63,14 @@ def play_parallel(env, seeds) -> tuple[int, float]:
     decisions = 0
     started = time.perf_counter()
     for seed in seeds:
-        _, infos = env.reset(seed=int(seed))
+        observations, infos = env.reset(seed=int(seed))
         while env.agents:
             actions = {}
             for agent in env.agents:
-                valid = np.flatnonzero(infos[agent]["action_mask"])
+                valid = np.flatnonzero(observations[agent]["action_mask"])
                 actions[agent] = int(valid[rng.integers(len(valid))])
                 decisions += infos[agent]["acting"]
-            _, _, _, _, infos = env.step(actions)
+            observations, _, _, _, infos = env.step(actions)
     return decisions, time.perf_counter() - started
 
 

@@ -27,10 +27,9 @@ from warehouse_marl.envs.aec import (
     IMAGE_CHANNELS,
     TASK_FEATURES,
     WarehouseAecEnv,
-    env_id,
     raw_env,
-    register_aec_envs,
 )
+from warehouse_marl.envs.registration import aec_env_id, register_envs
 from warehouse_marl.core.seeds import TRAINING_SEED_BASE, seeds_for
 from warehouse_marl.policies import make_policy
 from warehouse_marl.core.scenarios import custom_scenario, get_scenario, scenario_ids
@@ -88,8 +87,8 @@ def flow_cost(delivery_times, t):
 def test_registry_has_every_scenario():
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no "Overriding environment" warning: registering again is a no-op
-        ids = register_aec_envs()
-    assert ids == [env_id(s) for s in SCENARIOS]
+        ids = [i for i in register_envs() if "/Warehouse-" in i]
+    assert ids == [aec_env_id(s) for s in SCENARIOS]
     assert ids == ["warehouse_marl/Warehouse-S1A2-v0", "warehouse_marl/Warehouse-S2A3-v0",
                    "warehouse_marl/Warehouse-S2A4-v0"]
     for sid, eid in zip(SCENARIOS, ids):
@@ -109,7 +108,7 @@ def test_registering_again_picks_up_new_scenarios(tmp_path, monkeypatch):
     monkeypatch.setitem(scenarios_module._SCENARIOS, scenario.id, scenario)
     eid = "warehouse_marl/Warehouse-TinyA2-v3"
     try:
-        assert eid in register_aec_envs()
+        assert eid in register_envs()
         env = pettingzoo.make("aec", eid)
         assert env.unwrapped.scenario is scenario and env.possible_agents == ["amr_0", "amr_1"]
     finally:
@@ -548,7 +547,7 @@ def test_others_see_an_all_zero_mask_and_infos_are_flat_numbers_from_the_reset()
                 assert mask.any()
             else:
                 assert not mask.any()
-            np.testing.assert_array_equal(env.infos[other]["action_mask"], mask)
+            assert "action_mask" not in env.infos[other]  # in the observation only (obs_format="dict")
         for value in info.values():
             assert isinstance(value, (int, float, np.integer, np.floating)) or (
                 isinstance(value, np.ndarray) and value.dtype.kind in "iuf"
@@ -566,10 +565,13 @@ def test_obs_formats_for_box_only_wrappers_and_rllib(obs_format):
     env.reset(seed=1)
     obs = env.observe(env.agent_selection)
     assert env.observation_space("amr_0").contains(obs)
-    if obs_format == "box":
+    if obs_format == "box":  # the mask in infos, where the observation has none
         assert isinstance(obs, np.ndarray) and obs.shape == env.observation_space("amr_0").shape
+        mask = env.infos[env.agent_selection]["action_mask"]
+        assert mask.tolist() == (env.unwrapped.sim.assigned < 0).astype(int).tolist()
     else:
         assert set(obs) == {"observations", "action_mask"}
+        assert "action_mask" not in env.infos[env.agent_selection]
     api_test(env, num_cycles=50)
     with pytest.raises(ValueError, match="obs_format must be one of"):
         aec.env("S2A4", obs_format="flat")

@@ -9,31 +9,69 @@ path on and off (``WAREHOUSE_MARL_JIT``). Without numba these skip (the envs the
 
 from __future__ import annotations
 
+import dataclasses
 import pickle
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 from tests.strategies import SETTINGS, configs, examples, fits, seeds, warehouse_maps
 from tests.test_jit import end_state
-from warehouse_marl.core import InvalidDecision, Simulation, fork_count
+from tests.test_reference import RandomWaypoints, fast_policy
+from warehouse_marl.core import DispatchRequest, InvalidDecision, Simulation, TaskSet, fork_count
 from warehouse_marl.core.compiled import CompiledRun, StdContinuations
 from warehouse_marl.core.scenarios import get_scenario
 from warehouse_marl.core.seeds import seeds_for
 from warehouse_marl.envs.aec import env as aec_env
 from warehouse_marl.envs.parallel import parallel_env
 
-numba = pytest.importorskip("numba", reason="the compiled path needs numba (pip install warehouse-marl[fast])")
+numba = pytest.importorskip("numba", reason="the compiled engine needs numba")
+
+
+@pytest.fixture(scope="module")
+def monkeypatch_module():
+    """A monkeypatch for Hypothesis tests (a function-scoped fixture would be shared by their examples anyway)."""
+    with pytest.MonkeyPatch.context() as patch:
+        yield patch
+
+
+def assert_same_request(ours, theirs) -> None:
+    """Two requests equal field by field: values, dtypes, shapes, and every array read-only."""
+
+    def same(a, b, name):
+        if isinstance(a, np.ndarray):
+            assert isinstance(b, np.ndarray) and a.dtype == b.dtype and a.shape == b.shape, name
+            assert np.array_equal(a, b) and not a.flags.writeable, name
+        elif isinstance(a, TaskSet):
+            for field in dataclasses.fields(TaskSet):
+                same(getattr(a, field.name), getattr(b, field.name), f"{name}.{field.name}")
+        elif isinstance(a, tuple) and a and isinstance(a[0], np.ndarray):
+            assert len(a) == len(b), name
+            for k, (x, y) in enumerate(zip(a, b)):
+                same(x, y, f"{name}[{k}]")
+        elif name == "map":
+            assert a.sha256 == b.sha256
+        elif name == "route_table":
+            assert a.map.sha256 == b.map.sha256
+        else:
+            assert a == b and type(a) is type(b), name
+
+    for field in dataclasses.fields(DispatchRequest):
+        same(getattr(ours, field.name), getattr(theirs, field.name), field.name)
 
 
 def play_both(make, seed: int, check_features=None) -> tuple:
-    """Drive ``make()`` as a simulation and as a compiled run with the same random choices, checking each request."""
+    """Drive ``make()`` as a simulation and as a compiled run with the same random choices (a third of them with
+    random waypoints), checking each request, the compiled engine's read from its arrays included."""
     sim, run = make(), CompiledRun(make())
-    rng = np.random.default_rng(seed)
+    policy = RandomWaypoints()
+    policy.reset(np.random.default_rng(seed))
     while sim.request is not None:
         request = sim.request
         assert (run.requesting_amr, run.queue, run.time) == (request.amr, request.queue, request.time)
@@ -42,16 +80,67 @@ def play_both(make, seed: int, check_features=None) -> tuple:
         assert run.cells.tolist() == sim.cells.tolist()
         for amr in range(len(sim.state)):
             assert run.remaining_route(amr).tolist() == sim.remaining_route(amr).tolist()
+        assert_same_request(run.request, request)
         if check_features is not None:
             check_features(sim, run)
-        ids = np.flatnonzero(sim.assigned < 0)
-        task = int(ids[rng.integers(len(ids))])
-        sim.dispatch(task)
-        run.dispatch(task)
+        choice = policy(request)
+        try:
+            sim.dispatch(choice)
+        except InvalidDecision as exc:  # an unreachable waypoint: both engines refuse it alike, and go on
+            with pytest.raises(InvalidDecision) as raised:
+                run.dispatch(choice)
+            assert str(raised.value) == str(exc)
+            choice = int(choice.task)
+            sim.dispatch(choice)
+        run.dispatch(choice)
     assert run.done and run.requesting_amr is None and run.queue == ()
     built = run.simulation()
     assert _same_metrics(run.metrics(), built.metrics())  # read from the arrays, or from the built simulation
     return end_state(sim, sim.metrics()), end_state(built, run.metrics())
+
+
+def test_a_kept_request_stays_the_snapshot_of_its_boundary():
+    """A request still referenced when the run moves on keeps its own boundary's values (it is detached)."""
+    scenario = get_scenario("S2A4")
+    sim, run = scenario.simulation(5), CompiledRun(scenario.simulation(5))
+    kept = []
+    while sim.request is not None:
+        kept.append((run.request, sim.request))  # read nothing from the compiled one yet
+        task = sim.std_choice()
+        sim.dispatch(task)
+        run.dispatch(task)
+    assert len(kept) == 20
+    for ours, theirs in kept:
+        assert_same_request(ours, theirs)
+
+
+def test_the_compiled_request_pickles_as_a_plain_request():
+    run = CompiledRun(get_scenario("S1A2").simulation(3))
+    run.dispatch(run.std_choice())
+    copy = pickle.loads(pickle.dumps(run.request))
+    assert type(copy) is DispatchRequest
+    assert_same_request(run.request, copy)  # the copy's arrays are writable: pickle keeps no flags
+
+
+@settings(max_examples=examples(150), **SETTINGS)
+@given(warehouse_maps(), configs(), seeds, st.sampled_from(["std", "random"]))
+def test_run_on_both_engines(monkeypatch_module, wmap, config, seed, policy):
+    """``Simulation.run(policy)`` hands over to the compiled engine where it can: the same metrics, events and end
+    state as the Python engine, waypoints included; where it cannot (a disconnected floor), the Python engine runs."""
+    assume(fits(wmap, config))
+    try:
+        Simulation(wmap, config, seed)
+    except ValueError:
+        assume(False)
+    ends = []
+    for jit in ("0", "1"):
+        monkeypatch_module.setenv("WAREHOUSE_MARL_JIT", jit)
+        sim = Simulation(wmap, config, seed)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the one notice for a map the compiled engine cannot take
+            metrics = sim.run(fast_policy(policy))
+        ends.append(end_state(sim, metrics))
+    assert ends[0] == ends[1]
 
 
 def _same_metrics(a, b) -> bool:

@@ -20,7 +20,7 @@ from tests.reference.sim import ReferenceSim, reference_std
 from tests.strategies import SETTINGS, configs, examples, fits, seeds, warehouse_maps
 from tests.test_reference import assert_same
 from warehouse_marl.core import Simulation
-from warehouse_marl.core import sim as sim_module
+from warehouse_marl.core import kernel as kernel_module
 from warehouse_marl.core.scenarios import get_scenario
 from warehouse_marl.core.seeds import seeds_for
 from warehouse_marl.policies import ShortestTravelDistance
@@ -53,17 +53,17 @@ def run_std(make, jit: bool, monkeypatch) -> tuple:
 
 def test_the_switch(monkeypatch):
     monkeypatch.setenv("WAREHOUSE_MARL_JIT", "0")
-    assert not sim_module.jit_enabled() and sim_module.compiled_kernel() is None
+    assert not kernel_module.jit_enabled() and kernel_module.compiled_kernel() is None
     monkeypatch.setenv("WAREHOUSE_MARL_JIT", "1")
-    assert sim_module.jit_enabled() and sim_module.compiled_kernel() is not None
+    assert kernel_module.jit_enabled() and kernel_module.compiled_kernel() is not None
     monkeypatch.delenv("WAREHOUSE_MARL_JIT")
-    assert sim_module.jit_enabled()
+    assert kernel_module.jit_enabled()
 
 
 def test_the_compiled_path_runs_when_on(monkeypatch):
     """On: the kernel runs (a spy sees it); off: it does not."""
     monkeypatch.setenv("WAREHOUSE_MARL_JIT", "1")
-    kernel = sim_module.compiled_kernel()
+    kernel = kernel_module.compiled_kernel()
     calls = []
 
     class Spy:
@@ -74,7 +74,7 @@ def test_the_compiled_path_runs_when_on(monkeypatch):
             calls.append(1)
             return kernel.run(*args)
 
-    monkeypatch.setattr(sim_module, "_kernel", Spy())
+    monkeypatch.setattr(kernel_module, "_kernel", Spy())
     scenario = get_scenario("S2A4")
     seed = seeds_for("S2A4-v0", "dev", 1)[0]
     scenario.simulation(seed).run_std()
@@ -89,8 +89,8 @@ def test_without_numba_the_python_path_runs(monkeypatch):
     scenario = get_scenario("S1A2")
     seed = seeds_for("S1A2-v0", "dev", 1)[0]
     compiled = run_std(lambda: scenario.simulation(seed), True, monkeypatch)
-    monkeypatch.setattr(sim_module, "_kernel", False)
-    assert sim_module.compiled_kernel() is None
+    monkeypatch.setattr(kernel_module, "_kernel", False)
+    assert kernel_module.compiled_kernel() is None
     assert run_std(lambda: scenario.simulation(seed), True, monkeypatch) == compiled
 
 
@@ -183,9 +183,9 @@ def test_a_cold_cache_is_announced_before_compiling(monkeypatch):
     assert std_kernel.cache_is_warm() in (True, None)
     monkeypatch.setenv("WAREHOUSE_MARL_JIT", "1")
     for warm, warns in ((True, False), (None, False), (False, True)):
-        monkeypatch.setattr(sim_module, "_kernel", None)
+        monkeypatch.setattr(kernel_module, "_kernel", None)
         monkeypatch.setattr(std_kernel, "cache_is_warm", lambda warm=warm: warm)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            assert sim_module.compiled_kernel() is std_kernel
+            assert kernel_module.compiled_kernel() is std_kernel
         assert any("compiling the simulator's kernel" in str(w.message) for w in caught) == warns

@@ -74,7 +74,7 @@ def test_every_agent_acts_at_t0_and_the_others_can_only_wait():
         for agent in env.agents:
             mask = obs[agent]["action_mask"]
             assert mask.shape == (env.max_tasks + 1,) and mask.any()  # never all zero
-            np.testing.assert_array_equal(mask, infos[agent]["action_mask"])
+            assert "action_mask" not in infos[agent]  # the default obs_format has it in the observation only
             if infos[agent]["acting"]:
                 assert not mask[env.wait_action]
                 assert np.flatnonzero(mask).tolist() == np.flatnonzero(env.sim.assigned < 0).tolist()
@@ -124,7 +124,8 @@ def test_infos_are_flat_numbers_with_the_same_keys_and_the_metrics_at_the_end():
     env = parallel_env("S2A3")
     _, seen = play(env, lambda env, infos: std_actions(env), 1)
     keys = set(seen[0]["amr_0"])
-    assert {"time", "acting", "invalid_action", "action_mask", "metrics_makespan", "metrics_mft"} <= keys
+    assert {"time", "acting", "invalid_action", "metrics_makespan", "metrics_mft"} <= keys
+    assert "action_mask" not in keys  # in the observation (obs_format="box" puts it here)
     for infos in seen:
         for info in infos.values():
             assert set(info) == keys

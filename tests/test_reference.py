@@ -10,16 +10,26 @@ sometimes routes through 1..3 random waypoints.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from tests.reference.sim import ReferenceSim, reference_std
 from tests.strategies import SETTINGS, configs, examples, fits, seeds, warehouse_maps
 from warehouse_marl.core import Decision, Simulation
-from warehouse_marl.core import sim as sim_module
+from warehouse_marl.core import contacts as contacts_module
 from warehouse_marl.policies import ShortestTravelDistance
 
 policy_names = st.sampled_from(["std", "random"])
+
+
+@pytest.fixture(autouse=True, scope="module")
+def python_engine():
+    """These tests check the Python engine against the reference: ``Simulation.run`` must not hand over to the
+    compiled one (tests/test_compiled.py checks that the two engines agree)."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("WAREHOUSE_MARL_JIT", "0")
+        yield
 
 
 # --------------------------------------------------------------------------- policies
@@ -109,13 +119,13 @@ def test_boundary_by_boundary_matches_reference(wmap, config, seed, policy):
 def test_sweep_matches_reference(wmap, config, seed, policy):
     """The sweep over AMR squares (used for large fleets) gives the reference's events on every fleet size."""
     assume(fits(wmap, config) and config.num_amrs >= 2)
-    saved = sim_module._SWEEP_FROM
-    sim_module._SWEEP_FROM = 0
+    saved = contacts_module.SWEEP_FROM
+    contacts_module.SWEEP_FROM = 0
     try:
         sim = Simulation(wmap, config, seed)
         m = sim.run(fast_policy(policy))
     finally:
-        sim_module._SWEEP_FROM = saved
+        contacts_module.SWEEP_FROM = saved
     ref = ReferenceSim(wmap, config, seed).run(reference_policy(policy))
     assert_same(sim, m, ref)
 

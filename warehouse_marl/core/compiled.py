@@ -15,25 +15,160 @@ It runs where :meth:`CompiledRun.supports` says so: numba installed, the compile
 
 from __future__ import annotations
 
+import dataclasses
+import weakref
+
 import numpy as np
 
-from warehouse_marl.core.sim import InvalidDecision, Metrics, Simulation, compiled_kernel, count_fork
+from warehouse_marl.core.forks import count_fork
+from warehouse_marl.core.kernel import compiled_kernel, kernel_state, load_kernel_state
+from warehouse_marl.core.request import DispatchRequest
+from warehouse_marl.core.sim import Simulation
+from warehouse_marl.core.types import AmrState, Decision, InvalidDecision, Metrics, TaskSet, frozen, validate_decision
 
 
-def _unassigned_task(task, assigned: np.ndarray, where: str = "") -> int:
-    """``task`` as an int if it is an unassigned task id; else :class:`InvalidDecision` (``where`` prefixes it)."""
-    if isinstance(task, (bool, np.bool_)) or not isinstance(task, (int, np.integer)):
-        raise InvalidDecision(f"{where}expected a task id (int), got {task!r}")
-    task = int(task)
-    if not 0 <= task < len(assigned) or assigned[task] >= 0:
-        raise InvalidDecision(f"{where}task {task} is not unassigned (unassigned: {np.flatnonzero(assigned < 0).tolist()})")
-    return task
+def _unassigned_task(task, assigned: np.ndarray) -> int:
+    """``task`` as an int if it is an unassigned task id; else :class:`InvalidDecision`."""
+    if isinstance(task, Decision):
+        raise InvalidDecision(f"continuation: expected a task id (int), got {task!r}")
+    return validate_decision(task, assigned, None, "continuation")[0]
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:
     view = array.view()
     view.setflags(write=False)
     return view
+
+
+class _field:
+    """A :class:`KernelRequest` field computed on its first read and then kept in the instance (like
+    ``functools.cached_property``, without its per-read lock on Python 3.11: a request is read in one thread)."""
+
+    def __init__(self, compute):
+        self.compute, self.__doc__ = compute, compute.__doc__
+
+    def __set_name__(self, owner, name: str) -> None:
+        self.name = name
+
+    def __get__(self, request, owner=None):
+        if request is None:
+            return self
+        value = request.__dict__[self.name] = self.compute(request)
+        return value
+
+
+class KernelRequest(DispatchRequest):
+    """A :class:`DispatchRequest` read from the compiled engine's arrays, each field on its first read.
+
+    Equal, field by field, to the request the Python engine builds at the same boundary (tested), but a policy
+    that reads two fields pays for two: STD reads the tasks and the requester's cell, not the routes, timers
+    and contacts. Until the replication moves on it reads the live arrays; :class:`CompiledRun` gives it a
+    copy of them before it dispatches, if the request is still referenced then (so a kept request stays the
+    snapshot of its boundary). It pickles as a plain :class:`DispatchRequest`.
+    """
+
+    def __init__(self, run: CompiledRun):  # noqa: D107  (not the dataclass's constructor: nothing is built yet)
+        state, k = run._state, run._k
+        put = object.__setattr__
+        put(self, "_source", state)
+        put(self, "_run_tasks", run._task_rows)
+        put(self, "time", int(state.p[k.P_SUBSTEP]) // int(state.p[k.P_SPEED]))
+        put(self, "amr", int(state.queue[0]))
+        for name in ("map", "route_table", "config", "seed"):
+            put(self, name, getattr(run, name))
+        put(self, "all_tasks", run.tasks)
+
+    def _detach(self) -> None:
+        """Read from here on a copy of the arrays as they are now (before the replication moves on)."""
+        object.__setattr__(self, "_source", self._source.copy())
+
+    def __reduce__(self):
+        values = [getattr(self, field.name) for field in dataclasses.fields(DispatchRequest)]
+        return DispatchRequest, tuple(values)
+
+    def _row(self, row: int, dtype) -> np.ndarray:
+        return frozen(self._source.a[row].astype(dtype))
+
+    @_field
+    def cells(self) -> np.ndarray:
+        return self._row(self._source.kernel.CELL, np.int32)
+
+    @_field
+    def positions(self) -> np.ndarray:
+        return frozen(np.stack(np.divmod(self.cells, self.map.shape[1]), axis=1))
+
+    @_field
+    def states(self) -> np.ndarray:
+        return self._row(self._source.kernel.STATE, np.int8)
+
+    @_field
+    def held(self) -> np.ndarray:
+        return frozen(self.hold_until > self.time)
+
+    @_field
+    def routes(self) -> tuple[np.ndarray, ...]:
+        state, k, width = self._source, self._source.kernel, self.map.shape[1]
+        out = []
+        for i in range(state.a.shape[1]):
+            cells = state.routes[i, state.a[k.IDX, i] : state.a[k.LENGTH, i]]
+            out.append(frozen(np.stack(np.divmod(cells, width), axis=1).astype(np.int32)))
+        return tuple(out)
+
+    @_field
+    def tasks(self) -> TaskSet:
+        rows = frozen(self._run_tasks[np.flatnonzero(self._source.assigned < 0)])
+        ids = rows[:, 0]
+        return TaskSet(ids, frozen(self.all_tasks.kinds[ids]), rows[:, 1], rows[:, 2], rows[:, 3:5], rows[:, 5:7])
+
+    @_field
+    def hold_until(self) -> np.ndarray:
+        return self._row(self._source.kernel.HOLD, np.int64)
+
+    @_field
+    def handling_until(self) -> np.ndarray:
+        return self._row(self._source.kernel.HANDLE, np.int64)
+
+    @_field
+    def task_of(self) -> np.ndarray:
+        return self._row(self._source.kernel.TASK, np.int32)
+
+    @_field
+    def parked_at(self) -> np.ndarray:
+        return self._row(self._source.kernel.PARKED, np.int64)
+
+    @_field
+    def amr_distance(self) -> np.ndarray:
+        return self._row(self._source.kernel.MOVED, np.int64)
+
+    @_field
+    def amr_hold_steps(self) -> np.ndarray:
+        return self._row(self._source.kernel.HELD, np.int64)
+
+    @_field
+    def assigned(self) -> np.ndarray:
+        return frozen(self._source.assigned.astype(np.int32))
+
+    @_field
+    def delivery_times(self) -> np.ndarray:
+        return frozen(self._source.delivery.copy())
+
+    @_field
+    def in_contact(self) -> np.ndarray:
+        close = self._source.close
+        return frozen(close[np.triu_indices(close.shape[0], 1)])
+
+    @_field
+    def queue(self) -> tuple[int, ...]:
+        state = self._source
+        return tuple(state.queue[: state.p[state.kernel.P_QUEUE_LEN]].tolist())
+
+    @_field
+    def traffic(self) -> int:
+        return int(self._source.p[self._source.kernel.P_TRAFFIC])
+
+    @_field
+    def contacts(self) -> int:
+        return int(self._source.p[self._source.kernel.P_CONTACTS])
 
 
 class CompiledRun:
@@ -61,12 +196,16 @@ class CompiledRun:
                              "task location in it and a pending request (CompiledRun.supports)")
         self._k = kernel = compiled_kernel()
         self._base = sim
-        self._state = state = sim._kernel_state(kernel)
+        self._state = state = kernel_state(sim, kernel)
         state.p[kernel.P_STATUS] = kernel.STATUS_REQUEST
         self._p = state.p
         self._sim: Simulation | None = None  # the state as a Simulation, once built and while it is current
         self.tasks, self.map, self.config = sim.tasks, sim.map, sim.config
-        self.route_table, self.seed = sim.route_table, sim.seed
+        self.route_table, self.seed, self.policy_seed = sim.route_table, sim.seed, sim.policy_seed
+        tk = sim.tasks  # (M, 7) int32: id, pickup and dropoff cell, pickup and dropoff (row, col), for requests
+        self._task_rows = frozen(np.column_stack([tk.ids, tk.pickup_cells, tk.dropoff_cells, tk.pickups,
+                                                  tk.dropoffs]).astype(np.int32))
+        self._issued = None  # a weak reference to the last request handed out
         self._views()
         self._speed = int(state.p[kernel.P_SPEED])
         self._std_args = (state.a, state.assigned, sim.tasks.pickup_cells, sim.route_table.target_index,
@@ -84,11 +223,12 @@ class CompiledRun:
 
     def __getstate__(self) -> dict:
         """Pickle without the kernel module and the views (:meth:`__setstate__` brings both back)."""
-        return {name: value for name, value in self.__dict__.items() if name != "_k" and name not in self._VIEWS}
+        skip = ("_k", "_issued", *self._VIEWS)
+        return {name: value for name, value in self.__dict__.items() if name not in skip}
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
-        self._k = self._state.kernel
+        self._k, self._issued = self._state.kernel, None
         self._views()
 
     @staticmethod
@@ -98,7 +238,12 @@ class CompiledRun:
         table = sim.route_table
         if sim.requesting_amr is None or not table.dense or not table.connected or compiled_kernel() is None:
             return False
-        index = table.target_index
+        return CompiledRun.task_cells_supported(sim)
+
+    @staticmethod
+    def task_cells_supported(sim: Simulation) -> bool:
+        """Whether every task's pickup and drop-off is a target of ``sim``'s dense route table."""
+        index = sim.route_table.target_index
         return bool((index[sim.tasks.pickup_cells] >= 0).all() and (index[sim.tasks.dropoff_cells] >= 0).all())
 
     # ----------------------------------------------------------------- what the envs read
@@ -157,20 +302,52 @@ class CompiledRun:
         return int(self._k.std_choice(self._state.queue[0], *self._std_args))
 
     # ----------------------------------------------------------------- acting
-    def dispatch(self, task: int) -> None:
-        """Dispatch ``task`` (an unassigned task id) to the pending request and run to the next one, or the end.
+    def dispatch(self, decision: int | Decision) -> None:
+        """Apply a choice for the pending request and run to the next request, or the end.
+
+        Args:
+            decision: A task id, or a :class:`~warehouse_marl.core.types.Decision` whose waypoints route the AMR
+                to the pickup (checked and routed as :meth:`Simulation.dispatch` does).
 
         Raises:
-            InvalidDecision: ``task`` is not an unassigned task id (nothing changes).
+            InvalidDecision: Not an unassigned task id, or waypoints that are not passable ``(row, col)`` cells
+                reachable in order (nothing changes).
         """
         amr = self.requesting_amr
         if amr is None:
             raise RuntimeError("no dispatch request is pending")
-        task = _unassigned_task(task, self.assigned, f"t={self.time}, amr_{amr}: ")
-        self._sim = None
+        task, waypoints = validate_decision(decision, self.assigned, self.map, f"t={self.time}, amr_{amr}")
+        cells = None
+        if waypoints:
+            table, here = self.route_table, int(self._state.a[self._k.CELL, amr])
+            try:
+                cells = table.route_via(here, waypoints, int(self.tasks.pickup_cells[task]))
+            except ValueError as exc:  # a waypoint in a pocket the AMR cannot reach
+                raise InvalidDecision(f"t={self.time}, amr_{amr}: waypoints {decision.waypoints!r}: {exc}") from None
+        issued = self._issued() if self._issued is not None else None
+        if issued is not None:  # someone kept the request: it keeps this boundary's arrays
+            issued._detach()
+        self._issued = self._sim = None
+        if cells:  # the kernel's dispatch, with the policy's route instead of the shortest one
+            self._assign_route(amr, task, np.asarray(cells, np.int64))
+            self._views()  # the route array may have grown
+            task = -1
         self._state.run(task, stop=True)
         if self._state.status == self._k.STATUS_FALLBACK:  # supports() rules it out
             raise RuntimeError("the compiled kernel found a goal outside the route table")
+
+    def _assign_route(self, amr: int, task: int, cells: np.ndarray) -> None:
+        """The kernel's ``_assign`` for a route given as cells (never empty: an empty one is the shortest route)."""
+        state, k = self._state, self._k
+        p, queue = state.p, state.queue
+        length = int(p[k.P_QUEUE_LEN])
+        queue[: length - 1] = queue[1:length]
+        p[k.P_QUEUE_LEN] = length - 1
+        state.assigned[task] = amr
+        p[k.P_UNASSIGNED] -= 1
+        state.a[k.TASK, amr] = task
+        state.a[k.STATE, amr] = int(AmrState.TO_PICKUP)
+        state.set_route(amr, cells)
 
     # ----------------------------------------------------------------- the full simulation, on demand
     def simulation(self) -> Simulation:
@@ -180,14 +357,24 @@ class CompiledRun:
         """
         if self._sim is None:
             sim = self._base._copy()
-            sim._load_kernel_state(self._state)
+            load_kernel_state(sim, self._state)
             self._sim = sim
         return self._sim
 
+    def load_into(self, sim: Simulation) -> None:
+        """Write the replication's state now into ``sim``, the simulation this run started from."""
+        load_kernel_state(sim, self._state)
+
     @property
-    def request(self):
-        """The pending :class:`~warehouse_marl.core.sim.DispatchRequest` (built from :meth:`simulation`), or ``None``."""
-        return self.simulation().request
+    def request(self) -> DispatchRequest | None:
+        """The pending request (a :class:`KernelRequest`, read from the arrays on demand), or ``None``."""
+        if self.requesting_amr is None:
+            return None
+        request = self._issued() if self._issued is not None else None
+        if request is None:
+            request = KernelRequest(self)
+            self._issued = weakref.ref(request)
+        return request
 
     def metrics(self) -> Metrics:
         """The replication's metrics (final once :attr:`done`), read from the arrays."""
@@ -215,7 +402,7 @@ class StdContinuations:
 
     def _take(self, sim: Simulation) -> None:
         kernel = compiled_kernel()
-        self._state = sim._kernel_state(kernel)
+        self._state = kernel_state(sim, kernel)
         self._state.p[kernel.P_STATUS] = kernel.STATUS_REQUEST
         self._assigned = sim.assigned.copy()
 
@@ -258,4 +445,4 @@ class StdContinuations:
         return state.metrics()
 
 
-__all__ = ["CompiledRun", "StdContinuations"]
+__all__ = ["CompiledRun", "KernelRequest", "StdContinuations"]

@@ -1,4 +1,4 @@
-"""Writing result files whole or not at all (the leaderboard's entries and tables, the shipped bounds)."""
+"""Writing files whole or not at all (leaderboard entries and tables, the shipped bounds, model checkpoints)."""
 
 from __future__ import annotations
 

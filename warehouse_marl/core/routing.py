@@ -338,3 +338,14 @@ class RouteTable:
                 cells.extend(self.route(here, cell))
             here = cell
         return cells
+
+
+_ROUTE_TABLES: dict[str, RouteTable] = {}
+
+
+def route_table(wmap: WarehouseMap) -> RouteTable:
+    """The process-wide cached :class:`RouteTable` of a map (keyed by its sha256)."""
+    table = _ROUTE_TABLES.get(wmap.sha256)
+    if table is None:
+        table = _ROUTE_TABLES[wmap.sha256] = RouteTable(wmap)
+    return table

@@ -15,13 +15,15 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import os
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
 from warehouse_marl.core.config import SimConfig, TrafficRules
 from warehouse_marl.core.grid import MapError, WarehouseMap, load_map
-from warehouse_marl.core.sim import Metrics, Simulation
+from warehouse_marl.core.sim import Simulation
+from warehouse_marl.core.types import Metrics
 
 # The v0 traffic rules, ours, chosen by calibration against the paper's Tables 2-5 (docs/calibration.md):
 # a contact between two travelling AMRs holds both 15 steps; a contact with an AMR that is loading, unloading
@@ -51,6 +53,9 @@ def maps_dir() -> Path:
     if packaged.is_dir():
         return packaged
     return Path(__file__).resolve().parent.parent.parent / "maps"
+
+
+_MAPS: dict[tuple[str, str | None, str], WarehouseMap] = {}  # (map_path, sha256, cwd): a scenario's map, loaded
 
 
 @functools.lru_cache(maxsize=32)
@@ -107,7 +112,11 @@ class Scenario:
 
     def load_map(self) -> WarehouseMap:
         """The scenario's map (cached per process), checked against ``map_sha256``."""
-        return _load_cached(str(self.resolved_map_path()), self.map_sha256)
+        key = (self.map_path, self.map_sha256, os.getcwd())  # a relative map path depends on the folder
+        wmap = _MAPS.get(key)
+        if wmap is None:
+            wmap = _MAPS[key] = _load_cached(str(self.resolved_map_path()), self.map_sha256)
+        return wmap
 
     def simulation(self, seed: int) -> Simulation:
         """A fresh replication with this seed."""

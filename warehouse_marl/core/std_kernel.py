@@ -1,7 +1,7 @@
 """The simulation's compiled kernel (numba): :meth:`Simulation.run_std <warehouse_marl.core.sim.Simulation.run_std>` and
 the envs' :class:`~warehouse_marl.core.compiled.CompiledRun`.
 
-Imported only on first use, by :func:`warehouse_marl.core.sim.compiled_kernel` (so ``import warehouse_marl.core``
+Imported only on first use, by :func:`warehouse_marl.core.kernel.compiled_kernel` (so ``import warehouse_marl.core``
 never imports numba); importing this module raises ``ImportError`` where numba is not installed, and the
 simulator then runs its pure-Python path, with the same results.
 
@@ -28,6 +28,8 @@ import math
 import numba
 import numpy as np
 
+from warehouse_marl.core.types import CONTACT_MODES, AmrState
+
 # Rows of the per-AMR state array (int64, (AMR_ROWS, n)).
 CELL, STATE, TASK, IDX, HANDLE, HOLD, PARKED, MOVED, HELD, LENGTH, NEW_ROUTE = range(11)
 AMR_ROWS = 11
@@ -36,17 +38,19 @@ AMR_ROWS = 11
  P_PARKED_MODE, P_UNIT_AMR, P_WIDTH, P_TRAFFIC, P_CONTACTS, P_DELIVERED, P_UNASSIGNED, P_QUEUE_LEN, P_DONE,
  P_TRUNCATED, P_STATUS, P_STOP) = range(21)
 NUM_PARAMS = 21
-MODES = ("hold", "count", "ignore")  # contact mode codes 0, 1, 2
+MODES = CONTACT_MODES  # contact mode codes: their index
 STATUS_DONE = 0  # the replication ended (delivered or truncated)
 STATUS_FALLBACK = 1  # a goal outside the dense table, or unreachable: the caller runs the Python path instead
 STATUS_REQUEST = 2  # stopped at a dispatch request (``P_STOP``): ``queue[0]`` asks, at boundary ``P_SUBSTEP / speed``
 
-_IDLE, _TO_PICKUP, _LOADING, _CARRYING, _UNLOADING, _PARKED = range(6)  # AmrState values
+# AmrState values, as module constants (numba compiles globals in as constants)
+_IDLE, _TO_PICKUP, _LOADING, _CARRYING, _UNLOADING, _PARKED = (int(s) for s in (
+    AmrState.IDLE, AmrState.TO_PICKUP, AmrState.LOADING, AmrState.CARRYING, AmrState.UNLOADING, AmrState.PARKED))
 
 
 COMPILE_NOTICE = ("warehouse_marl: compiling the simulator's kernel with numba (once after an install or an upgrade: "
                   "about 15-30 s; cached afterwards). WAREHOUSE_MARL_JIT=0 runs the pure-Python simulator instead.")
-"""The warning :func:`warehouse_marl.core.sim.compiled_kernel` gives when :func:`cache_is_warm` is False."""
+"""The warning :func:`warehouse_marl.core.kernel.compiled_kernel` gives when :func:`cache_is_warm` is False."""
 
 
 def cache_is_warm() -> bool | None:

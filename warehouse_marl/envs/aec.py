@@ -4,13 +4,13 @@ Each AMR is an agent that acts only when it is idle and asks for a dispatch; the
 env is a thin layer over :class:`warehouse_marl.core.Simulation`, which does all
 of the simulating. ``env(...)`` is the env wrapped in PettingZoo's
 ``OrderEnforcingWrapper`` (clear errors for calls out of order), ``raw_env``
-the bare class. Importing this module registers
+the bare class. ``import warehouse_marl`` registers
 ``warehouse_marl/Warehouse-<scenario id>`` (e.g. ``warehouse_marl/Warehouse-S2A4-v0``)
 in PettingZoo's registry for every registered scenario
 (:mod:`warehouse_marl.envs.registration`); the observations are built by :mod:`warehouse_marl.envs.aec_obs`::
 
     import pettingzoo
-    import warehouse_marl.envs  # registers the envs
+    import warehouse_marl  # registers the envs
 
     env = pettingzoo.make("aec", "warehouse_marl/Warehouse-S2A4-v0")
     env.reset(seed=7)
@@ -22,14 +22,13 @@ in PettingZoo's registry for every registered scenario
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pettingzoo
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
-from warehouse_marl.core.scenarios import Scenario, scenario_ids
+from warehouse_marl.core.scenarios import Scenario
 from warehouse_marl.core.seeds import TRAINING_SEED_BASE
 from warehouse_marl.envs.aec_obs import (  # noqa: F401  the feature names are part of this module's API
     AMR_FEATURES,
@@ -39,7 +38,7 @@ from warehouse_marl.envs.aec_obs import (  # noqa: F401  the feature names are p
     TIME_SCALE,
 )
 from warehouse_marl.envs.multiagent import OBS_TYPES, RENDER_MODES, REWARD_TYPES, WarehouseBase
-from warehouse_marl.envs.registration import ENV_NAMESPACE, aec_env_id, register_envs
+from warehouse_marl.envs.registration import ENV_NAMESPACE
 
 
 class WarehouseAecEnv(WarehouseBase, pettingzoo.AECEnv):
@@ -80,8 +79,8 @@ class WarehouseAecEnv(WarehouseBase, pettingzoo.AECEnv):
     A dict ``{"observation": ..., "action_mask": Box(0, 1, (max_tasks,), int8)}``,
     the same space for every agent, always from the observing AMR's view. The
     mask is the unassigned tasks for the agent whose turn it is and all zero for
-    the others (PettingZoo's convention); it is also in ``infos[agent]["action_mask"]``.
-    ``obs_format="box"``: the observation alone (the mask only in ``infos``), for
+    the others (PettingZoo's convention).
+    ``obs_format="box"``: the observation alone (the mask in ``infos[agent]["action_mask"]``), for
     wrappers that take a Box (SuperSuit, PettingZoo's ``FrameStack``...);
     ``obs_format="rllib"``: the keys ``"observations"`` and ``"action_mask"``.
 
@@ -161,7 +160,8 @@ class WarehouseAecEnv(WarehouseBase, pettingzoo.AECEnv):
     that AMR's last decision, or since t = 0 before its first), ``task`` (the
     task dispatched at its last decision, -1 before it), ``decisions`` (its
     decision count), ``invalid_action`` (whether its last action was invalid),
-    ``action_mask`` (as in the observation) and ``metrics_<name>`` for each of
+    ``action_mask`` (with ``obs_format="box"`` only, where the observation has no mask) and
+    ``metrics_<name>`` for each of
     :data:`~warehouse_marl.envs.multiagent.METRICS` (the replication's
     ``makespan``, ``mft``, ``distance``, ``traffic``, ``contacts``,
     ``delivered``, ``truncated`` and ``fallbacks``: invalid actions replaced by
@@ -200,7 +200,8 @@ class WarehouseAecEnv(WarehouseBase, pettingzoo.AECEnv):
       numbers unchanged): flat ``metrics_<name>`` infos instead of a nested
       ``metrics`` dict at the end, ``action_mask`` in ``infos``, all-zero masks
       for agents whose turn it is not, ``obs_format``. After 0.1.0 (same id, same numbers): with numba,
-      the replication runs compiled (``CompiledRun``) and ``sim`` is a snapshot built when read.
+      the replication runs compiled (``CompiledRun``) and ``sim`` is a snapshot built when read; the mask
+      in ``infos`` with ``obs_format="box"`` only.
     """
 
     metadata = {
@@ -209,27 +210,6 @@ class WarehouseAecEnv(WarehouseBase, pettingzoo.AECEnv):
         "render_fps": 4,
         "is_parallelizable": False,
     }
-
-    def __init__(
-        self,
-        scenario: str | Scenario | None = None,
-        render_mode: str | None = None,
-        obs_type: str = "features",
-        reward: str = "flow_time",
-        *,
-        map_path: str | Path | None = None,
-        num_amrs: int | None = None,
-        max_steps: int | None = None,
-        max_tasks: int | None = None,
-        reward_scale: float | None = None,
-        invalid_action_penalty: float = 1.0,
-        render_scale: int = 4,
-        obs_format: str = "dict",
-    ):
-        pettingzoo.AECEnv.__init__(self)
-        self._setup(scenario, render_mode, obs_type, reward, obs_format=obs_format, map_path=map_path,
-                    num_amrs=num_amrs, max_steps=max_steps, max_tasks=max_tasks, reward_scale=reward_scale,
-                    invalid_action_penalty=invalid_action_penalty, render_scale=render_scale, extra_actions=0)
 
     # ----------------------------------------------------------------- PettingZoo API
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> None:
@@ -327,9 +307,10 @@ class WarehouseAecEnv(WarehouseBase, pettingzoo.AECEnv):
                 "task": self._last_task[i],
                 "decisions": self._decisions[i],
                 "invalid_action": self._invalid[i],
-                "action_mask": self._mask_of(agent),
                 **metrics,
             }
+            if self.mask_in_infos:
+                infos[agent]["action_mask"] = self._mask_of(agent)
         self.infos = infos
 
 
@@ -400,20 +381,8 @@ def env(
     )
 
 
-def env_id(scenario_id: str) -> str:
-    """Deprecated alias of :func:`warehouse_marl.envs.registration.aec_env_id`; kept for one release."""
-    return aec_env_id(scenario_id)
-
-
-def register_aec_envs() -> list[str]:
-    """Deprecated: :func:`warehouse_marl.envs.registration.register_envs` registers every id; this returns the AEC
-    ids, as before. Kept for one release."""
-    register_envs()
-    return [aec_env_id(sid) for sid in scenario_ids()]
-
-
 __all__ = [
     "AMR_FEATURES", "ENV_NAMESPACE", "GLOBAL_FEATURES", "IMAGE_CHANNELS", "OBS_TYPES", "RENDER_MODES",
     "REWARD_TYPES", "TASK_FEATURES", "TIME_SCALE", "TRAINING_SEED_BASE", "OrderEnforcing", "WarehouseAecEnv", "env",
-    "env_id", "raw_env", "register_aec_envs",
+    "raw_env",
 ]

@@ -1,7 +1,7 @@
 """The paper's dispatching-agent view as a Gymnasium env (paper section 3.1-3.2).
 
 ``gymnasium.make("warehouse_marl/Dispatch-S2A3-v0")`` (also ``-S1A2-v0`` and ``-S2A4-v0``: one per paper
-scenario) after ``import warehouse_marl.envs``; :class:`DispatchEnv` for custom maps, fleets and options. The
+scenario) after ``import warehouse_marl``; :class:`DispatchEnv` for custom maps, fleets and options. The
 rules are in the class docstring.
 
 A thin adapter: the rules of a step are :class:`~warehouse_marl.core.dispatch_episode.DispatchEpisode` (numpy,
@@ -219,7 +219,7 @@ class DispatchEnv(gym.Env):
 
     ```python
     import gymnasium as gym
-    import warehouse_marl.envs  # registers the ids
+    import warehouse_marl  # registers the ids
     env = gym.make("warehouse_marl/Dispatch-S2A3-v0", view="egocentric", mode="des")
     ```
 

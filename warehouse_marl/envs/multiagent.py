@@ -3,8 +3,10 @@
 :class:`WarehouseBase` holds the scenario and the validated options, builds the observation and action spaces,
 starts seeded replications, encodes observations (:mod:`.aec_obs`) in the chosen format, prices the time that
 passes (the reward's cost), replaces an invalid action by STD, and keeps the flat ``infos`` conventions the
-libraries rely on (numeric values only, every key present from the reset, the action mask in
-``infos[agent]["action_mask"]`` too). It is not an env by itself.
+libraries rely on (numeric values only, every key present from the reset; the action mask in
+``infos[agent]["action_mask"]`` only with ``obs_format="box"``, where the observation has none: a second copy
+breaks wrappers that check infos against the observation's spec, TorchRL's among them). It is not an env by
+itself.
 """
 
 from __future__ import annotations
@@ -17,8 +19,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from warehouse_marl.core import DispatchRequest, Simulation, route_table
-from warehouse_marl.core.compiled import CompiledRun
+from warehouse_marl.core import DispatchRequest, Replication, Simulation, open_replication, route_table
 from warehouse_marl.core.scenarios import Scenario, custom_scenario, get_scenario
 from warehouse_marl.core.seeds import TRAINING_SEED_BASE
 from warehouse_marl.envs.aec_obs import FeatureEncoder, ImageEncoder
@@ -67,28 +68,33 @@ def resolve_scenario(scenario, map_path, num_amrs) -> Scenario:
 
 
 class WarehouseBase:
-    """The shared part of the multi-agent envs (module docstring); the envs' docstrings document the arguments.
+    """The shared part of the multi-agent envs (module docstring), and their one constructor; the envs'
+    docstrings document the arguments.
 
-    Args:
-        num_actions: Actions per agent: ``max_tasks`` (AEC) or ``max_tasks + 1`` (Parallel: the last is "wait").
+    Attributes:
+        num_actions: Actions per agent: ``max_tasks`` plus the env's ``EXTRA_ACTIONS`` (AEC: none; Parallel:
+            one, the last action, "wait").
+        mask_in_infos: Whether ``infos[agent]`` carries ``"action_mask"`` (``obs_format="box"`` only).
     """
 
-    def _setup(
+    EXTRA_ACTIONS = 0
+    """Actions beyond the ``max_tasks`` task slots (a subclass sets it)."""
+
+    def __init__(
         self,
-        scenario: str | Scenario | None,
-        render_mode: str | None,
-        obs_type: str,
-        reward: str,
+        scenario: str | Scenario | None = None,
+        render_mode: str | None = None,
+        obs_type: str = "features",
+        reward: str = "flow_time",
         *,
-        obs_format: str,
-        map_path: str | Path | None,
-        num_amrs: int | None,
-        max_steps: int | None,
-        max_tasks: int | None,
-        reward_scale: float | None,
-        invalid_action_penalty: float,
-        render_scale: int,
-        extra_actions: int,
+        map_path: str | Path | None = None,
+        num_amrs: int | None = None,
+        max_steps: int | None = None,
+        max_tasks: int | None = None,
+        reward_scale: float | None = None,
+        invalid_action_penalty: float = 1.0,
+        render_scale: int = 4,
+        obs_format: str = "dict",
     ) -> None:
         self.scenario = resolve_scenario(scenario, map_path, num_amrs)
         if max_steps is not None:
@@ -128,13 +134,15 @@ class WarehouseBase:
         self.obs_format = obs_format
         self.reward_type = reward
         self.max_tasks = int(max_tasks)
-        self.num_actions = self.max_tasks + extra_actions
+        self.num_actions = self.max_tasks + self.EXTRA_ACTIONS
+        self.mask_in_infos = obs_format == "box"
         self.reward_scale = float(reward_scale)
         self.invalid_action_penalty = float(penalty)
         self.num_amrs = config.num_amrs
         self.map = self.scenario.load_map()
         self.routes = route_table(self.map)
         self.possible_agents = [f"amr_{i}" for i in range(self.num_amrs)]
+        self.agents: list[str] = []  # until the first reset
         self._index = {agent: i for i, agent in enumerate(self.possible_agents)}
         self._features = FeatureEncoder(self.map, config, self.routes, self.max_tasks)
         self._images = ImageEncoder(self.map, self.num_amrs)
@@ -143,7 +151,7 @@ class WarehouseBase:
         self.action_spaces = {agent: gymnasium.spaces.Discrete(self.num_actions) for agent in self.possible_agents}
         self._rng: np.random.Generator | None = None
         self._canvas = self._viewer = None
-        self._run: Simulation | CompiledRun | None = None  # what advances the replication (see ``sim``)
+        self._run: Replication | None = None  # what advances the replication (see ``sim``)
         self.replication_seed: int | None = None  # the seed of the current replication
         self._fallbacks = 0
 
@@ -176,8 +184,7 @@ class WarehouseBase:
         ``WAREHOUSE_MARL_JIT=0``, the paper's maps) the env advances the kernel's arrays, and this is a snapshot
         built when first read after a step; otherwise it is the live simulation. Both hold the same state.
         """
-        run = self._run
-        return run.simulation() if isinstance(run, CompiledRun) else run
+        return None if self._run is None else self._run.simulation()
 
     @property
     def request(self) -> DispatchRequest | None:
@@ -258,7 +265,7 @@ class WarehouseBase:
             raise RuntimeError(f"replication {seed} ended before its first dispatch request")
         self._features.begin(sim)
         self._fallbacks = 0
-        run = self._run = CompiledRun(sim) if CompiledRun.supports(sim) else sim
+        run = self._run = open_replication(sim)
         return run
 
     def _task_mask(self) -> np.ndarray:

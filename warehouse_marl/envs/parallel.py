@@ -8,15 +8,14 @@ MAPPO implementations and SuperSuit's vector envs take. Same simulation, observa
     env = warehouse_marl.parallel_env(scenario="S2A4")
     observations, infos = env.reset(seed=7)
     while env.agents:
-        actions = {a: env.action_space(a).sample(infos[a]["action_mask"]) for a in env.agents}
+        actions = {a: env.action_space(a).sample(observations[a]["action_mask"]) for a in env.agents}
         observations, rewards, terminations, truncations, infos = env.step(actions)
 
-``pettingzoo.make("parallel", "warehouse_marl/Warehouse-S2A4-v0")`` after ``import warehouse_marl.envs``.
+``pettingzoo.make("parallel", "warehouse_marl/Warehouse-S2A4-v0")`` after ``import warehouse_marl``.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -77,8 +76,8 @@ class WarehouseParallelEnv(WarehouseBase, pettingzoo.ParallelEnv):
 
     ``infos[agent]`` holds numbers only, the same keys from the reset on: ``time``, ``acting`` (1 if the agent
     acts at this epoch), ``elapsed`` (time since its last decision), ``task`` (its last task, -1 before any),
-    ``decisions``, ``invalid_action``, ``clash``, ``action_mask`` and ``metrics_<name>`` (-1.0 until the end, as
-    in the AEC env). After the last step every mask is all zero (there is nothing left to choose).
+    ``decisions``, ``invalid_action``, ``clash``, ``action_mask`` (with ``obs_format="box"`` only) and
+    ``metrics_<name>`` (-1.0 until the end, as in the AEC env). After the last step every mask is all zero (there is nothing left to choose).
 
     ## Arguments
 
@@ -98,28 +97,13 @@ class WarehouseParallelEnv(WarehouseBase, pettingzoo.ParallelEnv):
         "is_parallelizable": True,
     }
 
-    def __init__(
-        self,
-        scenario: str | Scenario | None = None,
-        render_mode: str | None = None,
-        obs_type: str = "features",
-        reward: str = "flow_time",
-        *,
-        map_path: str | Path | None = None,
-        num_amrs: int | None = None,
-        max_steps: int | None = None,
-        max_tasks: int | None = None,
-        reward_scale: float | None = None,
-        invalid_action_penalty: float = 1.0,
-        render_scale: int = 4,
-        obs_format: str = "dict",
-    ):
-        self._setup(scenario, render_mode, obs_type, reward, obs_format=obs_format, map_path=map_path,
-                    num_amrs=num_amrs, max_steps=max_steps, max_tasks=max_tasks, reward_scale=reward_scale,
-                    invalid_action_penalty=invalid_action_penalty, render_scale=render_scale, extra_actions=1)
-        self.wait_action = self.max_tasks
-        self.agents: list[str] = []
-        self._acting: list[int] = []
+    EXTRA_ACTIONS = 1  # the last action waits
+    _acting: tuple[int, ...] | list[int] = ()  # the AMRs that act this step (none before the first reset)
+
+    @property
+    def wait_action(self) -> int:
+        """The action that waits (the last one: ``max_tasks``)."""
+        return self.max_tasks
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start a replication; ``(observations, infos)`` for every agent.
@@ -221,9 +205,10 @@ class WarehouseParallelEnv(WarehouseBase, pettingzoo.ParallelEnv):
                 "decisions": self._decisions[i],
                 "invalid_action": self._invalid[i],
                 "clash": self._clash[i],
-                "action_mask": self._mask(i),
                 **metrics,
             }
+            if self.mask_in_infos:
+                infos[agent]["action_mask"] = self._mask(i)
         return infos
 
 

@@ -1,0 +1,200 @@
+"""The bridge between a :class:`~warehouse_marl.core.sim.Simulation` and the compiled kernel (numba).
+
+:func:`compiled_kernel` imports :mod:`warehouse_marl.core.std_kernel` on first use (so ``import
+warehouse_marl.core`` never imports numba); :func:`kernel_state` writes a simulation's state into the kernel's
+arrays (a :class:`KernelState`), and :func:`load_kernel_state` writes a kernel state back into a simulation.
+The engines (:mod:`warehouse_marl.core.compiled`) and :meth:`Simulation.run_std` go through these functions only.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from warehouse_marl.core.request import PENDING
+from warehouse_marl.core.routing import RouteTable
+from warehouse_marl.core.types import CONTACT_MODES, AmrState, Metrics, TaskSet, frozen, replication_metrics
+
+if TYPE_CHECKING:
+    from warehouse_marl.core.sim import Simulation
+
+JIT_VARIABLE = "WAREHOUSE_MARL_JIT"
+"""The environment variable that switches the compiled engine: ``1`` (the default) or ``0`` (the Python one)."""
+
+_MODE_CODES = {mode: code for code, mode in enumerate(CONTACT_MODES)}  # contact modes as the kernel codes them
+_STATES = tuple(AmrState)  # by value
+_kernel: object = None  # the compiled kernel module once imported; False where numba is missing
+
+
+def jit_enabled() -> bool:
+    """Whether the compiled engine may run: ``WAREHOUSE_MARL_JIT`` unset, empty or ``1``; ``0`` turns it off.
+
+    Read at every call (so a test or a user can switch it at run time). The compiled engine also needs numba
+    (:func:`compiled_kernel`); without it the Python engine runs, with the same results.
+
+    Raises:
+        ValueError: The variable holds anything else (the message names it and its value).
+    """
+    value = os.environ.get(JIT_VARIABLE, "").strip()
+    if value not in ("", "0", "1"):
+        raise ValueError(f"{JIT_VARIABLE} must be 0 (the Python engine) or 1 (the compiled one), got {value!r}")
+    return value != "0"
+
+
+def compiled_kernel():
+    """The compiled kernel module (:mod:`warehouse_marl.core.std_kernel`), or ``None``.
+
+    ``None`` if :func:`jit_enabled` is false or numba cannot be imported. The module (and numba) is imported
+    on the first call only; its first run compiles the kernel, or loads it from numba's on-disk cache. Where
+    the cache is cold (a new install), a one-line notice on stderr says so before the wait
+    (``std_kernel.COMPILE_NOTICE``).
+    """
+    global _kernel
+    if not jit_enabled():
+        return None
+    if _kernel is None:
+        try:
+            from warehouse_marl.core import std_kernel as module
+        except ImportError:
+            module = False
+        if module and module.cache_is_warm() is False:
+            warnings.warn(module.COMPILE_NOTICE, UserWarning, stacklevel=2)
+        _kernel = module
+    return _kernel or None
+
+
+class KernelState:
+    """A simulation's state as the compiled kernel's arrays (:mod:`warehouse_marl.core.std_kernel`), and its runs.
+
+    Made by :func:`kernel_state`; :meth:`run` advances it in place, and :func:`load_kernel_state` writes it back
+    into a simulation. ``events`` collects the counted contacts of every run, as
+    :attr:`Simulation.events` holds them.
+    """
+
+    __slots__ = ("kernel", "p", "a", "routes", "queue", "close", "assigned", "delivery", "events", "_args")
+
+    def __init__(self, kernel, p, radius2, a, routes, queue, close, assigned, delivery, tasks: TaskSet,
+                 table: RouteTable):
+        self.kernel, self.p, self.a, self.routes = kernel, p, a, routes
+        self.queue, self.close, self.assigned, self.delivery = queue, close, assigned, delivery
+        self.events: list[tuple[int, int, int, str]] = []
+        self._args = (p, radius2, a, routes, queue, close, assigned, delivery, tasks.pickup_cells,
+                      tasks.dropoff_cells, table.target_index, table.packed_directions(), table.target_dist)
+
+    def __getstate__(self) -> dict:
+        """Pickle without the kernel module (a module does not pickle); :meth:`__setstate__` imports it again."""
+        return {name: getattr(self, name) for name in self.__slots__ if name != "kernel"}
+
+    def __setstate__(self, state: dict) -> None:
+        for name, value in state.items():
+            setattr(self, name, value)
+        self.kernel = compiled_kernel()
+        if self.kernel is None:
+            raise RuntimeError("this KernelState was pickled with the compiled path; here numba is missing or "
+                               "WAREHOUSE_MARL_JIT=0")
+
+    @property
+    def status(self) -> int:
+        """How the last run ended: the kernel's ``STATUS_*``."""
+        return int(self.p[self.kernel.P_STATUS])
+
+    def copy(self) -> KernelState:
+        """An independent copy: the mutable arrays copied, the read-only ones (tasks, route table) shared, no events."""
+        twin = object.__new__(KernelState)
+        twin.kernel, twin.events = self.kernel, []
+        for name in ("p", "a", "routes", "queue", "close", "assigned", "delivery"):
+            setattr(twin, name, getattr(self, name).copy())
+        twin._args = (twin.p, self._args[1], twin.a, twin.routes, twin.queue, twin.close, twin.assigned,
+                      twin.delivery, *self._args[8:])
+        return twin
+
+    def metrics(self) -> Metrics:
+        """The replication's metrics from the arrays (final once the kernel's run ended)."""
+        k, p, a = self.kernel, self.p, self.a
+        return replication_metrics(self.delivery, int(p[k.P_DELIVERED]), int(p[k.P_SUBSTEP] // p[k.P_SPEED]),
+                                   a[k.MOVED].tolist(), a[k.HELD].tolist(), a[k.PARKED].tolist(), p[k.P_TRAFFIC],
+                                   p[k.P_CONTACTS], p[k.P_TRUNCATED])
+
+    def run(self, task: int, stop: bool = False) -> None:
+        """Dispatch ``task`` to the pending request (-1: none), then run to the end, or to the next request (``stop``)."""
+        k = self.kernel
+        self.p[k.P_STOP] = stop
+        events, num = k.run(*self._args, task)
+        if num:
+            modes = k.MODES
+            self.events.extend([(u, i, j, modes[c]) for u, i, j, c in events[:num].tolist()])
+
+
+    def set_route(self, amr: int, cells: np.ndarray) -> None:
+        """Start ``amr`` on a route of flat ``cells`` (a policy's waypoints), growing the route array if needed."""
+        k, length = self.kernel, len(cells)
+        if length > self.routes.shape[1]:
+            wider = np.zeros((self.routes.shape[0], length), np.int64)
+            wider[:, : self.routes.shape[1]] = self.routes
+            self.routes = wider
+            self._args = (*self._args[:3], wider, *self._args[4:])
+        self.routes[amr, :length] = cells
+        self.a[k.LENGTH, amr] = length
+        self.a[k.IDX, amr] = 0
+        self.a[k.NEW_ROUTE, amr] = 1
+
+
+def kernel_state(sim: Simulation, kernel) -> KernelState:
+    """``sim``'s state as the compiled kernel's arrays (copies: running them changes nothing in ``sim``)."""
+    n, table, rules, config = sim._n, sim.route_table, sim.config.traffic, sim.config
+    lengths = [len(r) for r in sim._rows]
+    capacity = max(table.max_target_distance, *lengths, 1)
+    routes = np.empty((n, capacity), np.int64)
+    for i in range(n):
+        if lengths[i]:
+            routes[i, : lengths[i]] = sim.route[i]
+    a = np.array([sim._cells, sim.state, sim.task_of, sim.route_idx, sim.handling_until, sim.hold_until,
+                  sim.parked_at, sim._moved, sim._held_steps, lengths, [0] * n], dtype=np.int64)
+    queue = np.zeros(n, np.int64)
+    queue[: len(sim._queue)] = sim._queue
+    close = np.zeros((n, n), dtype=np.bool_)
+    for i, j in sim._contact:
+        close[i, j] = True
+    codes = _MODE_CODES
+    p = np.array([sim.substep, sim._boundary_done, sim._speed, config.load_steps, config.unload_steps,
+                  config.max_steps, rules.hold_steps, rules.holders == "all", codes[rules.handling_contacts],
+                  codes[rules.parked_contacts], rules.event_unit == "amr", sim._width, sim.traffic,
+                  sim.contacts, sim.num_delivered, sim._num_unassigned, len(sim._queue), 0, 0, 0, 0],
+                 dtype=np.int64)
+    return KernelState(kernel, p, float(sim._radius2), a, routes, queue, close, sim.assigned.copy(),
+                       sim.delivery_time.copy(), sim.tasks, table)
+
+
+def load_kernel_state(sim: Simulation, state: KernelState) -> None:
+    """Write a kernel state into ``sim`` (made by :func:`kernel_state` of ``sim``, or of a copy of it).
+
+    The arrays are copied, so the kernel state may run on afterwards.
+    """
+    k, a, p, routes, n = state.kernel, state.a, state.p, state.routes, sim._n
+    (sim._cells, states, sim.task_of, sim.route_idx, sim.handling_until, sim.hold_until, sim.parked_at,
+     sim._moved, sim._held_steps, lengths, new_route) = a.tolist()
+    sim.state = [_STATES[s] for s in states]
+    width = sim._width
+    for i in range(n):
+        if new_route[i]:
+            cells = frozen(routes[i, : lengths[i]].copy())
+            rows, cols = divmod(cells, width)
+            sim.route[i], sim._rows[i], sim._cols[i] = cells, rows.tolist(), cols.tolist()
+            sim._route_rc[i] = None
+    sim.assigned, sim.delivery_time = state.assigned.copy(), state.delivery.copy()
+    rows_i, cols_j = np.nonzero(state.close)
+    sim._contact = set(zip(rows_i.tolist(), cols_j.tolist()))
+    sim.events.extend(state.events)
+    (sim.substep, sim._boundary_done, sim.traffic, sim.contacts, sim.num_delivered, sim._num_unassigned,
+     queue_len, truncated, done) = (int(p[s]) for s in (k.P_SUBSTEP, k.P_BOUNDARY_DONE, k.P_TRAFFIC,
+                                                         k.P_CONTACTS, k.P_DELIVERED, k.P_UNASSIGNED,
+                                                         k.P_QUEUE_LEN, k.P_TRUNCATED, k.P_DONE))
+    sim.truncated, sim.done = bool(truncated), bool(done)
+    sim._queue = state.queue[:queue_len].tolist()
+    sim._request = PENDING if p[k.P_STATUS] == k.STATUS_REQUEST else None
+
+
+__all__ = ["JIT_VARIABLE", "KernelState", "compiled_kernel", "jit_enabled", "kernel_state", "load_kernel_state"]

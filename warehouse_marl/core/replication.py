@@ -1,0 +1,140 @@
+"""One interface to a running replication, two engines behind it.
+
+A :class:`Replication` is what the environments and the evaluation read and drive: the pending request, the
+choice applied to it, the metrics at the end. Two engines implement it with identical results, event for event:
+
+* the compiled engine, :class:`~warehouse_marl.core.compiled.CompiledRun` (numba): the default wherever numba
+  is installed and the map is supported (a dense route table over one connected floor);
+* the Python reference, :class:`~warehouse_marl.core.sim.Simulation`: with ``WAREHOUSE_MARL_JIT=0``, or where
+  the compiled engine cannot take the map (it then says so once per map, and runs on).
+
+:func:`open_replication` picks the engine; :meth:`Simulation.run` and :meth:`Scenario.run
+<warehouse_marl.core.scenarios.Scenario.run>` drive every policy through it.
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from warehouse_marl.core.config import SimConfig
+from warehouse_marl.core.grid import WarehouseMap
+from warehouse_marl.core.kernel import JIT_VARIABLE, compiled_kernel, jit_enabled
+from warehouse_marl.core.request import DispatchRequest
+from warehouse_marl.core.routing import RouteTable
+from warehouse_marl.core.sim import Simulation
+from warehouse_marl.core.types import Decision, Metrics, TaskSet
+
+_NOTICED: set[str] = set()  # maps (sha256) already announced as running on the Python engine
+
+
+@runtime_checkable
+class Replication(Protocol):
+    """A replication in progress, advanced from dispatch request to dispatch request.
+
+    Attributes:
+        map, config, route_table, tasks, seed, policy_seed: What the replication is (read-only).
+        assigned: ``(num_tasks,)`` the AMR each task went to, -1 if unassigned.
+        delivery_time: ``(num_tasks,)`` each task's delivery time, -1 before.
+    """
+
+    map: WarehouseMap
+    config: SimConfig
+    route_table: RouteTable
+    tasks: TaskSet
+    seed: int
+    policy_seed: np.random.SeedSequence
+    assigned: np.ndarray
+    delivery_time: np.ndarray
+
+    @property
+    def time(self) -> int:
+        """The current boundary time."""
+
+    @property
+    def done(self) -> bool:
+        """Whether the replication ended (every task delivered, or truncated)."""
+
+    @property
+    def truncated(self) -> bool:
+        """Whether it ended at the ``max_steps`` cap."""
+
+    @property
+    def num_delivered(self) -> int:
+        """Tasks delivered so far."""
+
+    @property
+    def queue(self) -> tuple[int, ...]:
+        """The AMRs asking now, in the order they are served."""
+
+    @property
+    def requesting_amr(self) -> int | None:
+        """The AMR of the pending request (without building the request), or ``None``."""
+
+    @property
+    def request(self) -> DispatchRequest | None:
+        """The pending request, or ``None`` once the replication ended."""
+
+    @property
+    def cells(self) -> np.ndarray:
+        """``(num_amrs,) int64`` every AMR's flat cell now."""
+
+    def remaining_route(self, amr: int) -> np.ndarray:
+        """Flat cells of an AMR's route still ahead of it."""
+
+    def std_choice(self) -> int:
+        """STD's task for the pending request, without building the request."""
+
+    def dispatch(self, decision: int | Decision) -> object:
+        """Apply a choice (a task id or a :class:`Decision`) to the pending request and run to the next one."""
+
+    def metrics(self) -> Metrics:
+        """The replication's metrics (final once :attr:`done`)."""
+
+    def simulation(self) -> Simulation:
+        """The replication now as a :class:`Simulation` (for rendering and the full state)."""
+
+
+def compiled_unsupported(sim: Simulation) -> str | None:
+    """Why the compiled engine cannot run ``sim``'s map, or ``None`` where it can (or the switch is off)."""
+    from warehouse_marl.core.compiled import CompiledRun
+
+    if not jit_enabled():
+        return None
+    if compiled_kernel() is None:
+        return "numba is not installed"
+    table = sim.route_table
+    if not table.dense:
+        return "its route table is over the memory budget for a dense one"
+    if not table.connected:
+        return "its floor is not one connected area"
+    if not CompiledRun.task_cells_supported(sim):
+        return "a task location is outside the route table"
+    return None
+
+
+def open_replication(sim: Simulation) -> Replication:
+    """The engine that runs ``sim`` from its pending request on: the compiled one where it can, else ``sim`` itself.
+
+    ``sim`` must not be dispatched on directly afterwards: drive the returned replication. Where the compiled
+    engine is on but cannot take the map, a ``UserWarning`` says why, once per map and process, and the Python
+    engine runs (the same results, slower).
+    """
+    from warehouse_marl.core.compiled import CompiledRun
+
+    if sim.requesting_amr is None:
+        return sim
+    if CompiledRun.supports(sim):
+        return CompiledRun(sim)
+    reason = compiled_unsupported(sim)
+    if reason is not None and sim.map.sha256 not in _NOTICED:
+        _NOTICED.add(sim.map.sha256)
+        warnings.warn(f"warehouse_marl: map {sim.map.name!r} runs on the Python engine ({reason}); the results are "
+                      f"the same, only slower ({JIT_VARIABLE}=0 chooses it without this notice)", UserWarning,
+                      stacklevel=2)
+    return sim
+
+
+__all__ = ["Replication", "compiled_unsupported", "open_replication"]
