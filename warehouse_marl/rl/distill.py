@@ -45,17 +45,14 @@ the plot (:mod:`~warehouse_marl.rl.distill_plot`); a shipped model is read back,
 from __future__ import annotations
 
 import csv
-import io
 import json
 import os
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch as th
 
-from warehouse_marl.core.files import atomic_write
 from warehouse_marl.core.scenarios import Scenario, get_scenario
 from warehouse_marl.core.seeds import all_seeds, training_seeds
 from warehouse_marl.envs.candidates import CONTEXT_FEATURES, CandidateEncoder
@@ -67,19 +64,11 @@ from warehouse_marl.rl.distill_pool import WorkerPool, chunks, evaluate_dev
 from warehouse_marl.rl.logs import append_csv
 from warehouse_marl.rl.scorer import ARCH, stack_members
 from warehouse_marl.rl.scorer_model import CandidateScorer, numpy_state
+from warehouse_marl.rl.weights import atomic_torch_save
 
 ROUND_FIELDS = ("round", "wall_s", "replications", "decisions", "labels", "forks", "sim_steps", "train_loss",
                 "train_agreement", "dev_ratio", "dev_ratios")
 """Columns of ``rounds.csv``: per round, the cumulative cost, the fit and the dev-seed makespan ratio to STD."""
-
-
-def _save(obj: Any, path: Path) -> None:
-    """``torch.save`` ``obj`` to ``path`` whole or not at all, readable by all (a shipped model)."""
-    buffer = io.BytesIO()
-    th.save(obj, buffer)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write(path, buffer.getvalue())
-    os.chmod(path, 0o644)  # atomic_write's temporary file is private to its owner
 
 
 def _scenarios(config: DistillConfig) -> list[Scenario]:
@@ -212,12 +201,12 @@ def train_dispatcher(
             learning_curve(out / "rounds.csv", out / "learning_curve.png")
             if best is None or ratio < best["dev_ratio"]:
                 best = {"round": r, "dev_ratio": ratio, "dev_ratios": ratios}
-                _save({k: v.detach().clone() for k, v in model.state_dict().items()}, out / "model.pt")
+                atomic_torch_save({k: v.detach().clone() for k, v in model.state_dict().items()}, out / "model.pt")
             bar.write(f"round {r}: {len(labels)} labels, loss {loss:.3f}, agreement {agreement:.1%}, "
                       f"dev makespan / STD {ratio:.4f} {ratios} ({wall / 60:.1f} min)")
-            _save({"model": model.state_dict(), "optimiser": optimiser.state_dict(), "round": r,
-                          "elapsed": wall, "best": json.dumps(best),
-                          "config": json.dumps(config.to_dict(), sort_keys=True)}, checkpoint_path)
+            atomic_torch_save({"model": model.state_dict(), "optimiser": optimiser.state_dict(), "round": r,
+                               "elapsed": wall, "best": json.dumps(best),
+                               "config": json.dumps(config.to_dict(), sort_keys=True)}, checkpoint_path)
         if config.refit_members:
             bar.set_postfix_str(f"refit: {config.refit_members} members")
             states = pool.map(refit_member, [(str(out), config.rounds, config.to_dict(), k)
@@ -229,9 +218,9 @@ def train_dispatcher(
             refit = {"members": config.refit_members, "epochs": config.refit_epochs, "clip": config.refit_clip,
                      "labels": sum(len(p) for p in parts), "wall_s": round(time.perf_counter() - started, 1),
                      "dev_ratio": round(float(np.mean(list(ratios.values()))), 4), "dev_ratios": ratios}
-            _save({k: th.as_tensor(v) for k, v in ensemble.items()}, out / "model.pt")
+            atomic_torch_save({k: th.as_tensor(v) for k, v in ensemble.items()}, out / "model.pt")
             ckpt = th.load(checkpoint_path, weights_only=True)
-            _save({**ckpt, "refit": json.dumps(refit)}, checkpoint_path)
+            atomic_torch_save({**ckpt, "refit": json.dumps(refit)}, checkpoint_path)
             learning_curve(out / "rounds.csv", out / "learning_curve.png", refit)
             bar.write(f"refit: an ensemble of {config.refit_members} fresh scorers on {refit['labels']} labels, dev "
                       f"makespan / STD {refit['dev_ratio']:.4f} {ratios} ({refit['wall_s'] / 60:.1f} min)")

@@ -1,6 +1,6 @@
 """Weights files of the paper's DQN: the online net's ``state_dict``, tensors only, never a pickle.
 
-:func:`save_weights` writes one atomically, :func:`read_weights` checks one (a
+:func:`save_weights` writes one atomically (:func:`atomic_torch_save`), :func:`read_weights` checks one (a
 corrupt or truncated file is a one-line ``ValueError``), :func:`load_weights`
 loads one into a network of the same architecture and :func:`warm_start_weights`
 into one that may have gained input channels. Every read is
@@ -9,12 +9,14 @@ into one that may have gained input channels. Every read is
 
 from __future__ import annotations
 
+import io
 import os
-import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import torch as th
+
+from warehouse_marl.core.files import atomic_write
 
 if TYPE_CHECKING:  # annotations only (qrdqn imports this module)
     from sb3_contrib import QRDQN
@@ -22,7 +24,7 @@ if TYPE_CHECKING:  # annotations only (qrdqn imports this module)
     from warehouse_marl.rl.networks import DuelingQRDQNPolicy
     from warehouse_marl.rl.qrdqn import PaperQRDQN
 
-__all__ = ["load_weights", "read_weights", "save_weights", "warm_start_weights"]
+__all__ = ["atomic_torch_save", "load_weights", "read_weights", "save_weights", "warm_start_weights"]
 
 
 def _policy_of(model_or_policy: PaperQRDQN | QRDQN | DuelingQRDQNPolicy) -> DuelingQRDQNPolicy:
@@ -30,6 +32,22 @@ def _policy_of(model_or_policy: PaperQRDQN | QRDQN | DuelingQRDQNPolicy) -> Duel
     if not hasattr(policy, "quantile_net"):
         raise ValueError(f"model_or_policy must be a QR-DQN model or policy, got {type(model_or_policy).__name__}")
     return policy
+
+
+def atomic_torch_save(obj: object, path: str | os.PathLike) -> Path:
+    """``torch.save`` ``obj`` to ``path`` whole or not at all (:func:`~warehouse_marl.core.files.atomic_write`),
+    readable by all (a shipped model); the folder is made.
+
+    Returns:
+        The path written.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    buffer = io.BytesIO()
+    th.save(obj, buffer)
+    atomic_write(path, buffer.getvalue())
+    os.chmod(path, 0o644)  # atomic_write's temporary file is private to its owner
+    return path
 
 
 def save_weights(model_or_policy: PaperQRDQN | QRDQN | DuelingQRDQNPolicy, path: str | os.PathLike) -> Path:
@@ -43,19 +61,8 @@ def save_weights(model_or_policy: PaperQRDQN | QRDQN | DuelingQRDQNPolicy, path:
         The path written.
     """
     policy = _policy_of(model_or_policy)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     state = {name: tensor.detach().cpu().clone() for name, tensor in policy.quantile_net.state_dict().items()}
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    os.close(handle)
-    try:
-        th.save(state, temporary)
-        os.chmod(temporary, 0o644)  # mkstemp makes it private; a shipped model must be readable by all
-        os.replace(temporary, path)
-    finally:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
-    return path
+    return atomic_torch_save(state, path)
 
 
 def read_weights(path: str | os.PathLike, map_location: str | th.device = "cpu") -> dict[str, th.Tensor]:
