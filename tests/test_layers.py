@@ -1,7 +1,8 @@
 """The package's layers stay one-way: core <- render <- envs <- rl <- policies <- evaluation <- cli.
 
-``tools/depgraph.py`` reads every module's imports from the source (module level and inside functions alike);
-these tests fail on an import of a higher layer or an import cycle, and check what importing the core loads.
+``tools/depgraph.py`` reads every module's imports from the source (module level and inside functions alike, and
+the string imports: lazy-name tables and entry points); these tests fail on an import of a higher layer, an import
+cycle or a string that names no module, and check what importing the core loads.
 """
 
 from __future__ import annotations
@@ -30,6 +31,37 @@ def test_no_upward_import_and_no_cycle():
     assert len(modules) > 30  # the whole package was read
     assert depgraph.upward_edges(edges) == []
     assert depgraph.cycles(edges) == []
+    assert depgraph.dangling_strings(modules) == []
+    assert depgraph.unregistered_string_cycles(edges) == []
+    assert depgraph.problems(modules, edges) == []  # what `python tools/depgraph.py --check` fails on
+
+
+def _string_imports_at_runtime() -> list[tuple[str, str]]:
+    """``(holder, named module)`` for every string import the running package holds, read from its objects."""
+    import warehouse_marl
+    import warehouse_marl.rl
+    from warehouse_marl.envs import registration
+    from warehouse_marl.policies import registry
+
+    found = [("warehouse_marl", module) for module in warehouse_marl._LAZY.values()]
+    found += [("warehouse_marl.rl", f"warehouse_marl.rl.{home}") for home in warehouse_marl.rl._HOMES.values()]
+    found += [("warehouse_marl.policies.registry", entry.partition(":")[0])
+              for entry, _ in registry._REGISTRY.values() if isinstance(entry, str)]
+    found += [("warehouse_marl.envs.registration", value.partition(":")[0])
+              for name, value in vars(registration).items() if name.endswith("ENTRY_POINT")]
+    return sorted(set(found))
+
+
+def test_string_imports_are_edges():
+    depgraph = _depgraph()
+    modules, edges = depgraph.build_graph()
+    expected = _string_imports_at_runtime()
+    assert len(expected) > 15
+    for holder, named in expected:
+        assert named in modules, f"{holder} names {named}, which is not a module"
+        assert (named, "string") in {(t, kind) for t, _, kind in edges[holder]}, f"{holder} -> {named} not read"
+    for cycle in depgraph.string_cycles(edges):  # a registry names its entries and an entry may use it
+        assert set(cycle) & set(depgraph.REGISTRIES), cycle
 
 
 def test_every_module_has_a_layer():
@@ -54,6 +86,32 @@ def test_the_checker_sees_an_upward_edge_and_a_cycle(tmp_path):
         "warehouse_marl.core.a (core) -> warehouse_marl.envs.b (envs), line 2"
     ]
     assert depgraph.cycles(edges) == [["warehouse_marl.core.a", "warehouse_marl.envs.b"]]
+
+
+def test_the_checker_sees_string_imports(tmp_path):
+    depgraph = _depgraph()
+    pkg = tmp_path / "warehouse_marl"
+    for layer in ("core", "envs", "policies"):
+        (pkg / layer).mkdir(parents=True)
+        (pkg / layer / "__init__.py").write_text("")
+    (pkg / "__init__.py").write_text('_LAZY = {"f": "warehouse_marl.policies.p"}\n')
+    (pkg / "core" / "a.py").write_text('_BASE = "warehouse_marl.envs"\nENTRY = f"{_BASE}.b:make"\n'
+                                       'GONE = "warehouse_marl.envs.missing:make"\n')
+    (pkg / "envs" / "b.py").write_text("def make():\n    pass\n")
+    (pkg / "policies" / "__init__.py").write_text('_HOMES = {**dict.fromkeys(("f", "g"), "p"), "h": "q"}\n')
+    (pkg / "policies" / "p.py").write_text('WRONG = "warehouse_marl.envs.b:nothing"\n')
+    modules, edges = depgraph.build_graph(pkg)
+    assert ("warehouse_marl.policies.p", 1, "string") in edges["warehouse_marl"]
+    assert ("warehouse_marl.policies.p", 1, "string") in edges["warehouse_marl.policies"]
+    assert depgraph.upward_edges(edges) == [  # the f-string of a constant, and the constant itself
+        "warehouse_marl.core.a (core) -> warehouse_marl.envs (envs), line 1 (string)",
+        "warehouse_marl.core.a (core) -> warehouse_marl.envs.b (envs), line 2 (string)",
+    ]
+    assert depgraph.dangling_strings(modules) == [
+        "warehouse_marl.core.a, line 3: 'warehouse_marl.envs.missing:make': no module warehouse_marl.envs.missing",
+        "warehouse_marl.policies, line 1: 'q': no module warehouse_marl.policies.q",
+        "warehouse_marl.policies.p, line 1: 'warehouse_marl.envs.b:nothing': warehouse_marl.envs.b defines no nothing",
+    ]
 
 
 def _loaded_after(statement: str) -> tuple[list[str], list[str]]:
