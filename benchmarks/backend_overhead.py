@@ -34,8 +34,7 @@ sys.path.insert(0, str(ROOT))
 
 from warehouse_marl.core.scenarios import get_scenario
 from warehouse_marl.core.seeds import seeds_for
-from warehouse_marl.evaluation import backends, evaluate
-from warehouse_marl.evaluation.sandbox import Limits, run_policy_file
+from warehouse_marl.evaluation import Limits, backends, evaluate, run_policy_file
 
 STD_FILE = ROOT / "leaderboard" / "baselines" / "std.py"
 

@@ -420,7 +420,7 @@ def test_memory_limit_flag_takes_bytes_with_a_suffix(text, value):
 
 def test_submit_timeout_defaults_are_the_sandbox_defaults():
     from warehouse_marl.cli import build_parser
-    from warehouse_marl.evaluation.sandbox import Limits
+    from warehouse_marl.evaluation import Limits
 
     args = build_parser().parse_args(["submit", "x.py"])
     assert (args.decision_timeout, args.setup_timeout, args.time_limit) == (

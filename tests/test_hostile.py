@@ -1,6 +1,6 @@
 """Hostile submissions: each is rejected with one line, or scored exactly as the honest policy it imitates.
 
-The harness (``warehouse_marl/evaluation/sandbox.py``) keeps the simulator, the
+The harness (``warehouse_marl/evaluation/harness.py``) keeps the simulator, the
 measures and the clock in the parent process; the policy runs in a contained
 worker. Every case here runs on a tiny map with a few seeds, from a temporary
 working directory that holds a copy of the board, and checks that the
@@ -25,8 +25,8 @@ import pytest
 from tests.helpers import snapshot
 from warehouse_marl.evaluation import seeds_for, submission
 from warehouse_marl.evaluation import leaderboard as lb
-from warehouse_marl.evaluation.sandbox import Limits, SubmissionRejected, load_policy_factory, run_policy_file, \
-    run_replication
+from warehouse_marl.evaluation import Limits, SubmissionRejected, run_policy_file, run_replication
+from warehouse_marl.evaluation.policy_file import load_policy_factory
 
 ROOT = Path(__file__).resolve().parents[1]
 BOARD = ROOT / "leaderboard"
@@ -100,10 +100,13 @@ def make_policy(weights_path):
 
 
 # --------------------------------------------------------------------------- the measures are the parent's
-def test_patching_metrics_and_the_sandbox_in_the_worker_changes_nothing(tiny, seeds, honest, cwd):
+def test_patching_metrics_and_the_harness_in_the_worker_changes_nothing(tiny, seeds, honest, cwd):
     path = write_policy(cwd, """
         import warehouse_marl.core.sim as sim
-        import warehouse_marl.evaluation.sandbox as sandbox
+        import warehouse_marl.evaluation.harness as harness
+        import warehouse_marl.evaluation.limits as limits
+        import warehouse_marl.evaluation.runner as runner
+        import warehouse_marl.evaluation.worker as worker
         from warehouse_marl.policies import make_policy as builtin
 
         class Fake:
@@ -113,8 +116,10 @@ def test_patching_metrics_and_the_sandbox_in_the_worker_changes_nothing(tiny, se
 
         sim.Simulation.metrics = lambda self: Fake()
         sim.Simulation.run = lambda self, policy: Fake()
-        sandbox.run_replication = lambda *args, **kwargs: ({"makespan": 1}, False)
-        sandbox.fork_count = lambda: 0
+        runner.run_replication = lambda *args, **kwargs: ({"makespan": 1}, False)
+        harness.run_policy_file = lambda *args, **kwargs: None
+        limits.Limits.for_phase = lambda self, phase: 1e9
+        worker.fork_count = lambda: 0
 
         def make_policy(weights_path):
             return builtin("std")
@@ -256,7 +261,8 @@ def test_fork_in_the_worker_equals_fork_in_process(tiny, seeds, cwd):
     path = write_policy(cwd, LOOKAHEAD_BODY)
     sandboxed = run(path, tiny, seeds).per_replication[0]
     factory = load_policy_factory(path)
-    in_process = [run_replication(factory, None, tiny, seed)[0] for seed in seeds[0]]
+    # In process, as `evaluate` runs a registered policy; the name only labels it, the file's policy is given.
+    in_process = [run_replication(tiny, path.stem, seed, policy=factory(None))[0] for seed in seeds[0]]
     assert sandboxed == in_process
     assert all(row["forks"] > 0 for row in sandboxed)
 

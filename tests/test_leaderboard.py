@@ -24,7 +24,7 @@ from warehouse_marl.evaluation import evaluate, seeds_for
 from warehouse_marl.evaluation import bounds as bounds_mod
 from warehouse_marl.evaluation import leaderboard as lb
 from warehouse_marl.evaluation import submission
-from warehouse_marl.evaluation.sandbox import Limits, SubmissionRejected, run_policy_file
+from warehouse_marl.evaluation import Limits, SubmissionRejected, run_policy_file
 
 ROOT = Path(__file__).resolve().parents[1]
 BOARD = ROOT / "leaderboard"

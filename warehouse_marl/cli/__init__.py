@@ -41,8 +41,8 @@ handlers; :mod:`._common` holds what they share. A handler imports what its
 subcommand needs when it runs, so importing this package and building the
 parser loads none of gymnasium, pettingzoo, torch, matplotlib or pygame (a
 test checks it). Building the parser does read the submission limits'
-defaults from :mod:`warehouse_marl.evaluation.sandbox`, which loads numpy and
-the simulator core.
+defaults from :mod:`warehouse_marl.evaluation` (``Limits``, ``DEFAULT_MEMORY_LIMIT``),
+which loads numpy and the simulator core.
 """
 
 from __future__ import annotations

@@ -15,7 +15,7 @@ run time is sent with each task (:func:`warehouse_marl.policies.registry.policy_
 every node, which a spawned process-pool worker does not see.
 
 **A submission's policy file** runs under the same harness as on one machine
-(:class:`~warehouse_marl.evaluation.sandbox.PolicyHarness`, :func:`run_policy_file_on_ray`), so its integrity
+(:class:`~warehouse_marl.evaluation.harness.PolicyHarness`, :func:`run_policy_file_on_ray`), so its integrity
 guarantees hold node by node:
 
 - The driver reads the policy file and the weights once and hashes them; the bytes travel through Ray's object
@@ -53,15 +53,11 @@ from typing import Callable, Iterator, Sequence
 
 from warehouse_marl._version import __version__
 from warehouse_marl.core.scenarios import Scenario
-from warehouse_marl.evaluation.sandbox import (
-    DEFAULT_MEMORY_LIMIT,
-    Limits,
-    PolicyHarness,
-    SandboxResult,
-    SubmissionRejected,
-    check_policy_path,
-    read_policy_files,
-)
+from warehouse_marl.evaluation.harness import PolicyHarness, SandboxResult
+from warehouse_marl.evaluation.limits import Limits
+from warehouse_marl.evaluation.policy_file import check_policy_path, read_policy_files
+from warehouse_marl.evaluation.rejection import SubmissionRejected
+from warehouse_marl.evaluation.worker import DEFAULT_MEMORY_LIMIT
 
 BACKENDS = ("process", "ray")
 """The backends: ``"process"`` (a process pool on this machine, the default) and ``"ray"``."""
@@ -203,7 +199,7 @@ def _call(version: str, fn: Callable, *args):
 
 
 class _PolicyHost:
-    """A Ray actor holding one :class:`~warehouse_marl.evaluation.sandbox.PolicyHarness` (made at its first task).
+    """A Ray actor holding one :class:`~warehouse_marl.evaluation.harness.PolicyHarness` (made at its first task).
 
     Args:
         version: The driver's ``warehouse_marl`` version (checked here).
@@ -370,10 +366,10 @@ def run_policy_file_on_ray(
     label: str = "replications",
     memory_limit: int | None = DEFAULT_MEMORY_LIMIT,
 ) -> SandboxResult:
-    """:func:`~warehouse_marl.evaluation.sandbox.run_policy_file` on Ray: one actor task per (scenario, seed).
+    """:func:`~warehouse_marl.evaluation.harness.run_policy_file` on Ray: one actor task per (scenario, seed).
 
     The driver reads and hashes the files once, starts one policy host (a Ray actor holding a
-    :class:`~warehouse_marl.evaluation.sandbox.PolicyHarness`) per CPU of the cluster, at most one per
+    :class:`~warehouse_marl.evaluation.harness.PolicyHarness`) per CPU of the cluster, at most one per
     replication, and hands each free host the next replication. How the guarantees of the harness carry over
     is in the module docstring.
 
