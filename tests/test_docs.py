@@ -1,4 +1,5 @@
-"""The docs: the generated results page is fresh, links resolve, the snippets run, CI runs the README's command."""
+"""The docs: the generated pages are fresh, links resolve, the snippets run, the documented commands exist, CI runs
+the README's command."""
 
 import re
 import shutil
@@ -106,3 +107,102 @@ def test_python_snippets_run(page, tmp_path, monkeypatch):
     namespace: dict = {"__name__": "snippet"}
     for block in blocks:
         exec(compile(block, f"{page} snippet", "exec"), namespace)
+
+
+# --------------------------------------------------------------------------- command lines in the docs
+CLI_PAGES = [ROOT / "README.md", ROOT / "CONTRIBUTING.md", *sorted((ROOT / "docs").glob("*.md")),
+             *sorted(ROOT.glob("baselines/*/README.md")), ROOT / "leaderboard" / "README.md",
+             ROOT / "benchmarks" / "README.md", ROOT / "maps" / "README.md"]
+FENCE = re.compile(r"^```(\w*)\n(.*?)^```", re.S | re.M)
+CODE_SPAN = re.compile(r"(?<!`)`([^`]+?)`(?!`)")
+PROGRAM = re.compile(r"(?<![\w.\-\[\"'])(?:warehouse-marl|python3? -m warehouse_marl(?:\.cli)?)(?=\s|$)")
+COMMAND_END = re.compile(r"\s(?:#|\||&&|;|2?>|<)(?:\s|$)")
+
+
+def _code_pieces(text: str) -> list[str]:
+    """The lines of a page's code blocks (not Python; ``\\`` continuations joined) and its inline code spans."""
+    pieces: list[str] = []
+
+    def block(match: re.Match) -> str:
+        if match.group(1) not in ("python", "py", "pycon"):
+            pieces.extend(match.group(2).replace("\\\n", " ").splitlines())
+        return ""
+
+    for span in CODE_SPAN.findall(FENCE.sub(block, text)):
+        if "\n\n" not in span:
+            pieces.append(span.replace("\n", " "))
+    return pieces
+
+
+def doc_commands(text: str) -> list[list[str]]:
+    """Every ``warehouse-marl ...`` command written in a Markdown page's code, as its arguments.
+
+    A command ends at a shell comment, pipe, ``&&``, ``;`` or redirection. Program output quoted in a block
+    (``warehouse-marl submit: rejected: ...``) and placeholders (``warehouse-marl COMMAND``) are left out.
+    """
+    found = []
+    for piece in _code_pieces(text):
+        for match in PROGRAM.finditer(piece):
+            tail = " " + piece[match.end():]
+            end = COMMAND_END.search(tail)
+            args = (tail[: end.start()] if end else tail).split()
+            if args and not args[0].startswith("-") and not re.fullmatch(r"[a-z][a-z-]*", args[0]):
+                continue  # output ("submit:"), a placeholder or a set of commands ("{evaluate, ...}")
+            found.append(args)
+    return found
+
+
+def command_problems(args: list[str], parser) -> list[str]:
+    """Why a documented command is not one the parser takes: an unknown subcommand, flag or choice; else ``[]``."""
+    import argparse
+
+    commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices
+    target, name = parser, "warehouse-marl"
+    if args and not args[0].startswith("-"):
+        if args[0] not in commands:
+            return [f"no subcommand {args[0]!r}"]
+        target, name = commands[args[0]], args[0]
+    problems = []
+    for i, token in enumerate(args):
+        flag = token.strip("[](),.").split("=")[0]
+        if not flag.startswith("-") or flag in ("-", "--"):
+            continue
+        action = target._option_string_actions.get(flag)  # the exact name: an abbreviation is not documented
+        if action is None:
+            problems.append(f"{name} has no option {flag}")
+        elif action.choices and i + 1 < len(args) and "=" not in token:
+            value = args[i + 1].strip("[](),.")
+            if value.islower() and value not in action.choices:  # NAME, ... and <x> are placeholders
+                problems.append(f"{name} {flag}: {value!r} is not one of {sorted(action.choices)}")
+    return problems
+
+
+def test_doc_commands_are_read():
+    text = ("```bash\nwarehouse-marl evaluate --scenario all \\\n  --json > a.json  # --nothing\n```\n"
+            "Run `warehouse-marl submit --check\nmy.py` or `python -m warehouse_marl bounds --write`; see `pip install "
+            "warehouse-marl` and `warehouse-marl COMMAND --help`.\n```\nwarehouse-marl submit: rejected: x.py\n```\n")
+    assert doc_commands(text) == [["evaluate", "--scenario", "all", "--json"], ["submit", "--check", "my.py"],
+                                  ["bounds", "--write"], []]
+
+
+def test_a_wrong_doc_command_is_reported():
+    from warehouse_marl.cli import build_parser
+
+    parser = build_parser()
+    assert command_problems(["evaluate", "--replications", "3", "--json"], parser) == []
+    assert command_problems(["evaluate", "--rep", "3"], parser) == ["evaluate has no option --rep"]
+    assert command_problems(["evalute"], parser) == ["no subcommand 'evalute'"]
+    assert command_problems(["bounds", "--seed-set", "offical"], parser) == [
+        "bounds --seed-set: 'offical' is not one of ['dev', 'official']"]
+    assert command_problems(["--version"], parser) == ["warehouse-marl has no option --version"]
+
+
+@pytest.mark.parametrize("page", CLI_PAGES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_documented_commands_exist(page):
+    """Each ``warehouse-marl <cmd> --flag`` a page writes: the subcommand exists and takes the flag."""
+    from warehouse_marl.cli import build_parser
+
+    parser = build_parser()
+    problems = [f"{page.relative_to(ROOT)}: warehouse-marl {' '.join(args)}: {problem}"
+                for args in doc_commands(page.read_text()) for problem in command_problems(args, parser)]
+    assert problems == []
