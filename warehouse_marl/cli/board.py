@@ -45,7 +45,7 @@ def _add_leaderboard_dir(parser: argparse.ArgumentParser) -> None:
 
 def _add_submit_parser(sub) -> None:
     # Here, not at the top, so that `import warehouse_marl.cli` alone stays light; --help shows the sandbox's defaults.
-    from warehouse_marl.evaluation.sandbox import DEFAULT_MEMORY_LIMIT, Limits
+    from warehouse_marl.evaluation import DEFAULT_MEMORY_LIMIT, Limits
 
     defaults = Limits()
     su = sub.add_parser(
@@ -186,7 +186,7 @@ def _cmd_submit(args: argparse.Namespace) -> int:
     from warehouse_marl.evaluation import leaderboard as lb
     from warehouse_marl.evaluation import submission
     from warehouse_marl.evaluation.backends import BackendError
-    from warehouse_marl.evaluation.sandbox import Limits, SubmissionRejected
+    from warehouse_marl.evaluation import Limits, SubmissionRejected
 
     where = f"{PROG} submit"
     limits = Limits(args.decision_timeout, args.setup_timeout, args.time_limit)
@@ -271,8 +271,7 @@ def _check_board(folder: Path, entries: list[dict], sample: int | None, workers:
 
     Prints each difference and each entry that could not be re-run on stderr; ``True`` when nothing differs.
     """
-    from warehouse_marl.evaluation import submission
-    from warehouse_marl.evaluation.sandbox import SubmissionRejected
+    from warehouse_marl.evaluation import SubmissionRejected, submission
 
     ok = True
     if entries:  # STD's means on the official seeds: one STD for every entry, so one run checks the baseline
@@ -324,7 +323,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     from warehouse_marl.evaluation import leaderboard as lb
     from warehouse_marl.evaluation import submission
     from warehouse_marl.evaluation.backends import BackendError
-    from warehouse_marl.evaluation.sandbox import SubmissionRejected
+    from warehouse_marl.evaluation import SubmissionRejected
 
     where = f"{PROG} verify"
     backend = backend_from_args(args)

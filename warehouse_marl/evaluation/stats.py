@@ -1,4 +1,4 @@
-"""Summary statistics of replications: mean, sample std, paired differences.
+"""Summary statistics of replications: mean, sample std, paired differences (and NaN-free JSON of them).
 
 The paper's Tables 2-5 give, per scenario and measure, each policy's mean and
 sample standard deviation over the replications, and the *paired* difference
@@ -235,7 +235,22 @@ def paired_difference(first: Sequence[float], other: Sequence[float], confidence
     return PairedDifference(n, m, s, percent, low, high, confidence)
 
 
+def json_safe(value):
+    """``value`` with every NaN float replaced by ``None``, in nested dicts and lists.
+
+    A paired difference of one replication has a NaN interval, and JSON has no NaN: written as ``null``
+    instead, entries and ``evaluate --json`` stay strict JSON.
+    """
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [json_safe(v) for v in value]
+    return value
+
+
 __all__ = [
-    "PairedDifference", "mean", "paired_difference", "regularized_incomplete_beta", "sample_std", "summarize",
-    "t_cdf", "t_quantile", "t_sf",
+    "PairedDifference", "json_safe", "mean", "paired_difference", "regularized_incomplete_beta", "sample_std",
+    "summarize", "t_cdf", "t_quantile", "t_sf",
 ]

@@ -8,7 +8,7 @@
 2. run STD (the built-in ``std`` policy, trusted code, in this process or a
    pool) on the same seeds, for the paired differences;
 3. run the policy file in separate processes with time limits
-   (:mod:`warehouse_marl.evaluation.sandbox`) on S1A2, S2A3 and S2A4 with the
+   (:mod:`warehouse_marl.evaluation.harness`) on S1A2, S2A3 and S2A4 with the
    official seeds, 100 replications each; any failure rejects the submission
    and nothing is written;
 
@@ -41,15 +41,12 @@ from warehouse_marl.core.scenarios import Scenario, get_scenario, paper_scenario
 from warehouse_marl.core.seeds import seeds_for
 from warehouse_marl.evaluation import backends as _backends
 from warehouse_marl.evaluation import leaderboard as lb
+from warehouse_marl.evaluation.harness import SandboxResult, run_policy_file
+from warehouse_marl.evaluation.limits import Limits
+from warehouse_marl.evaluation.policy_file import check_policy_path
+from warehouse_marl.evaluation.rejection import SubmissionRejected
 from warehouse_marl.evaluation.runner import MEASURES, evaluate, forks_per_decision
-from warehouse_marl.evaluation.sandbox import (
-    DEFAULT_MEMORY_LIMIT,
-    Limits,
-    SandboxResult,
-    SubmissionRejected,
-    check_policy_path,
-    run_policy_file,
-)
+from warehouse_marl.evaluation.worker import DEFAULT_MEMORY_LIMIT
 from warehouse_marl.evaluation.stats import mean, paired_difference, summarize
 from warehouse_marl.evaluation.text_table import text_table
 
