@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 
@@ -302,20 +301,13 @@ def _check_board(folder: Path, entries: list[dict], sample: int | None, workers:
 def _std_differences(entries: list[dict], workers: int, backend=None):
     from warehouse_marl.core.scenarios import get_scenario
     from warehouse_marl.evaluation import submission
-    from warehouse_marl.evaluation.runner import MEASURES
-    from warehouse_marl.evaluation.stats import mean
 
     first = entries[0]
     sids = list(first["scenarios"])
     rows = submission._std_rows([get_scenario(sid) for sid in sids], "official", first["replications"], workers,
                                 backend)
     for sid, std in zip(sids, rows):
-        for m in MEASURES:
-            values = [r[m] for r in std]
-            now = None if any(v is None or v != v for v in values) else mean(values)
-            was = first["scenarios"][sid]["vs_std"][m]["std_mean"]
-            if (now is None) != (was is None) or (now is not None and not math.isclose(now, was, rel_tol=1e-9)):
-                yield submission.Difference(f"std_mean.{m}", sid, None, was, now)
+        yield from submission.std_mean_differences(sid, std, first["scenarios"][sid]["vs_std"])
 
 
 def _cmd_verify(args: argparse.Namespace) -> int:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import warnings
 
@@ -90,7 +89,7 @@ def add_parsers(sub) -> None:
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     # Imported when the subcommand runs, not with the parser: keeps `warehouse-marl --help` fast.
     from warehouse_marl.core import MapError
-    from warehouse_marl.evaluation import all_seeds, evaluate
+    from warehouse_marl.evaluation import all_seeds, evaluate, json_safe
     from warehouse_marl.evaluation.backends import BackendError, ReplicationFailed
     from warehouse_marl.evaluation.runner import attach_lower_bounds
 
@@ -121,22 +120,11 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     except ValueError as exc:  # a malformed bounds file: the results stand without bounds
         print(f"{PROG} evaluate: warning: no lower bounds shown: {exc}", file=sys.stderr)
     if args.json:
-        json.dump(_json_safe({"results": results}), sys.stdout, indent=2, allow_nan=False)
+        json.dump(json_safe({"results": results}), sys.stdout, indent=2, allow_nan=False)
         sys.stdout.write("\n")
     else:
         sys.stdout.write(format_report(results))
     return EXIT_OK
-
-
-def _json_safe(value):
-    """``value`` with every NaN float replaced by ``None`` (JSON has no NaN; it is written as null)."""
-    if isinstance(value, float) and math.isnan(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_json_safe(v) for v in value]
-    return value
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:

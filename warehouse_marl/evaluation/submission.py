@@ -46,8 +46,8 @@ from warehouse_marl.evaluation.limits import Limits
 from warehouse_marl.evaluation.policy_file import check_policy_path
 from warehouse_marl.evaluation.rejection import SubmissionRejected
 from warehouse_marl.evaluation.runner import MEASURES, evaluate, forks_per_decision
+from warehouse_marl.evaluation.stats import json_safe, mean, paired_difference, summarize
 from warehouse_marl.evaluation.worker import DEFAULT_MEMORY_LIMIT
-from warehouse_marl.evaluation.stats import mean, paired_difference, summarize
 from warehouse_marl.evaluation.text_table import text_table
 
 LEADERBOARD_SCENARIOS = tuple(get_scenario(sid).name for sid in paper_scenario_ids())
@@ -158,17 +158,6 @@ def _std_rows(scenarios: Sequence[Scenario], seed_set: str, replications: int, w
     return [r["policies"][BASELINE]["per_replication"] for r in results]
 
 
-def _nan_to_none(value):
-    """``value`` with NaN floats replaced by ``None`` (JSON has no NaN)."""
-    if isinstance(value, float) and math.isnan(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _nan_to_none(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_nan_to_none(v) for v in value]
-    return value
-
-
 def lookahead_block(forks: int, decisions: int) -> dict:
     """An entry's ``lookahead`` object: the simulator forks made inside the policy's calls, the calls, their ratio."""
     forks, decisions = int(forks), int(decisions)
@@ -196,7 +185,7 @@ def scenario_block(scenario: Scenario, rows: Sequence[dict], std_rows: Sequence[
         base = [r[m] for r in std_rows]
         metrics[m] = summarize(values)
         diffs[m] = {"std_mean": mean(base), **paired_difference(base, values, lb.CONFIDENCE).as_dict()}
-    return _nan_to_none({
+    return json_safe({
         "map_sha256": scenario.map_sha256 or scenario.load_map().sha256,
         "truncated": int(truncated),
         "lookahead": lookahead_block(sum(r["forks"] for r in rows), sum(r["decisions"] for r in rows)),
@@ -533,20 +522,39 @@ def _rescore(entry, policy_file, weights, workers, sample, progress, memory_limi
                                                   progress, label, memory_limit)
     for sid, rows in zip(sids, result.per_replication):
         for old, new in zip(entry["scenarios"][sid]["per_replication"], rows):
-            new = _nan_to_none(new)
+            new = json_safe(new)
             for key in lb.REPLICATION_FIELDS:
                 if old[key] != new[key]:
                     differences.append(Difference(key, sid, old["seed"], old[key], new[key]))
     if sample is None:
-        for scenario, sid, std in zip(scenarios, sids, _std_rows(scenarios, "official", n, workers, ray_backend)):
-            for m in MEASURES:
-                values = [r[m] for r in std]
-                now = None if any(v is None or (isinstance(v, float) and math.isnan(v)) for v in values) \
-                    else mean(values)
-                was = entry["scenarios"][sid]["vs_std"][m]["std_mean"]
-                if (now is None) != (was is None) or (now is not None and not math.isclose(now, was, rel_tol=1e-9)):
-                    differences.append(Difference(f"std_mean.{m}", sid, None, was, now))
+        for sid, std in zip(sids, _std_rows(scenarios, "official", n, workers, ray_backend)):
+            differences += std_mean_differences(sid, std, entry["scenarios"][sid]["vs_std"])
     return RescoreResult(differences, n * len(sids), sids)
+
+
+def std_mean_differences(scenario_id: str, std_rows: Sequence[dict], vs_std: dict) -> list[Difference]:
+    """Where STD's means now differ from those an entry recorded for a scenario (``vs_std[M]["std_mean"]``).
+
+    An entry's paired differences are only as good as its STD: a change to the simulator or to STD shows here
+    even for an entry whose own replications still reproduce.
+
+    Args:
+        scenario_id: The scenario, for the differences.
+        std_rows: STD's per-replication measures now, on the entry's seeds.
+        vs_std: The entry's ``scenarios[ID]["vs_std"]``.
+
+    Returns:
+        One ``std_mean.M`` difference per measure whose mean is not the recorded one (to ``rel_tol=1e-9``);
+        a mean with a missing or NaN value is ``None``, as the entry records it.
+    """
+    differences = []
+    for m in MEASURES:
+        values = [r[m] for r in std_rows]
+        now = None if any(v is None or (isinstance(v, float) and math.isnan(v)) for v in values) else mean(values)
+        was = vs_std[m]["std_mean"]
+        if (now is None) != (was is None) or (now is not None and not math.isclose(now, was, rel_tol=1e-9)):
+            differences.append(Difference(f"std_mean.{m}", scenario_id, None, was, now))
+    return differences
 
 
 def baseline_files(directory: str | Path, entry: dict) -> tuple[Path, Path | None] | None:
@@ -596,6 +604,6 @@ __all__ = [
     "BASELINE", "CHECK_REPLICATIONS", "Difference", "LEADERBOARD_SCENARIOS", "OFFICIAL_REPLICATIONS",
     "RescoreResult", "SubmissionError", "SubmissionRejected", "SubmitResult", "baseline_files", "build_entry", "check", "check_leaderboard_dir", "format_check",
     "iter_entry_json", "leaderboard_scenarios", "lookahead_block", "rescore", "scenario_block", "score_policy",
-    "simulator_block", "submit",
+    "simulator_block", "std_mean_differences", "submit",
     "validate_name", "write_entry",
 ]
