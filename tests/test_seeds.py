@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from warehouse_marl.evaluation import seeds as seeds_mod
+from warehouse_marl.core import seeds as seeds_mod
 from warehouse_marl.core.seeds import (
     DEV_SEEDS,
     OFFICIAL_SEEDS,
