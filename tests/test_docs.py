@@ -1,6 +1,7 @@
 """The docs: the generated pages are fresh, links resolve, the snippets run, the documented commands exist, CI runs
 the README's command."""
 
+import importlib.util
 import re
 import shutil
 import subprocess
@@ -206,3 +207,57 @@ def test_documented_commands_exist(page):
     problems = [f"{page.relative_to(ROOT)}: warehouse-marl {' '.join(args)}: {problem}"
                 for args in doc_commands(page.read_text()) for problem in command_problems(args, parser)]
     assert problems == []
+
+
+# --------------------------------------------------------------------------- CONTRIBUTING's layout
+LAYOUT_TOOL = ROOT / "tools" / "layout_doc.py"
+
+
+def _layout(*args):
+    return subprocess.run([sys.executable, str(LAYOUT_TOOL), *map(str, args)], capture_output=True, text=True,
+                          cwd=ROOT)
+
+
+def test_contributing_layout_is_fresh():
+    result = _layout("--check")
+    assert result.returncode == 0, result.stderr
+
+
+def test_layout_lists_a_new_module_and_check_fails_until_rewritten(tmp_path):
+    tree = tmp_path / "repo"
+    (tree / "pkg" / "sub").mkdir(parents=True)
+    (tree / "pkg" / "__init__.py").write_text('"""The package."""\n')
+    (tree / "pkg" / "sub" / "__init__.py").write_text('"""A subpackage: ``x`` and :class:`~pkg.sub.a.A`."""\n')
+    (tree / "pkg" / "sub" / "a.py").write_text('"""One line, then\nthe rest. And more."""\n')
+    (tree / "notes").mkdir()
+    (tree / "notes" / "README.md").write_text("# Notes for people\n\ntext\n")
+    (tree / "notes" / "data").mkdir()  # data alone: not listed
+    (tree / "notes" / "data" / "x.json").write_text("{}")
+    page = tmp_path / "CONTRIBUTING.md"
+    spec = importlib.util.spec_from_file_location("layout_doc", LAYOUT_TOOL)  # its markers, not a copy of them
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    page.write_text(f"# C\n\n{tool.START}\n{tool.END}\n\nAfter.\n")
+    assert _layout("--check", "--contributing", page, "--root", tree).returncode == 1
+    assert _layout("--contributing", page, "--root", tree).returncode == 0
+    assert page.read_text() == (
+        f"# C\n\n{tool.START}\n\n"
+        "- `notes/`: Notes for people\n"
+        "- `pkg/`: The package.\n"
+        "  - `sub/`: A subpackage: `x` and `A`.\n"
+        "    - `a.py`: One line, then the rest.\n"
+        f"\n{tool.END}\n\nAfter.\n"
+    )
+    assert _layout("--check", "--contributing", page, "--root", tree).returncode == 0
+    (tree / "pkg" / "b.py").write_text("x = 1\n")
+    stale = _layout("--check", "--contributing", page, "--root", tree)
+    assert stale.returncode == 1 and "python tools/layout_doc.py" in stale.stderr
+    _layout("--contributing", page, "--root", tree)
+    assert "  - `b.py`: (no docstring)\n" in page.read_text()
+
+
+def test_layout_without_markers_is_an_error(tmp_path):
+    page = tmp_path / "CONTRIBUTING.md"
+    page.write_text("# No layout here\n")
+    result = _layout("--check", "--contributing", page)
+    assert result.returncode == 2 and "no layout markers" in result.stderr
