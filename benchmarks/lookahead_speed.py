@@ -64,7 +64,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, default=5, help="dev seeds per scenario (default: 5)")
     parser.add_argument("--quick", action="store_true", help="smoke test: 1 seed, fork and rollout only")
     args = parser.parse_args(argv)
-    from warehouse_marl.core.mission import mission_at, solve
+    from warehouse_marl.core.mission import mission_at
+    from warehouse_marl.core.mission_solver import solve
     from warehouse_marl.core.scenarios import get_scenario
     from warehouse_marl.evaluation import seeds_for
     from warehouse_marl.policies import make_policy

@@ -1,4 +1,4 @@
-"""The traffic-free mission model (``warehouse_marl.core.mission``).
+"""The traffic-free mission model (``warehouse_marl.core.mission``), its solver and the subset algebra under it.
 
 ``solve`` must match a brute force over every assignment and order on small
 missions from grid points (and on arbitrary matrices, which take its
@@ -8,8 +8,10 @@ input must be refused with a message naming the field.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
+import operator
 
 import numpy as np
 import pytest
@@ -19,15 +21,9 @@ from hypothesis import strategies as st
 from tests.reference.mission import brute_force_makespan, sequence_end
 from tests.strategies import examples
 from warehouse_marl.core import mission as mission_module
-from warehouse_marl.core.mission import (
-    MAX_SOLVE_TASKS,
-    Mission,
-    Solution,
-    greedy_plan,
-    makespan_of,
-    solve,
-    work_bound,
-)
+from warehouse_marl.core import mission_solver, subsets
+from warehouse_marl.core.mission import Mission, Solution, greedy_plan, makespan_of, work_bound
+from warehouse_marl.core.mission_solver import MAX_SOLVE_TASKS, solve
 
 SPEED = 4  # cells per step, as in the paper
 SETTINGS = settings(max_examples=examples(60), deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -130,24 +126,24 @@ def test_solve_matches_brute_force_without_the_triangle_inequality(mission):
 @given(grid_missions(max_tasks=9, max_amrs=4))
 def test_grid_missions_obey_the_triangle_inequality_and_have_monotone_costs(mission):
     # The docstring's proof: shortest-path distances with ceil give monotone costs, so the fast test applies.
-    assert mission_module._obeys_triangle(mission)
-    table = mission_module._SequenceTable(mission, math.inf)
-    assert mission_module._is_monotone(table.amr_costs(mission))
+    assert mission_solver._obeys_triangle(mission)
+    table = mission_solver._SequenceTable(mission, math.inf)
+    assert mission_solver._is_monotone(table.amr_costs(mission))
 
 
 @pytest.mark.parametrize(("seed", "num_tasks", "num_amrs"), [(0, 10, 3), (1, 11, 4), (2, 9, 2), (3, 12, 5)])
 def test_union_counting_and_disjoint_fallback_agree_on_larger_missions(seed, num_tasks, num_amrs, monkeypatch):
     mission = random_grid_mission(seed, num_tasks, num_amrs)
     fast = solve(mission)
-    monkeypatch.setattr(mission_module, "_obeys_triangle", lambda mission: False)
-    monkeypatch.setattr(mission_module, "_is_monotone", lambda costs: False)
+    monkeypatch.setattr(mission_solver, "_obeys_triangle", lambda mission: False)
+    monkeypatch.setattr(mission_solver, "_is_monotone", lambda costs: False)
     check_solution(mission, solve(mission), fast.makespan)
     assert fast.optimal and makespan_of(mission, fast.plan) == fast.makespan
 
 
 def test_sequence_table_rows_are_the_best_orders():
     mission = random_grid_mission(7, 6, 2)
-    table = mission_module._SequenceTable(mission, math.inf)
+    table = mission_solver._SequenceTable(mission, math.inf)
     costs = table.amr_costs(mission)
     for amr in range(2):
         for subset in range(1, 1 << 6):
@@ -186,21 +182,47 @@ def test_has_cover_is_exact_with_many_families(num_tasks, num_families, seed, sm
     families = np.stack([down_closed(rng.integers(0, 1 << num_tasks, rng.integers(1, 3)), num_tasks)
                          for _ in range(num_families)])
     odd = np.array([(num_tasks - bin(s).count("1")) & 1 for s in range(1 << num_tasks)], dtype=bool)
-    original = mission_module._COUNT_CAPACITY
+    original = subsets._COUNT_CAPACITY
     try:
         if small_capacity:
-            mission_module._COUNT_CAPACITY = 2**64
-        assert mission_module._has_cover(families, odd) == reachable_covers(families)
+            subsets._COUNT_CAPACITY = 2**64
+        assert subsets.has_cover(families, odd) == reachable_covers(families)
     finally:
-        mission_module._COUNT_CAPACITY = original
+        subsets._COUNT_CAPACITY = original
 
 
 def test_counting_moduli_are_distinct_primes():
-    primes = mission_module._PRIMES
+    primes = subsets._PRIMES
     assert len(set(primes)) == len(primes)
     divisors = np.arange(2, math.isqrt(max(primes)) + 1)
     for p in primes:
         assert p < 2**31 and np.all(p % divisors != 0)
+
+
+@settings(max_examples=examples(40), deadline=None)
+@given(st.integers(0, 5), st.integers(0, 2**32 - 1))
+def test_subset_algebra_matches_brute_force(num_items, seed):
+    rng = np.random.default_rng(seed)
+    full = 1 << num_items
+    first, second = rng.random(full) < 0.3, rng.random(full) < 0.3
+    popcount = np.array([bin(s).count("1") for s in range(full)], dtype=np.uint8)
+    unions, disjoint = np.zeros(full, dtype=bool), np.zeros(full, dtype=bool)
+    for a in np.flatnonzero(first).tolist():
+        for b in np.flatnonzero(second).tolist():
+            unions[a | b] = True
+            disjoint[a | b] |= not a & b
+    np.testing.assert_array_equal(subsets.union_compose(first, second), unions)
+    np.testing.assert_array_equal(subsets.disjoint_compose(first, second, popcount), disjoint)
+    values = rng.integers(-5, 5, full)
+    np.testing.assert_array_equal(subsets.mobius(subsets.zeta(values.copy())), values)
+    mask = int(rng.integers(0, full))
+    assert sorted(subsets.submasks(mask).tolist()) == [s for s in range(full) if s & ~mask == 0]
+    families = rng.random((3, full)) < 0.4
+    chain = subsets.split_chain(families, popcount)
+    if chain[0][-1]:
+        parts = subsets.split_cover(families, chain, popcount)
+        assert all(families[k][part] for k, part in enumerate(parts))
+        assert sum(parts) == full - 1 and functools.reduce(operator.or_, parts) == full - 1  # disjoint, covering
 
 
 @settings(max_examples=examples(60), deadline=None)

@@ -16,7 +16,8 @@ from hypothesis import strategies as st
 from tests.helpers import Deterministic
 from tests.strategies import SETTINGS, configs, examples, fits, seeds, warehouse_maps
 from warehouse_marl.core import SimConfig, Simulation
-from warehouse_marl.core.mission import makespan_of, mission_at, solve, work_bound
+from warehouse_marl.core.mission import makespan_of, mission_at, work_bound
+from warehouse_marl.core.mission_solver import solve
 from warehouse_marl.core.seeds import seeds_for
 from warehouse_marl.policies import PlanDispatch, ShortestTravelDistance, make_policy
 from warehouse_marl.core.scenarios import get_scenario

@@ -1,4 +1,4 @@
-"""The traffic-free mission's optimum by brute force, for checking ``warehouse_marl.core.mission.solve``."""
+"""The traffic-free mission's optimum by brute force, for checking ``warehouse_marl.core.mission_solver.solve``."""
 
 from __future__ import annotations
 

@@ -24,7 +24,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from warehouse_marl.core.mission import MAX_SOLVE_TASKS, greedy_plan, makespan_of, mission_at, solve, work_bound
+from warehouse_marl.core.mission import greedy_plan, makespan_of, mission_at, work_bound
+from warehouse_marl.core.mission_solver import MAX_SOLVE_TASKS, solve
 from warehouse_marl.core.scenarios import Scenario, get_scenario, maps_dir
 from warehouse_marl.evaluation.files import atomic_write
 

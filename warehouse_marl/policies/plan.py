@@ -3,7 +3,7 @@
 Every task is known at t = 0, so the whole mission can be optimised offline.
 At the first request the policy solves the traffic-free mission
 (:func:`~warehouse_marl.core.mission.mission_at`) to optimality
-(:func:`~warehouse_marl.core.mission.solve`: which AMR does which tasks, in
+(:func:`~warehouse_marl.core.mission_solver.solve`: which AMR does which tasks, in
 which order, to minimise the makespan), then dispatches each requesting AMR
 the next task on its list. Traffic makes the realised state drift from the
 plan; at every later request the rest of the plan is re-scored on the mission
@@ -29,7 +29,8 @@ from __future__ import annotations
 import numpy as np
 
 from warehouse_marl.core import DispatchRequest
-from warehouse_marl.core.mission import MAX_SOLVE_TASKS, Mission, greedy_plan, makespan_of, mission_at, solve
+from warehouse_marl.core.mission import Mission, greedy_plan, makespan_of, mission_at
+from warehouse_marl.core.mission_solver import MAX_SOLVE_TASKS, solve
 
 DEFAULT_TIME_LIMIT_S = 8.0
 """Solver seconds per solve by default (below the leaderboard's 10 s per decision)."""
