@@ -69,9 +69,6 @@ CANDIDATE_FEATURES = (
 )
 """Features of one candidate task, one row per unassigned task (times in :data:`TIME_UNIT`)."""
 
-LEGACY_FEATURES = CANDIDATE_FEATURES[:23]
-"""The candidate features of models trained before the hold features existed (the 23 before ``holds_approach``)."""
-
 CONTEXT_FEATURES = (
     "unassigned_fraction",  # unassigned tasks / num_tasks
     "tasks_per_amr",  # unassigned tasks / num_amrs / 10
@@ -235,7 +232,7 @@ class CandidateEncoder:
 
     Args:
         features: The candidate features to give, by name, in this order (default: every one of
-            :data:`CANDIDATE_FEATURES`; a model lists the ones it was trained on, e.g. :data:`LEGACY_FEATURES`).
+            :data:`CANDIDATE_FEATURES`; a model lists the ones it was trained on).
 
     Attributes:
         features: The candidate features given, in order.
@@ -391,5 +388,5 @@ class CandidateEncoder:
         return ids, rows[:, self._columns], context
 
 
-__all__ = ["BUSY_RADIUS", "CANDIDATE_FEATURES", "CONTEXT_FEATURES", "LEGACY_FEATURES", "NO_OTHER_STEPS",
-           "TIME_UNIT", "CandidateEncoder"]
+__all__ = ["BUSY_RADIUS", "CANDIDATE_FEATURES", "CONTEXT_FEATURES", "NO_OTHER_STEPS", "TIME_UNIT",
+           "CandidateEncoder"]
