@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from warehouse_marl.core.free_times import free_times
 from warehouse_marl.core.request import DispatchRequest
 from warehouse_marl.core.types import AmrState
 
@@ -334,17 +335,18 @@ def _min_cost_assignment(cost: np.ndarray) -> np.ndarray:
 def mission_at(request: DispatchRequest) -> tuple[Mission, np.ndarray, np.ndarray]:
     """The traffic-free mission still ahead at a dispatch request.
 
-    Every AMR that is not parked is a mission AMR. An idle one is free at the
-    request's time where it stands; in a traffic hold, its first leg starts
-    when the hold ends (a hold stops motion only: an AMR standing on a pickup
-    starts loading at once, held or not). A busy one
-    first finishes its current task along its committed route: ``ceil(cells /
-    speed)`` steps of motion from the end of its hold, the rest of its loading,
-    carrying and unloading; it is then free at that task's drop-off, and that
-    delivery time enters ``floor`` (as do the deliveries already made). Every
-    unassigned task is a mission task: ``lead`` and ``between`` are
-    ``ceil(grid steps / speed)`` to its pickup, ``service`` is
-    ``load_steps + ceil(grid steps pickup -> drop-off / speed) + unload_steps``.
+    Every AMR that is not parked is a mission AMR, free at
+    :attr:`FreeTimes.boundary <warehouse_marl.core.free_times.FreeTimes.boundary>`
+    where :func:`~warehouse_marl.core.free_times.free_times` puts it. An idle
+    one is free at the request's time where it stands; in a traffic hold, its
+    first leg starts when the hold ends. A busy one first finishes its current
+    task along its committed route (the rest of its hold and route, its
+    loading, carry and unloading, each leg from a step boundary); it is then
+    free at that task's drop-off, and that delivery time enters ``floor`` (as
+    do the deliveries already made). Every unassigned task is a mission task:
+    ``lead`` and ``between`` are ``ceil(grid steps / speed)`` to its pickup,
+    ``service`` is ``load_steps + ceil(grid steps pickup -> drop-off / speed) +
+    unload_steps``.
 
     Why the optimum of this mission bounds the simulator's makespan from below
     (for every policy, from this request on): in the simulator an AMR moves at
@@ -360,11 +362,13 @@ def mission_at(request: DispatchRequest) -> tuple[Mission, np.ndarray, np.ndarra
     Returns:
         ``(mission, amrs, task_ids)``: mission AMR ``k`` is the simulation's AMR
         ``amrs[k]``; mission task ``j`` is task ``task_ids[j]``.
+
+    Raises:
+        ValueError: The request does not carry the simulation state (not made by ``Simulation``).
     """
-    if request.config is None or request.all_tasks is None:
-        raise ValueError("this DispatchRequest does not carry the simulation state (not made by Simulation)")
-    config, table, tasks = request.config, request.route_table, request.all_tasks
-    speed, t = config.speed_cells, int(request.time)
+    free = free_times(request)
+    config, table, tasks, t = request.config, request.route_table, request.all_tasks, int(request.time)
+    speed = config.speed_cells
 
     def steps(cells):
         return -(-np.asarray(cells, dtype=np.int64) // speed)
@@ -373,38 +377,17 @@ def mission_at(request: DispatchRequest) -> tuple[Mission, np.ndarray, np.ndarra
         return table.distances(goals, sources).astype(np.int64)
 
     service = config.load_steps + steps(dist(tasks.dropoff_cells, tasks.pickup_cells)) + config.unload_steps
-    floor = int(request.delivery_times.max(initial=0))
-    amrs, avail, where, held = [], [], [], []
-    for i, state in enumerate(request.states.tolist()):
-        if state == AmrState.PARKED:
-            continue
-        hold = max(int(request.hold_until[i]) - t, 0)  # a hold stops motion only: handling goes on during it
-        if state == AmrState.IDLE:
-            ready, cell = t, int(request.cells[i])
-            held.append(hold)  # its first leg, if it has to move, starts after the hold
-        else:
-            task = int(request.task_of[i])
-            cell = int(tasks.dropoff_cells[task])
-            route = len(request.routes[i])
-            if state == AmrState.TO_PICKUP:  # handling starts at the boundary after the last cell
-                ready = t + (hold + int(steps(route)) if route else 0) + int(service[task])
-            elif state == AmrState.LOADING:  # then carry, once both the load and any hold are over
-                carry = int(steps(dist([cell], [int(tasks.pickup_cells[task])])[0]))
-                ready = max(int(request.handling_until[i]), t + hold if carry else 0) + carry + config.unload_steps
-            elif state == AmrState.CARRYING:
-                ready = t + (hold + int(steps(route)) if route else 0) + config.unload_steps
-            else:  # UNLOADING
-                ready = int(request.handling_until[i])
-            floor = max(floor, ready)
-            held.append(0)  # free at its drop-off once its delivery is done; no hold known then
-        amrs.append(i)
-        avail.append(ready)
-        where.append(cell)
+    amrs = np.flatnonzero(request.states != AmrState.PARKED)
+    avail, where, busy = free.boundary[amrs], free.cells[amrs], free.busy[amrs]
+    floor = max(int(request.delivery_times.max(initial=0)), int(avail[busy].max(initial=0)))
+    # An idle AMR in a hold moves after it (its handling, standing on a pickup, would not wait); a busy one is
+    # free at its drop-off once its delivery is done, with no hold known then.
+    held = np.where(busy, 0, np.maximum(request.hold_until[amrs].astype(np.int64) - t, 0))
     ids = np.flatnonzero(request.assigned < 0)
     pickups, dropoffs = tasks.pickup_cells[ids], tasks.dropoff_cells[ids]
-    lead = steps(dist(pickups[None, :], np.asarray(where)[:, None]))  # (m, n)
-    lead = np.where(lead > 0, lead + np.asarray(held, np.int64)[:, None], 0)  # a held idle AMR moves after its hold
+    lead = steps(dist(pickups[None, :], where[:, None]))  # (m, n)
+    lead = np.where(lead > 0, lead + held[:, None], 0)
     between = steps(dist(pickups[None, :], dropoffs[:, None]))  # (n, n)
-    mission = Mission(avail=np.asarray(avail, np.int64), lead=lead.reshape(len(amrs), len(ids)),
+    mission = Mission(avail=avail, lead=lead.reshape(len(amrs), len(ids)),
                       between=between.reshape(len(ids), len(ids)), service=service[ids].astype(np.int64), floor=floor)
-    return mission, np.asarray(amrs, np.int64), ids.astype(np.int64)
+    return mission, amrs.astype(np.int64), ids.astype(np.int64)

@@ -26,9 +26,12 @@ contacts hold). Every AMR moves as if nobody were held: no hold is applied, no l
 nothing is searched. With two AMRs the first predicted hold is the simulation's, to the sub-step, while the
 other's plan lasts (tested); with more, a hold between two others can shift their plans.
 
-A *free* AMR is one that will ask for a task next: its *free time* is the estimated steps until it asks (the
-rest of its route, its hold, its handling and, before the pickup, the carry and both handlings; 0 for an
-AMR asking at this boundary) and its *free cell* where it will be then (its task's drop-off, or its cell).
+A *free* AMR is one that will ask for a task next: its *free time* is the steps until it asks (the rest of its
+hold, route and handling and, before the pickup, the carry and both handlings; 0 for an idle or parked AMR),
+motion in fractions of a step, and its *free cell* where it will be then (its task's drop-off, or its cell):
+:attr:`FreeTimes.steps <warehouse_marl.core.free_times.FreeTimes.steps>` and ``cells`` of
+:func:`~warehouse_marl.core.free_times.free_times`, the same phases that time the mission's ``avail`` in
+:func:`~warehouse_marl.core.mission.mission_at`.
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from warehouse_marl.core import AmrState, DispatchRequest, TaskKind
+from warehouse_marl.core.free_times import free_times
 
 TIME_UNIT = 100.0
 """Times are time steps divided by this (a task takes about 50 to 90 steps in the paper's scenarios)."""
@@ -256,43 +260,6 @@ class CandidateEncoder:
         self._columns = np.array([_C[name] for name in self.features], np.int64)
         self._holds = any(name in _HOLDS for name in self.features)
 
-    def free_times(self, request: DispatchRequest) -> tuple[np.ndarray, np.ndarray]:
-        """Every AMR's estimated free time (steps, ``(num_amrs,) float64``) and free cell (``(num_amrs,) int64``).
-
-        Raises:
-            ValueError: The request does not carry the timers (one built by hand, not by ``Simulation``).
-        """
-        if request.config is None or request.task_of is None or request.handling_until is None:
-            raise ValueError("CandidateEncoder needs a full DispatchRequest (config, task_of, timers): "
-                             "one made by Simulation")
-        config, table, t = request.config, request.route_table, int(request.time)
-        speed, load, unload = float(config.speed_cells), config.load_steps, config.unload_steps
-        n = len(request.cells)
-        free = np.zeros(n, np.float64)
-        cells = request.cells.astype(np.int64)  # (num_amrs,) the free cell, the current cell unless on a task
-        every = request.all_tasks
-        for k in range(n):
-            state = int(request.states[k])
-            task = int(request.task_of[k])
-            if task < 0 or state in (AmrState.IDLE, AmrState.PARKED):
-                continue
-            hold_left = max(int(request.hold_until[k]) - t, 0)
-            handling_left = max(int(request.handling_until[k]) - t, 0)
-            route_left = len(request.routes[k]) / speed
-            drop = int(every.dropoff_cells[task])
-            if state == AmrState.TO_PICKUP:
-                carry = table.distance(int(every.pickup_cells[task]), drop) / speed
-                free[k] = route_left + hold_left + load + carry + unload
-            elif state == AmrState.LOADING:
-                carry = table.distance(int(every.pickup_cells[task]), drop) / speed
-                free[k] = max(handling_left, hold_left) + carry + unload
-            elif state == AmrState.CARRYING:
-                free[k] = route_left + hold_left + unload
-            else:  # UNLOADING
-                free[k] = handling_left
-            cells[k] = drop
-        return free, cells
-
     def encode(self, request: DispatchRequest) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The request's candidates.
 
@@ -302,7 +269,8 @@ class CandidateEncoder:
             ``(num_context,) float32`` the :data:`CONTEXT_FEATURES`.
         """
         config, table, wmap = request.config, request.route_table, request.map
-        free, free_cells = self.free_times(request)
+        free_at = free_times(request)
+        free, free_cells = free_at.steps, free_at.cells
         speed, load, unload = float(config.speed_cells), config.load_steps, config.unload_steps
         tasks = request.tasks
         ids = tasks.ids.astype(np.int64)
