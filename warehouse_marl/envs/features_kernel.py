@@ -10,11 +10,8 @@ from __future__ import annotations
 
 import numba
 
+from warehouse_marl.core import AmrState
 from warehouse_marl.core.std_kernel import (
-    _CARRYING,
-    _LOADING,
-    _TO_PICKUP,
-    _UNLOADING,
     CELL,
     HANDLE,
     HOLD,
@@ -27,6 +24,10 @@ from warehouse_marl.core.std_kernel import (
     STATE,
     TASK,
 )
+
+# AmrState values as module constants (numba compiles globals in as constants).
+_TO_PICKUP, _LOADING = int(AmrState.TO_PICKUP), int(AmrState.LOADING)
+_CARRYING, _UNLOADING = int(AmrState.CARRYING), int(AmrState.UNLOADING)
 
 
 @numba.njit(cache=True)
