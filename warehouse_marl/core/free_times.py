@@ -70,9 +70,10 @@ class FreeTimes:
 
     @property
     def boundary(self) -> np.ndarray:
-        """``(num_amrs,) int64`` the boundary time at which each AMR is free, traffic-free, as the simulation
-        times it: each leg starts at a boundary and takes ``ceil(cells / speed)`` steps (:attr:`time` for an
-        AMR not busy)."""
+        """``(num_amrs,) int64`` the boundary time at which each AMR is free, traffic-free, as the simulation times it.
+
+        Each leg starts at a step boundary and takes ``ceil(cells / speed)`` steps (:attr:`time` for an AMR not busy).
+        """
         def whole(cells):
             return -(-cells // self.speed)
 
@@ -110,14 +111,15 @@ def free_times(request: DispatchRequest) -> FreeTimes:
         carry = np.where(to_pickup | loading, request.route_table.distances(drops, pickups), 0).astype(np.int64)
     route = np.array([len(r) for r in request.routes], np.int64)
     route = np.where(to_pickup | carrying, route, 0)
-    wait = np.select([to_pickup | carrying, loading, unloading],
-                     [np.where(route > 0, hold, 0), np.where(carry > 0, np.maximum(handling, hold), handling), handling],
-                     0).astype(np.int64)
+    # A hold stops motion only: it delays an AMR that still has a leg to go, not its handling.
+    before_route = np.where(route > 0, hold, 0)
+    before_carry = np.where(carry > 0, np.maximum(handling, hold), handling)  # the carry starts when both end
+    wait = np.select([to_pickup | carrying, loading, unloading], [before_route, before_carry, handling], 0)
+    wait = wait.astype(np.int64)
     load = np.where(to_pickup, int(config.load_steps), 0).astype(np.int64)
     unload = np.where(to_pickup | loading | carrying, int(config.unload_steps), 0).astype(np.int64)
     cells = np.where(busy, drops, request.cells.astype(np.int64))
-    for name, value in (("busy", busy), ("cells", cells), ("wait", wait), ("route", route), ("load", load),
-                        ("carry", carry), ("unload", unload)):
+    for value in (busy, cells, wait, route, load, carry, unload):
         value.setflags(write=False)
     return FreeTimes(time=t, speed=int(config.speed_cells), busy=busy, cells=cells, wait=wait, route=route,
                      load=load, carry=carry, unload=unload)
