@@ -2,7 +2,7 @@
 
 One process, one torch thread (the decision itself is numpy), whole replications: per scenario (S1A2, S2A3,
 S2A4), the median and max CPU time of a decision over every request of the first ``--seeds`` dev seeds, and
-the share of it spent on the features (:class:`CandidateEncoder`). The issue's bound is 5 ms per decision.
+the share of it spent on the features (:class:`CandidateEncoder`). A decision should cost under 5 ms.
 
 Usage::
 

@@ -5,7 +5,8 @@
 For every module below it starts ``python -c "import <module>"`` ``--repeats`` times and prints the median wall
 time of the import alone (measured inside the child with ``time.perf_counter``), the number of
 ``warehouse_marl`` modules loaded, and which of numpy, gymnasium, pettingzoo, torch, matplotlib and pygame got
-imported. ``numpy`` alone is the floor. Issue 17 asks that ``warehouse_marl.core`` load none of the heavy ones.
+imported. ``numpy`` alone is the floor; ``warehouse_marl.core`` loads none of the heavy ones (``tests/test_layers.py``
+checks it).
 """
 
 from __future__ import annotations

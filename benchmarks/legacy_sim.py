@@ -1,11 +1,10 @@
-"""Today's simulator before the hot-path rewrite (issue #15), kept for the speed benchmarks only.
+"""The plain simulator, without the package's hot-path optimisations: a baseline for the speed benchmarks only.
 
-``LegacySimulation`` is the ``Simulation`` class of ``warehouse_marl/core/sim.py``
-as it was before the rewrite: per boundary, every AMR's cells over the span as one
-``(span, num_amrs)`` array, all pairs checked with numpy. It shares the current
-data types, generators and route table, so both face identical replications;
-``benchmarks/sim_speed.py`` times both in one process and checks they agree.
-Not part of the package; not maintained beyond that.
+``LegacySimulation`` is a ``Simulation`` with the same rules that checks contacts the plain way: per boundary,
+every AMR's cells over the span as one ``(span, num_amrs)`` array, all pairs checked with numpy. It shares the
+current data types, generators and route table, so both face identical replications; the speed benchmarks
+(``benchmarks/sim_scaling.py``) time both in one process and check they agree. Not part of the package; not
+maintained beyond that.
 """
 
 from __future__ import annotations

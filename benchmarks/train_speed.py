@@ -1,8 +1,8 @@
 """Training speed of the paper's DQN on CPU: env steps per second while learning, per architecture and setup.
 
 For each architecture (``paper``: Table 1, ``compact``: ours), with every
-extension on (dueling, double Q, prioritized replay; n-step 1) and the issue's
-setting train_freq 4, batch 32, 1 gradient step:
+extension on (dueling, double Q, prioritized replay; n-step 1) and
+train_freq 4, batch 32, 1 gradient step:
 
 1. fill the replay buffer with ``--warmup`` random steps (not timed);
 2. time ``--steps`` env steps of ``learn`` (epsilon-greedy acting, one update
