@@ -1,211 +1,157 @@
-"""Simulation speed: STD replications per second, the old simulator against the current one, in one process.
+"""Simulation speed, this checkout against a pinned earlier commit, side by side in one run.
 
-For each paper scenario (S1A2, S2A3, S2A4), pinned to one CPU core where the OS allows it:
+For each paper scenario (S1A2, S2A3, S2A4), two worker processes time the same STD replications on the dev seeds
+(cycled past 100), each pinned to one CPU core where the OS allows it: one imports this checkout's package, the
+other the package of ``--baseline`` (a commit, checked out with ``git worktree`` into a scratch folder and put
+first on the worker's ``PYTHONPATH``; the rest of the environment, numpy and numba included, is this one's). They
+run in alternating rounds, so that load from other processes hits both alike, and every replication's metrics
+must agree between the two, or the benchmark fails. The ways:
 
-1. load the map and build its route table, timed on its own (once per process and map: S2A4 reuses S2A3's);
-2. time STD replications on the dev seeds (cycled past 100) four ways, in alternating rounds so that load from
-   other processes hits all of them alike: ``old`` is ``benchmarks/legacy_sim.py`` (the simulator before the
-   issue #15 rewrite), ``new`` the current one; ``run(std)`` dispatches through a :class:`DispatchRequest` per
-   decision (what ``evaluate`` does), ``run_std`` without (what look-ahead forks do); ``new run_std`` is the
-   pure-Python path (``WAREHOUSE_MARL_JIT=0``), ``jit run_std`` the compiled one
-   (:mod:`warehouse_marl.core.std_kernel`, numba; its rows only where numba is installed); each replication's
-   metrics must agree between old and new (and the two paths), or the benchmark fails;
-3. time ``Simulation.fork()`` mid-replication (after 5 decisions), old and new;
-4. with numba: the first ``run_std`` of a fresh process, with an empty numba cache (compiling) and cached.
+* ``run(std)``: ``scenario.run(make_policy("std"), seed)``, a policy called with a request per decision (what
+  ``evaluate``, ``submit`` and every user policy go through);
+* ``run_std``: ``scenario.simulation(seed).run_std()``, STD without requests (what look-ahead uses);
+* ``python run(std)`` (this checkout only): ``run(std)`` on the Python reference engine (``WAREHOUSE_MARL_JIT=0``).
 
-The new simulator keeps recently used routes in a process-wide cache (:meth:`RouteTable.path`), as look-ahead
-forks reuse them; ``new, cold`` clears it before every replication, the worst case for a fresh seed.
+Then, with ``--quickstart``, the README quickstart's main job (``warehouse-marl evaluate --scenario S2A4 --policy
+std,paper-dqn --replications 100 --workers 2``) timed as a whole command under both, and the first ``run_std`` of
+a fresh process with an empty numba cache (the cold compile) and with that cache.
 
 Usage::
 
-    python benchmarks/sim_speed.py                   # 200 replications per scenario and way
-    python benchmarks/sim_speed.py --replications 1000
-    python benchmarks/sim_speed.py --quick           # smoke test: 3 replications
+    python benchmarks/sim_speed.py                      # 200 replications per scenario and way, against 0e05fe2
+    python benchmarks/sim_speed.py --quickstart         # also the quickstart's main job and the compile cost
+    python benchmarks/sim_speed.py --baseline HEAD~5 --replications 500
+    python benchmarks/sim_speed.py --quick              # smoke test: 3 replications
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib.util
+import json
 import os
 import subprocess
 import sys
 import tempfile
 import time
-import timeit
 from pathlib import Path
 from typing import Sequence
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
+ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = ("S1A2-v0", "S2A3-v0", "S2A4-v0")
+BASELINE = "0e05fe2"  # the last commit whose Python policies ran on the Python engine only
 QUICK_REPLICATIONS = 3
 ROUNDS = 4  # alternating rounds per way
-JIT = importlib.util.find_spec("numba") is not None  # the compiled rows need numba
 
+_WORKER = r"""
+import json, os, sys, time
+if hasattr(os, "sched_setaffinity"):
+    os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+import warehouse_marl
+from warehouse_marl import get_scenario, make_policy
+from warehouse_marl.core.seeds import seeds_for
 
-def pin_to_one_core() -> str:
-    """Restrict this process to one CPU core (Linux); returns a note for the table's header."""
-    if hasattr(os, "sched_setaffinity"):
-        core = min(os.sched_getaffinity(0))
-        os.sched_setaffinity(0, {core})
-        return f"pinned to core {core}"
-    return "not pinned (no sched_setaffinity)"
-
-
-def measure(scenario_id: str, replications: int, built_maps: set[str]) -> dict:
-    """Route-table build time, seconds per replication each way, and fork times, for one scenario."""
-    from legacy_sim import LegacySimulation
-
-    from warehouse_marl.core import Simulation, route_table
-    from warehouse_marl.core.scenarios import get_scenario
-    from warehouse_marl.evaluation import all_seeds
-    from warehouse_marl.policies import ShortestTravelDistance
-
-    scenario = get_scenario(scenario_id)
+ways = {
+    "run(std)": lambda sc, s: sc.run(make_policy("std"), s),
+    "run_std": lambda sc, s: sc.simulation(s).run_std(),
+}
+print(json.dumps({"package": warehouse_marl.__file__}), flush=True)
+for line in sys.stdin:
+    job = json.loads(line)
+    os.environ["WAREHOUSE_MARL_JIT"] = job["jit"]
+    scenario = get_scenario(job["scenario"])
+    dev = seeds_for(scenario.id, "dev")
+    seeds = [dev[i % len(dev)] for i in job["indices"]]
+    way = ways[job["way"]]
+    way(scenario, seeds[0])  # the map, the route table and the kernel loaded before the clock starts
     start = time.perf_counter()
-    wmap = scenario.load_map()
-    cached = wmap.sha256 in built_maps
-    table = route_table(wmap)
-    built_maps.add(wmap.sha256)
-    build = time.perf_counter() - start
-    config = scenario.config
-    dev = all_seeds(scenario.id, "dev")
-    seeds = [dev[i % len(dev)] for i in range(replications)]
-
-    def old_run(seed):
-        return LegacySimulation(wmap, config, seed).run(ShortestTravelDistance())
-
-    def new_run(seed):
-        return Simulation(wmap, config, seed).run(ShortestTravelDistance())
-
-    def old_std(seed):
-        return LegacySimulation(wmap, config, seed).run_std()
-
-    def new_std(seed):
-        os.environ["WAREHOUSE_MARL_JIT"] = "0"
-        return Simulation(wmap, config, seed).run_std()
-
-    def new_cold(seed):
-        os.environ["WAREHOUSE_MARL_JIT"] = "0"
-        table._paths.clear()
-        table._path_cells = 0
-        return Simulation(wmap, config, seed).run_std()
-
-    def jit_std(seed):
-        os.environ["WAREHOUSE_MARL_JIT"] = "1"
-        return Simulation(wmap, config, seed).run_std()
-
-    ways = {"old run(std)": old_run, "new run(std)": new_run, "old run_std": old_std, "new run_std": new_std,
-            "new run_std, cold": new_cold}
-    if JIT:
-        ways["jit run_std"] = jit_std
-    for seed in seeds[:3]:  # warm-up, and the check that both simulators agree
-        results = {way(seed).summary().__repr__() for way in ways.values()}
-        if len(results) != 1:
-            raise AssertionError(f"{scenario.id} seed {seed}: the simulators disagree: {results}")
-    seconds = dict.fromkeys(ways, 0.0)
-    chunks = [seeds[k::ROUNDS] for k in range(ROUNDS)]
-    for chunk in chunks:
-        for name, way in ways.items():
-            start = time.perf_counter()
-            for seed in chunk:
-                way(seed)
-            seconds[name] += time.perf_counter() - start
-    for seed in seeds[: min(20, replications)]:
-        if old_std(seed).summary() != new_std(seed).summary():
-            raise AssertionError(f"{scenario.id} seed {seed}: the simulators disagree")
-        if JIT and jit_std(seed).summary() != new_std(seed).summary():
-            raise AssertionError(f"{scenario.id} seed {seed}: the compiled and the Python path disagree")
-    os.environ.pop("WAREHOUSE_MARL_JIT", None)
-
-    forks = {}
-    for name, cls in (("old", LegacySimulation), ("new", Simulation)):
-        sim = cls(wmap, config, seeds[0])
-        for _ in range(5):
-            sim.dispatch(ShortestTravelDistance()(sim.request))
-        sim.advance(until=sim.time + 2)  # mid-replication, between requests
-        number = 2000
-        forks[name] = min(timeit.repeat(sim.fork, number=number, repeat=3)) / number
-    return {"scenario": scenario.id, "route_build_s": build, "route_cached": cached, "replications": replications,
-            "seconds": seconds, "fork_s": forks}
+    summaries = [way(scenario, s).summary() for s in seeds]
+    print(json.dumps({"seconds": time.perf_counter() - start, "summaries": summaries}), flush=True)
+"""
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the benchmark and print its tables.
+class Worker:
+    """A worker process importing the package from ``path`` (``None``: this checkout's), answering timing jobs."""
 
-    Args:
-        argv: Arguments without the program name (default: ``sys.argv[1:]``).
+    def __init__(self, path: Path | None):
+        env = dict(os.environ)
+        if path is not None:
+            env["PYTHONPATH"] = os.pathsep.join([str(path), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+        self.process = subprocess.Popen([sys.executable, "-c", _WORKER], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                        env=env, text=True, cwd=path or ROOT)
+        self.package = self._read()["package"]
 
-    Returns:
-        The exit status.
-    """
-    parser = argparse.ArgumentParser(
-        prog="sim_speed.py",
-        description="STD replications per second, old simulator against new, one process (dev seeds).",
-    )
-    parser.add_argument(
-        "--replications",
-        type=int,
-        default=200,
-        metavar="N",
-        help="timed replications per scenario and way, after a warm-up; dev seeds, cycled past 100 (default: 200)",
-    )
-    parser.add_argument(
-        "--quick", action="store_true", help=f"smoke test: {QUICK_REPLICATIONS} replications per scenario"
-    )
-    args = parser.parse_args(argv)
-    replications = QUICK_REPLICATIONS if args.quick else args.replications
-    if replications < 1:
-        parser.error(f"--replications must be >= 1, got {replications}")
-    pinned = pin_to_one_core()
+    def _read(self) -> dict:
+        line = self.process.stdout.readline()
+        if not line:
+            raise RuntimeError("a benchmark worker died (its traceback is above)")
+        return json.loads(line)
 
-    from warehouse_marl.core import MapError
+    def time(self, scenario: str, way: str, indices: list[int], jit: str = "1") -> dict:
+        """``{"seconds", "summaries"}`` of one chunk of replications."""
+        job = {"scenario": scenario, "way": way, "indices": indices, "jit": jit}
+        self.process.stdin.write(json.dumps(job) + "\n")
+        self.process.stdin.flush()
+        return self._read()
 
-    results = []
-    built_maps: set[str] = set()
-    for sid in SCENARIOS:
-        try:
-            results.append(measure(sid, replications, built_maps))
-        except MapError as exc:
-            print(f"sim_speed.py: error: {sid}: {exc}", file=sys.stderr)
-            return 1
+    def close(self) -> None:
+        self.process.stdin.close()
+        self.process.wait(30)
 
-    print(f"STD, one process, {pinned}, Python {sys.version.split()[0]}; {replications} replications per scenario "
-          "and way, dev seeds; old: benchmarks/legacy_sim.py, new: warehouse_marl.core")
-    header = ("scenario", "route table (s)", "way", "reps/s", "ms/rep", "new/old", "jit/python")
+
+def checkout(commit: str, folder: Path) -> Path:
+    """``commit`` checked out (detached) into ``folder`` by ``git worktree``; the folder."""
+    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "--force", str(folder), commit],
+                   check=True, capture_output=True, text=True)
+    return folder
+
+
+def measure(workers: dict[str, Worker], replications: int) -> list[tuple]:
+    """Rows ``(scenario, way, ms per replication per worker...)``; raises if any replication differs."""
     rows = []
-    for r in results:
-        build = "cached" if r["route_cached"] else f"{r['route_build_s']:.3f}"
-        sec = r["seconds"]
-        for way, total in sec.items():
-            kind = "run(std)" if "run(std)" in way else "run_std"
-            ratio = "" if way.startswith("old") else f"x{sec['old ' + kind] / total:.2f}"
-            jit_ratio = f"x{sec['new run_std'] / total:.2f}" if way.startswith("jit") else ""
-            rows.append((r["scenario"], build, way, f"{r['replications'] / total:.1f}",
-                         f"{1000 * total / r['replications']:.2f}", ratio, jit_ratio))
-            build = ""
-    print_table(header, rows)
-    if JIT:
-        print()
-        print("Compiled kernel (numba, cache=True), first run_std in a fresh process: compile or cache load")
-        print_table(("cache", "first run_std (s)", "later run_std (ms)"),
-                    [(name, f"{first:.2f}", f"{1000 * later:.2f}") for name, (first, later) in compile_times()])
-    print()
-    print("Simulation.fork() mid-replication (best of 3 x 2,000)")
-    rows = [(r["scenario"], f"{1e6 * r['fork_s']['old']:.2f}", f"{1e6 * r['fork_s']['new']:.2f}") for r in results]
-    print_table(("scenario", "old (us)", "new (us)"), rows)
-    return 0
+    chunks = [list(range(k, replications, ROUNDS)) for k in range(ROUNDS)]
+    chunks = [c for c in chunks if c]
+    for sid in SCENARIOS:
+        for way in ("run(std)", "run_std"):
+            seconds = dict.fromkeys(workers, 0.0)
+            summaries: dict[str, list] = {name: [] for name in workers}
+            for chunk in chunks:
+                for name, worker in workers.items():
+                    out = worker.time(sid, way, chunk)
+                    seconds[name] += out["seconds"]
+                    summaries[name] += out["summaries"]
+            first = next(iter(summaries.values()))
+            for name, values in summaries.items():
+                if values != first:
+                    raise AssertionError(f"{sid} {way}: {name} disagrees with the others")
+            rows.append((sid, way, {name: 1000 * s / replications for name, s in seconds.items()}))
+        python = workers["this checkout"].time(sid, "run(std)", list(range(replications)), jit="0")
+        rows.append((sid, "python run(std)", {"this checkout": 1000 * python["seconds"] / replications}))
+    return rows
 
 
-def compile_times() -> list[tuple[str, tuple[float, float]]]:
+def quickstart(baseline: Path, replications: int) -> dict[str, float]:
+    """Wall seconds of the quickstart's main job under each package (alternating, best of two)."""
+    command = [sys.executable, "-m", "warehouse_marl", "evaluate", "--scenario", "S2A4", "--policy", "std,paper-dqn",
+               "--replications", str(replications), "--workers", "2", "--no-progress"]
+    best = {"baseline": float("inf"), "this checkout": float("inf")}
+    for _ in range(2):
+        for name, path in (("baseline", baseline), ("this checkout", ROOT)):
+            env = {**os.environ, "PYTHONPATH": str(path)}
+            start = time.perf_counter()
+            subprocess.run(command, env=env, cwd=path, check=True, capture_output=True, text=True)
+            best[name] = min(best[name], time.perf_counter() - start)
+    return best
+
+
+def compile_times() -> list[tuple[str, float, float]]:
     """The first ``run_std`` of a fresh process with an empty numba cache (it compiles), then with that cache.
 
     Each in a subprocess with ``NUMBA_CACHE_DIR`` set to a new temporary folder; the time includes importing
-    numba. Returns ``[("cold", (first_s, later_s)), ("cached", ...)]``, ``later_s`` a second replication.
+    numba. Returns ``[("cold", first_s, later_s), ("cached", ...)]``, ``later_s`` a second replication.
     """
     code = (
-        "import time\n"
+        "import time, warnings\n"
+        "warnings.simplefilter('ignore')\n"
         "from warehouse_marl.core.scenarios import get_scenario\n"
         "sc = get_scenario('S2A4'); sc.simulation(0)\n"
         "t = time.perf_counter(); sc.simulation(1).run_std(); first = time.perf_counter() - t\n"
@@ -217,14 +163,76 @@ def compile_times() -> list[tuple[str, tuple[float, float]]]:
         for name in ("cold", "cached"):
             run = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
             first, later = (float(v) for v in run.stdout.split())
-            out.append((name, (first, later)))
+            out.append((name, first, later))
     return out
 
 
 def print_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> None:
+    """A plain-text table, the first two columns left-aligned."""
     widths = [max(len(row[i]) for row in (header, *rows)) for i in range(len(header))]
     for row in (header, tuple("-" * w for w in widths), *rows):
-        print("  ".join(c.ljust(w) if i in (0, 2) else c.rjust(w) for i, (c, w) in enumerate(zip(row, widths))))
+        print("  ".join(c.ljust(w) if i < 2 else c.rjust(w) for i, (c, w) in enumerate(zip(row, widths))))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the benchmark and print its tables.
+
+    Args:
+        argv: Arguments without the program name (default: ``sys.argv[1:]``).
+
+    Returns:
+        The exit status.
+    """
+    parser = argparse.ArgumentParser(prog="sim_speed.py", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--replications", type=int, default=200, metavar="N",
+                        help="timed replications per scenario and way, after a warm-up; dev seeds (default: 200)")
+    parser.add_argument("--baseline", default=BASELINE, metavar="COMMIT",
+                        help=f"the commit to compare against (default: {BASELINE})")
+    parser.add_argument("--quickstart", action="store_true",
+                        help="also time the README quickstart's main job under both, and numba's cold compile")
+    parser.add_argument("--quick", action="store_true", help=f"smoke test: {QUICK_REPLICATIONS} replications")
+    args = parser.parse_args(argv)
+    replications = QUICK_REPLICATIONS if args.quick else args.replications
+    if replications < 1:
+        parser.error(f"--replications must be >= 1, got {replications}")
+    with tempfile.TemporaryDirectory(prefix="sim_speed_") as scratch:
+        try:
+            baseline = checkout(args.baseline, Path(scratch) / "baseline")
+        except subprocess.CalledProcessError as exc:
+            print(f"sim_speed.py: error: cannot check out --baseline {args.baseline!r}: {exc.stderr.strip()}",
+                  file=sys.stderr)
+            return 1
+        try:
+            workers = {"baseline": Worker(baseline), "this checkout": Worker(None)}
+            try:
+                rows = measure(workers, replications)
+            finally:
+                for worker in workers.values():
+                    worker.close()
+            print(f"STD replications, one core per worker, Python {sys.version.split()[0]}; {replications} per "
+                  f"scenario and way, dev seeds, {ROUNDS} alternating rounds; baseline: {args.baseline} "
+                  "(git worktree); every replication's metrics equal in both")
+            table = []
+            for sid, way, ms in rows:
+                old, new = ms.get("baseline"), ms["this checkout"]
+                table.append((sid, way, "" if old is None else f"{old:.3f}", f"{new:.3f}",
+                              "" if old is None else f"x{old / new:.2f}"))
+            print_table(("scenario", "way", "baseline ms/rep", "this ms/rep", "speed-up"), table)
+            if args.quickstart:
+                print()
+                times = quickstart(baseline, 3 if args.quick else 100)
+                print("The README quickstart's main job (evaluate S2A4, std and paper-dqn, 100 official seeds, "
+                      "2 workers), wall time, best of 2")
+                print_table(("package", "", "seconds"), [(name, "", f"{s:.1f}") for name, s in times.items()])
+                print()
+                print("Compiled kernel (numba, cache=True), first run_std in a fresh process: compile or cache load")
+                print_table(("cache", "", "first run_std (s)", "later run_std (ms)"),
+                            [(name, "", f"{first:.2f}", f"{1000 * later:.2f}") for name, first, later in
+                             compile_times()])
+        finally:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(Path(scratch) / "baseline")],
+                           capture_output=True)
+    return 0
 
 
 if __name__ == "__main__":

@@ -381,13 +381,14 @@ def test_python_dash_m_entry_point():
 @needs_real_maps
 def test_sim_speed_benchmark_quick():
     proc = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "sim_speed.py"), "--quick"],
-        capture_output=True, text=True, cwd=ROOT, timeout=120,
-    )
+        [sys.executable, str(ROOT / "benchmarks" / "sim_speed.py"), "--quick", "--baseline", "HEAD"],
+        capture_output=True, text=True, cwd=ROOT, timeout=300,
+    )  # HEAD: a commit every clone has, checked out beside this one, side by side
     assert proc.returncode == 0, proc.stderr
     for sid in ("S1A2-v0", "S2A3-v0", "S2A4-v0"):
         assert sid in proc.stdout
-    assert "reps/s" in proc.stdout and "route table" in proc.stdout
+    assert "every replication's metrics equal in both" in proc.stdout and "speed-up" in proc.stdout
+    assert "python run(std)" in proc.stdout
 
 
 # --------------------------------------------------------------------------- submit and leaderboard (tests/test_leaderboard.py has the rest)

@@ -26,6 +26,7 @@ from tests.test_jit import end_state
 from tests.test_reference import RandomWaypoints, fast_policy
 from warehouse_marl.core import DispatchRequest, InvalidDecision, Simulation, TaskSet, fork_count
 from warehouse_marl.core.compiled import CompiledRun, StdContinuations
+from warehouse_marl.core.replication import run_policy
 from warehouse_marl.core.scenarios import get_scenario
 from warehouse_marl.core.seeds import seeds_for
 from warehouse_marl.envs.aec import env as aec_env
@@ -64,6 +65,9 @@ def assert_same_request(ours, theirs) -> None:
 
     for field in dataclasses.fields(DispatchRequest):
         same(getattr(ours, field.name), getattr(theirs, field.name), field.name)
+    distances = ours.distances_to_pickups()
+    assert distances.dtype == theirs.distances_to_pickups().dtype
+    assert distances.tolist() == theirs.distances_to_pickups().tolist()
 
 
 def play_both(make, seed: int, check_features=None) -> tuple:
@@ -125,8 +129,8 @@ def test_the_compiled_request_pickles_as_a_plain_request():
 @settings(max_examples=examples(150), **SETTINGS)
 @given(warehouse_maps(), configs(), seeds, st.sampled_from(["std", "random"]))
 def test_run_on_both_engines(monkeypatch_module, wmap, config, seed, policy):
-    """``Simulation.run(policy)`` hands over to the compiled engine where it can: the same metrics, events and end
-    state as the Python engine, waypoints included; where it cannot (a disconnected floor), the Python engine runs."""
+    """``run_policy`` hands over to the compiled engine where it can: the same metrics, events and end state as
+    the Python engine, waypoints included; where it cannot (a disconnected floor), the Python engine runs."""
     assume(fits(wmap, config))
     try:
         Simulation(wmap, config, seed)
@@ -138,7 +142,7 @@ def test_run_on_both_engines(monkeypatch_module, wmap, config, seed, policy):
         sim = Simulation(wmap, config, seed)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the one notice for a map the compiled engine cannot take
-            metrics = sim.run(fast_policy(policy))
+            metrics = run_policy(sim, fast_policy(policy))
         ends.append(end_state(sim, metrics))
     assert ends[0] == ends[1]
 

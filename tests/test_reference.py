@@ -10,7 +10,6 @@ sometimes routes through 1..3 random waypoints.
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
@@ -21,15 +20,6 @@ from warehouse_marl.core import contacts as contacts_module
 from warehouse_marl.policies import ShortestTravelDistance
 
 policy_names = st.sampled_from(["std", "random"])
-
-
-@pytest.fixture(autouse=True, scope="module")
-def python_engine():
-    """These tests check the Python engine against the reference: ``Simulation.run`` must not hand over to the
-    compiled one (tests/test_compiled.py checks that the two engines agree)."""
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setenv("WAREHOUSE_MARL_JIT", "0")
-        yield
 
 
 # --------------------------------------------------------------------------- policies

@@ -97,6 +97,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help (0) or an argparse error (2, message already printed)
         return exc.code if isinstance(exc.code, int) else EXIT_USAGE
+    from warehouse_marl.core import jit_enabled
+
+    try:
+        jit_enabled()  # a bad WAREHOUSE_MARL_JIT is one line here, before any work
+    except ValueError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     try:
         return args.handler(args)
     except UsageError as exc:

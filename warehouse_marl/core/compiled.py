@@ -57,6 +57,30 @@ class _field:
         return value
 
 
+class _UnassignedTasks(TaskSet):
+    """The unassigned tasks of a :class:`KernelRequest`, each array taken from the replication's on first read."""
+
+    def __init__(self, tasks: TaskSet, unassigned: np.ndarray):  # noqa: D107  (nothing is built yet)
+        object.__setattr__(self, "_all", tasks)
+        object.__setattr__(self, "_unassigned", unassigned)
+
+    def __reduce__(self):
+        return TaskSet, tuple(getattr(self, field.name) for field in dataclasses.fields(TaskSet))
+
+    def __len__(self) -> int:
+        return len(self._unassigned)
+
+    def _take(self, name: str) -> np.ndarray:
+        return frozen(getattr(self._all, name)[self._unassigned])
+
+    ids = _field(lambda self: self._take("ids"))
+    kinds = _field(lambda self: self._take("kinds"))
+    pickup_cells = _field(lambda self: self._take("pickup_cells"))
+    dropoff_cells = _field(lambda self: self._take("dropoff_cells"))
+    pickups = _field(lambda self: self._take("pickups"))
+    dropoffs = _field(lambda self: self._take("dropoffs"))
+
+
 class KernelRequest(DispatchRequest):
     """A :class:`DispatchRequest` read from the compiled engine's arrays, each field on its first read.
 
@@ -68,15 +92,12 @@ class KernelRequest(DispatchRequest):
     """
 
     def __init__(self, run: CompiledRun):  # noqa: D107  (not the dataclass's constructor: nothing is built yet)
-        state, k = run._state, run._k
-        put = object.__setattr__
-        put(self, "_source", state)
-        put(self, "_run_tasks", run._task_rows)
-        put(self, "time", int(state.p[k.P_SUBSTEP]) // int(state.p[k.P_SPEED]))
-        put(self, "amr", int(state.queue[0]))
-        for name in ("map", "route_table", "config", "seed"):
-            put(self, name, getattr(run, name))
-        put(self, "all_tasks", run.tasks)
+        state = run._state
+        fields = self.__dict__  # the frozen dataclass refuses setattr; its fields are plain instance entries
+        fields.update(run._request_fields)
+        fields["_source"] = state
+        fields["time"] = int(state.p[run._k.P_SUBSTEP]) // run._speed
+        fields["amr"] = int(state.queue[0])
 
     def _detach(self) -> None:
         """Read from here on a copy of the arrays as they are now (before the replication moves on)."""
@@ -115,10 +136,18 @@ class KernelRequest(DispatchRequest):
         return tuple(out)
 
     @_field
+    def _unassigned(self) -> np.ndarray:
+        return (self._source.assigned < 0).nonzero()[0]
+
+    @_field
     def tasks(self) -> TaskSet:
-        rows = frozen(self._run_tasks[np.flatnonzero(self._source.assigned < 0)])
-        ids = rows[:, 0]
-        return TaskSet(ids, frozen(self.all_tasks.kinds[ids]), rows[:, 1], rows[:, 2], rows[:, 3:5], rows[:, 5:7])
+        return _UnassignedTasks(self.all_tasks, self._unassigned)
+
+    def distances_to_pickups(self) -> np.ndarray:
+        """``(M,) int32`` grid steps from the requesting AMR to each task's pickup (one gather: every pickup is a
+        target of the engine's dense route table)."""
+        cell = self._source.a[self._source.kernel.CELL, self.amr]
+        return self.route_table.target_dist[self._pickup_rows[self._unassigned], cell]
 
     @_field
     def hold_until(self) -> np.ndarray:
@@ -194,6 +223,18 @@ class CompiledRun:
         if not self.supports(sim):
             raise ValueError("CompiledRun needs numba, the compiled path on, a dense connected route table, every "
                              "task location in it and a pending request (CompiledRun.supports)")
+        self._start(sim)
+
+    @classmethod
+    def of(cls, sim: Simulation) -> CompiledRun | None:
+        """The compiled run of ``sim`` from its pending request on, or ``None`` where :meth:`supports` is false."""
+        if not cls.supports(sim):
+            return None
+        run = object.__new__(cls)  # supports() just held: no second check
+        run._start(sim)
+        return run
+
+    def _start(self, sim: Simulation) -> None:
         self._k = kernel = compiled_kernel()
         self._base = sim
         self._state = state = kernel_state(sim, kernel)
@@ -202,9 +243,10 @@ class CompiledRun:
         self._sim: Simulation | None = None  # the state as a Simulation, once built and while it is current
         self.tasks, self.map, self.config = sim.tasks, sim.map, sim.config
         self.route_table, self.seed, self.policy_seed = sim.route_table, sim.seed, sim.policy_seed
-        tk = sim.tasks  # (M, 7) int32: id, pickup and dropoff cell, pickup and dropoff (row, col), for requests
-        self._task_rows = frozen(np.column_stack([tk.ids, tk.pickup_cells, tk.dropoff_cells, tk.pickups,
-                                                  tk.dropoffs]).astype(np.int32))
+        # What every request of this run shares (KernelRequest); _pickup_rows: each pickup's row of the table.
+        self._request_fields = {"map": sim.map, "route_table": sim.route_table, "config": sim.config,
+                                "seed": sim.seed, "all_tasks": sim.tasks,
+                                "_pickup_rows": sim.route_table.target_index[sim.tasks.pickup_cells]}
         self._issued = None  # a weak reference to the last request handed out
         self._views()
         self._speed = int(state.p[kernel.P_SPEED])
@@ -316,7 +358,10 @@ class CompiledRun:
         amr = self.requesting_amr
         if amr is None:
             raise RuntimeError("no dispatch request is pending")
-        task, waypoints = validate_decision(decision, self.assigned, self.map, f"t={self.time}, amr_{amr}")
+        if type(decision) is int and 0 <= decision < len(self.assigned) and self.assigned[decision] < 0:
+            task, waypoints = decision, None  # the common case, checked without building a message
+        else:
+            task, waypoints = validate_decision(decision, self.assigned, self.map, f"t={self.time}, amr_{amr}")
         cells = None
         if waypoints:
             table, here = self.route_table, int(self._state.a[self._k.CELL, amr])

@@ -139,6 +139,9 @@ def _component(neighbours: np.ndarray, seeds: np.ndarray, passable: np.ndarray) 
     return reached
 
 
+_BOM = b"\xef\xbb\xbf"  # UTF-8's byte-order mark
+
+
 def parse_map(text: str, filename: str = "<string>", sha256: str | None = None) -> WarehouseMap:
     """Parse and validate map text.
 
@@ -151,7 +154,7 @@ def parse_map(text: str, filename: str = "<string>", sha256: str | None = None) 
         MapError: ``file:row:col: problem``, with ``row``/``col`` the 0-based grid
             cell (``file:0:0`` for problems of the whole file or its header).
     """
-    lines = text.splitlines()
+    lines = text.removeprefix("\ufeff").splitlines()
     header: dict[str, str] = {}
     i = 0
     while i < len(lines) and lines[i].strip():
@@ -202,17 +205,24 @@ def parse_map(text: str, filename: str = "<string>", sha256: str | None = None) 
     return wmap
 
 
+def map_sha256(data: bytes) -> str:
+    """The sha256 a map file's bytes give the map: of the bytes after a UTF-8 byte-order mark, if there is one."""
+    return hashlib.sha256(data.removeprefix(_BOM)).hexdigest()
+
+
 def load_map(path: str | Path) -> WarehouseMap:
-    """Read and validate a map file (see :func:`parse_map`)."""
+    """Read and validate a map file (see :func:`parse_map`); a UTF-8 byte-order mark at its start is ignored."""
     path = Path(path)
     try:
         data = path.read_bytes()
     except OSError as exc:
         raise MapError(f"{path}:0:0: cannot read map file ({exc.strerror})") from None
+    digest = map_sha256(data)
+    data = data.removeprefix(_BOM)  # as Windows editors save UTF-8: the same map, and sha256, as without it
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise MapError(f"{path}:0:0: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    wmap = parse_map(text, str(path), hashlib.sha256(data).hexdigest())
+    wmap = parse_map(text, str(path), digest)
     object.__setattr__(wmap, "source_path", path)
     return wmap

@@ -10,16 +10,11 @@ from __future__ import annotations
 
 import os
 import warnings
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from warehouse_marl.core.request import PENDING
 from warehouse_marl.core.routing import RouteTable
 from warehouse_marl.core.types import CONTACT_MODES, AmrState, Metrics, TaskSet, frozen, replication_metrics
-
-if TYPE_CHECKING:
-    from warehouse_marl.core.sim import Simulation
 
 JIT_VARIABLE = "WAREHOUSE_MARL_JIT"
 """The environment variable that switches the compiled engine: ``1`` (the default) or ``0`` (the Python one)."""
@@ -142,8 +137,11 @@ class KernelState:
         self.a[k.NEW_ROUTE, amr] = 1
 
 
-def kernel_state(sim: Simulation, kernel) -> KernelState:
-    """``sim``'s state as the compiled kernel's arrays (copies: running them changes nothing in ``sim``)."""
+def kernel_state(sim, kernel) -> KernelState:
+    """The state of ``sim`` (a :class:`~warehouse_marl.core.sim.Simulation`) as the compiled kernel's arrays.
+
+    Copies: running them changes nothing in ``sim``.
+    """
     n, table, rules, config = sim._n, sim.route_table, sim.config.traffic, sim.config
     lengths = [len(r) for r in sim._rows]
     capacity = max(table.max_target_distance, *lengths, 1)
@@ -168,7 +166,7 @@ def kernel_state(sim: Simulation, kernel) -> KernelState:
                        sim.delivery_time.copy(), sim.tasks, table)
 
 
-def load_kernel_state(sim: Simulation, state: KernelState) -> None:
+def load_kernel_state(sim, state: KernelState) -> None:
     """Write a kernel state into ``sim`` (made by :func:`kernel_state` of ``sim``, or of a copy of it).
 
     The arrays are copied, so the kernel state may run on afterwards.

@@ -8,8 +8,9 @@ choice applied to it, the metrics at the end. Two engines implement it with iden
 * the Python reference, :class:`~warehouse_marl.core.sim.Simulation`: with ``WAREHOUSE_MARL_JIT=0``, or where
   the compiled engine cannot take the map (it then says so once per map, and runs on).
 
-:func:`open_replication` picks the engine; :meth:`Simulation.run` and :meth:`Scenario.run
-<warehouse_marl.core.scenarios.Scenario.run>` drive every policy through it.
+:func:`open_replication` picks the engine; :func:`run_policy` (and so :meth:`Scenario.run
+<warehouse_marl.core.scenarios.Scenario.run>`, ``evaluate`` and ``submit``) drives any Python policy through it;
+:meth:`Simulation.run` is the Python engine's own loop.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from warehouse_marl.core.compiled import CompiledRun
 from warehouse_marl.core.config import SimConfig
 from warehouse_marl.core.grid import WarehouseMap
 from warehouse_marl.core.kernel import JIT_VARIABLE, compiled_kernel, jit_enabled
@@ -99,8 +101,6 @@ class Replication(Protocol):
 
 def compiled_unsupported(sim: Simulation) -> str | None:
     """Why the compiled engine cannot run ``sim``'s map, or ``None`` where it can (or the switch is off)."""
-    from warehouse_marl.core.compiled import CompiledRun
-
     if not jit_enabled():
         return None
     if compiled_kernel() is None:
@@ -122,12 +122,11 @@ def open_replication(sim: Simulation) -> Replication:
     engine is on but cannot take the map, a ``UserWarning`` says why, once per map and process, and the Python
     engine runs (the same results, slower).
     """
-    from warehouse_marl.core.compiled import CompiledRun
-
     if sim.requesting_amr is None:
         return sim
-    if CompiledRun.supports(sim):
-        return CompiledRun(sim)
+    run = CompiledRun.of(sim)
+    if run is not None:
+        return run
     reason = compiled_unsupported(sim)
     if reason is not None and sim.map.sha256 not in _NOTICED:
         _NOTICED.add(sim.map.sha256)
@@ -137,4 +136,24 @@ def open_replication(sim: Simulation) -> Replication:
     return sim
 
 
-__all__ = ["Replication", "compiled_unsupported", "open_replication"]
+def run_policy(sim: Simulation, policy) -> Metrics:
+    """Dispatch every request of ``sim`` with ``policy`` to the end, on the engine :func:`open_replication`
+    picks; the metrics. ``sim`` holds the end state afterwards.
+
+    As :meth:`Simulation.run`: ``policy.reset(rng)``, if the policy has it, is called first with a generator
+    from the replication's policy stream; the results are the same on either engine (tested).
+    """
+    reset = getattr(policy, "reset", None)
+    if callable(reset):
+        reset(np.random.default_rng(sim.policy_seed))
+    if sim.requesting_amr is None:
+        sim.advance()  # resumes a simulation paused with ``until``
+    replication = open_replication(sim)
+    while replication.requesting_amr is not None:
+        replication.dispatch(policy(replication.request))
+    if replication is not sim:
+        replication.load_into(sim)
+    return sim.metrics()
+
+
+__all__ = ["Replication", "compiled_unsupported", "open_replication", "run_policy"]

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Callable
 
 import numpy as np
 
@@ -12,8 +12,15 @@ from warehouse_marl.core.grid import WarehouseMap
 from warehouse_marl.core.routing import RouteTable
 from warehouse_marl.core.types import TaskSet
 
-if TYPE_CHECKING:
-    from warehouse_marl.core.sim import Simulation
+_simulation_from: Callable | None = None  # Simulation._from_request, once bound
+
+
+def bind_simulation(build: Callable) -> None:
+    """Give :meth:`DispatchRequest.fork` the event loop's constructor (:mod:`warehouse_marl.core.sim` calls this
+    when it is imported: it imports this module, so this module cannot import it back)."""
+    global _simulation_from
+    _simulation_from = build
+
 
 PENDING = object()
 """A simulation's request slot while a request is pending but not built yet (built when read: ``run_std`` and
@@ -90,8 +97,8 @@ class DispatchRequest:
         """``(M,) int32`` grid steps from the requesting AMR to each task's pickup."""
         return self.route_table.distances(self.tasks.pickup_cells, int(self.cells[self.amr]))
 
-    def fork(self) -> Simulation:
-        """A new simulation positioned at this request, built from the request alone.
+    def fork(self):
+        """A new :class:`~warehouse_marl.core.sim.Simulation` positioned at this request, built from it alone.
 
         Its future under any deterministic policy equals the live
         simulation's (the same metrics, and the same events from here on; the
@@ -101,9 +108,9 @@ class DispatchRequest:
         Raises:
             ValueError: The request does not carry the full state (one built by hand).
         """
-        from warehouse_marl.core.sim import Simulation  # the event loop imports this module
-
-        return Simulation._from_request(self)
+        if _simulation_from is None:  # pragma: no cover  (importing warehouse_marl.core binds it)
+            raise RuntimeError("DispatchRequest.fork needs warehouse_marl.core.sim imported")
+        return _simulation_from(self)
 
 
 def std_task(request: DispatchRequest) -> int:

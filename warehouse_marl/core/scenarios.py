@@ -21,7 +21,8 @@ from importlib import resources
 from pathlib import Path
 
 from warehouse_marl.core.config import SimConfig, TrafficRules
-from warehouse_marl.core.grid import MapError, WarehouseMap, load_map
+from warehouse_marl.core.grid import MapError, WarehouseMap, load_map, map_sha256
+from warehouse_marl.core.replication import run_policy
 from warehouse_marl.core.sim import Simulation
 from warehouse_marl.core.types import Metrics
 
@@ -124,7 +125,7 @@ class Scenario:
 
     def run(self, policy, seed: int) -> Metrics:
         """Run one replication under ``policy``; a pure function of (scenario, seed, policy)."""
-        return self.simulation(seed).run(policy)
+        return run_policy(self.simulation(seed), policy)
 
 
 _SCENARIOS: dict[str, Scenario] = {}
@@ -181,7 +182,7 @@ def custom_scenario(map_path: str | Path, num_amrs: int, scenario_id: str | None
         **config: Other :class:`SimConfig` fields (``traffic`` defaults to the v0 rules).
     """
     path = Path(map_path).resolve()
-    sha = hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else None
+    sha = map_sha256(path.read_bytes()) if path.is_file() else None
     wmap = _load_cached(str(path), sha)
     config.setdefault("traffic", V0_TRAFFIC)
     return Scenario(

@@ -39,6 +39,7 @@ from warehouse_marl.core.config import SimConfig
 from warehouse_marl.core.contacts import ContactDetection
 from warehouse_marl.core.forks import count_fork
 from warehouse_marl.core.grid import WarehouseMap
+from warehouse_marl.core import request as request_module
 from warehouse_marl.core.request import PENDING, DispatchRequest
 from warehouse_marl.core.routing import route_table
 from warehouse_marl.core.streams import draw_starts, generate_tasks, replication_streams
@@ -219,24 +220,20 @@ class Simulation(ContactDetection):
 
     # ----------------------------------------------------------------- public API
     def run(self, policy) -> Metrics:
-        """Dispatch every request with ``policy`` until the end; return the metrics.
+        """Dispatch every request with ``policy`` until the end, on this (the Python) engine; the metrics.
 
         ``policy.reset(rng)``, if the policy has it, is called first with a
-        generator from this replication's policy stream. The replication runs on
-        the compiled engine where it can (:func:`~warehouse_marl.core.replication.open_replication`;
-        the same results), and this simulation holds its end state afterwards.
+        generator from this replication's policy stream.
+        :func:`~warehouse_marl.core.replication.run_policy` does the same on the
+        compiled engine where it can (what :meth:`Scenario.run
+        <warehouse_marl.core.scenarios.Scenario.run>` uses; the same results).
         """
-        from warehouse_marl.core.replication import open_replication  # it imports this module
-
         reset = getattr(policy, "reset", None)
         if callable(reset):
             reset(np.random.default_rng(self.policy_seed))
         self._advance(None)  # resumes a simulation paused with ``until``
-        replication = open_replication(self)
-        while replication.requesting_amr is not None:
-            replication.dispatch(policy(replication.request))
-        if replication is not self:
-            replication.load_into(self)
+        while self.request is not None:
+            self._dispatch(policy(self.request), None)
         return self.metrics()
 
     def run_std(self) -> Metrics:
@@ -570,3 +567,5 @@ class Simulation(ContactDetection):
         if new:
             self._contacts(new, (self.substep - 1) // speed)
 
+
+request_module.bind_simulation(Simulation._from_request)

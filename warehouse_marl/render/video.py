@@ -111,7 +111,7 @@ def render_replication(scenario, policy, seed: int, out: str | Path, scale: int 
     The replication runs once without frames first (milliseconds) to learn its
     length for the progress bar; ``policy.reset`` makes the second run identical.
     """
-    makespan = scenario.simulation(seed).run(policy).makespan
+    makespan = scenario.run(policy, seed).makespan
     total = len(range(0, makespan + 1, every)) + (makespan % every != 0)
     frames = simulation_frames(scenario.simulation(seed), policy, scale, every)
     return write_video(frames, out, fps=fps, total=total, progress=progress)

@@ -25,6 +25,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from warehouse_marl.core import DispatchRequest
+from warehouse_marl.core.replication import run_policy
 from warehouse_marl.core.scenarios import Scenario
 from warehouse_marl.envs.candidates import CANDIDATE_FEATURES, CONTEXT_FEATURES, CandidateEncoder
 from warehouse_marl.rl.scorer import NumpyScorer
@@ -216,7 +217,7 @@ def evaluate_scorer(scenario: Scenario, seeds: Sequence[int], state: Mapping[str
     out = []
     for seed in seeds:
         sim = scenario.simulation(seed)
-        metrics = sim.run_std() if policy is None else sim.run(policy)  # run resets the policy
+        metrics = sim.run_std() if policy is None else run_policy(sim, policy)  # it resets the policy
         out.append({"seed": int(seed), "makespan": metrics.makespan, "mft": metrics.mft, "traffic": metrics.traffic,
                     "distance": metrics.distance})
     return out

@@ -34,7 +34,7 @@ The modules, each importing only those before it:
 - :mod:`.readme`: :data:`GENERATED_MARKER`, :func:`readme_text`, :func:`regenerate`.
 """
 
-from warehouse_marl.evaluation.files import atomic_write
+from warehouse_marl.core.files import atomic_write
 from warehouse_marl.evaluation.leaderboard.chart import render_chart
 from warehouse_marl.evaluation.leaderboard.ranking import (
     entry_gap_closed,

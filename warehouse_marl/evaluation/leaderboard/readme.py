@@ -10,7 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Sequence
 
-from warehouse_marl.evaluation.files import atomic_write
+from warehouse_marl.core.files import atomic_write
 from warehouse_marl.evaluation.leaderboard import chart
 from warehouse_marl.evaluation.leaderboard.store import load_entries
 from warehouse_marl.evaluation.leaderboard.tables import render_markdown
