@@ -5,9 +5,9 @@ here with ``tools/make_maps.py``'s W500 generator scaled down (500 shelf locatio
 shipped example ``W500`` (2,000 shelf locations, 40 docks). Fleets of 2, 4, 8, 16, 32 and 50 AMRs with 4
 tasks per AMR (at least 20), the v0 rules. Each (map, fleet) runs in a fresh process: one untimed warm-up
 replication (it computes the route fields it needs, cached within the route memory budget), then
-``--replications`` timed ones (``run_std``); the peak is the process's maximum resident set size. On the
-110 map the old simulator (``benchmarks/legacy_sim.py``: numpy over every pair and sub-step of a span) runs
-the same seeds too, after the new one, and must give the same metrics.
+``--replications`` timed ones (``run_std``, on the compiled engine where the map's route table is dense, else
+the Python one); the peak is the process's maximum resident set size. On the 110 map the Python engine
+(``WAREHOUSE_MARL_JIT=0``) runs the same seeds too, and must give the same metrics.
 
 Usage::
 
@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -66,21 +67,20 @@ def one(size: int, fleet: int, replications: int) -> dict:
     for seed in range(replications):
         traffic += Simulation(wmap, config, seed).run_std().traffic
     seconds = time.perf_counter() - start
-    old_ms = None
-    if size == 110:  # the old simulator needs the dense table
-        sys.path.insert(0, str(ROOT / "benchmarks"))
-        from legacy_sim import LegacySimulation
-
+    python_ms = None
+    if size == 110:  # the Python engine on the same seeds (on the larger maps it takes minutes a row)
+        os.environ["WAREHOUSE_MARL_JIT"] = "0"
         start = time.perf_counter()
-        olds = [LegacySimulation(wmap, config, seed).run_std().summary() for seed in range(replications)]
-        old_ms = 1000 * (time.perf_counter() - start) / replications
-        if olds != [Simulation(wmap, config, seed).run_std().summary() for seed in range(replications)]:
-            raise AssertionError("the old and new simulators disagree")
+        pythons = [Simulation(wmap, config, seed).run_std().summary() for seed in range(replications)]
+        python_ms = 1000 * (time.perf_counter() - start) / replications
+        os.environ.pop("WAREHOUSE_MARL_JIT")
+        if pythons != [Simulation(wmap, config, seed).run_std().summary() for seed in range(replications)]:
+            raise AssertionError("the compiled and the Python engine disagree")
     table = route_table(wmap)
     return {"map": size, "shape": list(wmap.shape), "shelves": int(len(wmap.shelf_cells)), "fleet": fleet,
             "tasks": config.num_tasks, "warmup_s": warmup, "reps_per_s": replications / seconds,
             "ms_per_rep": 1000 * seconds / replications, "traffic_per_rep": traffic / replications,
-            "old_ms_per_rep": old_ms, "dense": bool(table.dense), "fields": len(table._dist),
+            "python_ms_per_rep": python_ms, "dense": bool(table.dense), "fields": len(table._dist),
             "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
@@ -96,7 +96,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     print(f"STD (run_std), v0 rules, 4 tasks per AMR (at least 20); one process per row, Python "
           f"{sys.version.split()[0]}; {args.replications} timed replications after one warm-up")
-    header = ("map", "shelves", "AMRs", "tasks", "warm-up (s)", "reps/s", "ms/rep", "old ms/rep", "traffic/rep",
+    header = ("map", "shelves", "AMRs", "tasks", "warm-up (s)", "reps/s", "ms/rep", "python ms/rep", "traffic/rep",
               "routes", "peak MB")
     rows = []
     for size in args.maps:
@@ -106,7 +106,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             r = json.loads(proc.stdout)
             rows.append((f"{r['shape'][0]}x{r['shape'][1]}", str(r["shelves"]), str(fleet), str(r["tasks"]),
                          f"{r['warmup_s']:.2f}", f"{r['reps_per_s']:.2f}", f"{r['ms_per_rep']:.1f}",
-                         "-" if r["old_ms_per_rep"] is None else f"{r['old_ms_per_rep']:.1f}",
+                         "-" if r["python_ms_per_rep"] is None else f"{r['python_ms_per_rep']:.1f}",
                          f"{r['traffic_per_rep']:.0f}", ("dense" if r["dense"] else f"{r['fields']} fields"),
                          f"{r['peak_mb']:.0f}"))
             print("  ".join(rows[-1]), file=sys.stderr, flush=True)

@@ -241,7 +241,7 @@ def paper_dqn_decision_times(replications: int) -> dict:
     from warehouse_marl.core.seeds import seeds_for
     from warehouse_marl.policies import make_policy
     from warehouse_marl.policies.paper_dqn import models_dir
-    from warehouse_marl.policies.rollout import task_at_agent
+    from warehouse_marl.core.dispatch_state import task_at_agent
 
     out = {}
     policy = make_policy("paper-dqn")

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import warnings
 
 import pytest
 from hypothesis import assume, given, settings
@@ -25,7 +24,7 @@ from warehouse_marl.core.scenarios import get_scenario
 from warehouse_marl.core.seeds import seeds_for
 from warehouse_marl.policies import ShortestTravelDistance
 
-numba = pytest.importorskip("numba", reason="the compiled path needs numba (pip install warehouse-marl[fast])")
+numba = pytest.importorskip("numba", reason="the compiled engine needs numba (a dependency of the package)")
 
 
 def end_state(sim: Simulation, metrics) -> tuple:
@@ -175,8 +174,9 @@ def test_hypothesis_forks_identical(wmap, config, seed):
         assert run_std(forked, True, monkeypatch) == run_std(forked, False, monkeypatch)
 
 
-def test_a_cold_cache_is_announced_before_compiling(monkeypatch):
-    """The first use in a process warns when numba's cache does not hold the kernel (a new install), not otherwise."""
+def test_a_cold_cache_is_announced_before_compiling(monkeypatch, capsys):
+    """The first use in a process says so in one line on stderr when numba's cache does not hold the kernel (a new
+    install), and nothing otherwise."""
     from warehouse_marl.core import std_kernel
 
     get_scenario("S1A2").simulation(1).run_std()  # compiled or loaded: the cache holds it now
@@ -185,7 +185,8 @@ def test_a_cold_cache_is_announced_before_compiling(monkeypatch):
     for warm, warns in ((True, False), (None, False), (False, True)):
         monkeypatch.setattr(kernel_module, "_kernel", None)
         monkeypatch.setattr(std_kernel, "cache_is_warm", lambda warm=warm: warm)
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            assert kernel_module.compiled_kernel() is std_kernel
-        assert any("compiling the simulator's kernel" in str(w.message) for w in caught) == warns
+        capsys.readouterr()
+        assert kernel_module.compiled_kernel() is std_kernel
+        err = capsys.readouterr().err
+        assert err == (std_kernel.COMPILE_NOTICE + "\n" if warns else "")
+        assert "\n" not in std_kernel.COMPILE_NOTICE

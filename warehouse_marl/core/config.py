@@ -8,12 +8,23 @@ from dataclasses import dataclass, field
 from numbers import Real
 from typing import Literal
 
+import numpy as np
+
 ContactMode = Literal["hold", "count", "ignore"]
-_MODES = ("hold", "count", "ignore")
+CONTACT_MODES: tuple[ContactMode, ...] = ("hold", "count", "ignore")
+"""What a new contact does, by kind of pair (:class:`TrafficRules`); both engines use this one definition (the
+compiled kernel codes each mode by its index here)."""
 
 
-def _is_int(value) -> bool:
-    """A plain ``int``, not a ``bool`` (``True`` is an ``int`` to Python, never a count here)."""
+def is_integral(value) -> bool:
+    """An ``int`` or a numpy integer, not a ``bool`` (arguments that numpy code may hand over: env options,
+    waypoints)."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
+def is_int(value) -> bool:
+    """A plain ``int``, not a ``bool`` (``True`` is an ``int`` to Python, never a count here); the package's one
+    such check (configs, leaderboard entries)."""
     return isinstance(value, int) and not isinstance(value, bool)
 
 
@@ -64,15 +75,15 @@ class TrafficRules:
     def __post_init__(self) -> None:
         if not _is_real(self.radius_ft) or not 0 < self.radius_ft <= 100:
             raise ValueError(f"TrafficRules.radius_ft must be a number in (0, 100], got {self.radius_ft!r}")
-        if not _is_int(self.hold_steps) or not 0 <= self.hold_steps <= 10_000:
+        if not is_int(self.hold_steps) or not 0 <= self.hold_steps <= 10_000:
             raise ValueError(f"TrafficRules.hold_steps must be an integer in [0, 10000], got {self.hold_steps!r}")
         if self.holders not in ("all", "moving"):
             raise ValueError(f"TrafficRules.holders must be 'all' or 'moving', got {self.holders!r}")
         if self.event_unit not in ("pair", "amr"):
             raise ValueError(f"TrafficRules.event_unit must be 'pair' or 'amr', got {self.event_unit!r}")
         for name in ("handling_contacts", "parked_contacts"):
-            if getattr(self, name) not in _MODES:
-                raise ValueError(f"TrafficRules.{name} must be one of {_MODES}, got {getattr(self, name)!r}")
+            if getattr(self, name) not in CONTACT_MODES:
+                raise ValueError(f"TrafficRules.{name} must be one of {CONTACT_MODES}, got {getattr(self, name)!r}")
 
 
 @dataclass(frozen=True)
@@ -110,7 +121,7 @@ class SimConfig:
             ("max_steps", 1, 10_000_000),
         ):
             value = getattr(self, name)
-            if not _is_int(value) or not lo <= value <= hi:
+            if not is_int(value) or not lo <= value <= hi:
                 raise ValueError(f"SimConfig.{name} must be an integer in [{lo}, {hi}], got {value!r}")
         if not _is_real(self.retrieval_prob) or not 0.0 <= self.retrieval_prob <= 1.0:
             raise ValueError(f"SimConfig.retrieval_prob must be a number in [0, 1], got {self.retrieval_prob!r}")
@@ -172,7 +183,7 @@ class DispatchRules:
             raise ValueError(f"DispatchRules.reward_move must be < 0 (it is the unit of cost), got {self.reward_move!r}")
         for name, lo, hi in (("max_steps", 1, 100_000), ("max_pickups", 1, 100_000), ("num_frames", 1, 64)):
             value = getattr(self, name)
-            if not _is_int(value) or not lo <= value <= hi:
+            if not is_int(value) or not lo <= value <= hi:
                 raise ValueError(f"DispatchRules.{name} must be an integer in [{lo}, {hi}], got {value!r}")
         if not _is_real(self.traffic_radius_ft) or not 0 < self.traffic_radius_ft <= 100:
             raise ValueError(

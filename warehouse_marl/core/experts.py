@@ -6,7 +6,6 @@ labels come from them, and the ``planner`` dispatchers drive episodes with the p
 
 from __future__ import annotations
 
-import warnings
 from typing import NamedTuple
 
 import numpy as np
@@ -98,8 +97,6 @@ def plan_episode(
     near_penalty: float = 0.0,
     near_radius: float | None = None,
     rules: DispatchRules = PAPER_DISPATCH,
-    *,
-    near_cost: float | None = None,
 ) -> Plan:
     """The planner expert (ours): best paths to a pickup by backward induction in space-time.
 
@@ -126,22 +123,13 @@ def plan_episode(
             ``near_penalty``.
         near_radius: What "near" means, in feet; default ``rules.traffic_radius_ft``.
         rules: The rewards the costs derive from.
-        near_cost: Deprecated: the same penalty already in moves (``near_cost = 3`` is ``near_penalty = 0.15``).
     """
     traj = np.asarray(trajectories, dtype=np.int64)
     if traj.ndim != 2 or len(traj) < 1:
         raise ValueError(f"plan_episode: trajectories must be (T + 1, K), got shape {traj.shape}")
-    if near_cost is None:
-        if not near_penalty >= 0:
-            raise ValueError(f"plan_episode: near_penalty must be >= 0, got {near_penalty}")
-        near_cost = rules.penalty_in_moves(near_penalty)
-    else:
-        warnings.warn("plan_episode(near_cost=...) is deprecated: pass near_penalty (reward units)",
-                      DeprecationWarning, stacklevel=2)
-        if near_penalty:
-            raise ValueError("plan_episode takes near_penalty or near_cost (deprecated), not both")
-        if not near_cost >= 0:
-            raise ValueError(f"plan_episode: near_cost must be >= 0, got {near_cost}")
+    if not near_penalty >= 0:
+        raise ValueError(f"plan_episode: near_penalty must be >= 0, got {near_penalty}")
+    near_cost = rules.penalty_in_moves(near_penalty)  # in moves
     if near_radius is None:
         near_radius = rules.traffic_radius_ft
     move_cost, bump_cost = np.float32(1.0), np.float32(rules.in_moves(rules.reward_obstacle))

@@ -9,12 +9,13 @@ The engines (:mod:`warehouse_marl.core.compiled`) and :meth:`Simulation.run_std`
 from __future__ import annotations
 
 import os
-import warnings
+import sys
 import numpy as np
 
 from warehouse_marl.core.request import PENDING
 from warehouse_marl.core.routing import RouteTable
-from warehouse_marl.core.types import CONTACT_MODES, AmrState, Metrics, TaskSet, frozen, replication_metrics
+from warehouse_marl.core.config import CONTACT_MODES
+from warehouse_marl.core.types import AmrState, Metrics, TaskSet, frozen, replication_metrics
 
 JIT_VARIABLE = "WAREHOUSE_MARL_JIT"
 """The environment variable that switches the compiled engine: ``1`` (the default) or ``0`` (the Python one)."""
@@ -45,7 +46,7 @@ def compiled_kernel():
     ``None`` if :func:`jit_enabled` is false or numba cannot be imported. The module (and numba) is imported
     on the first call only; its first run compiles the kernel, or loads it from numba's on-disk cache. Where
     the cache is cold (a new install), a one-line notice on stderr says so before the wait
-    (``std_kernel.COMPILE_NOTICE``).
+    (``std_kernel.COMPILE_NOTICE``; ``benchmarks/sim_speed.py --quickstart`` measures the wait).
     """
     global _kernel
     if not jit_enabled():
@@ -56,7 +57,7 @@ def compiled_kernel():
         except ImportError:
             module = False
         if module and module.cache_is_warm() is False:
-            warnings.warn(module.COMPILE_NOTICE, UserWarning, stacklevel=2)
+            print(module.COMPILE_NOTICE, file=sys.stderr, flush=True)
         _kernel = module
     return _kernel or None
 

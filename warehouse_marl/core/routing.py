@@ -22,13 +22,10 @@ import os
 import numpy as np
 
 from warehouse_marl.core.grid import WarehouseMap
+from warehouse_marl.core.types import frozen
 
 UNREACHABLE = -1
 
-
-def _frozen(array: np.ndarray) -> np.ndarray:
-    array.setflags(write=False)
-    return array
 
 ROUTE_MEMORY_BYTES = 512 << 20
 """Default memory budget of one map's distance fields: 512 MiB."""
@@ -170,7 +167,7 @@ class RouteTable:
         if not self.dense:
             self._dist: dict[int, np.ndarray] = {}
             self._hop: dict[int, np.ndarray] = {}
-            self.target_index = _frozen(np.full(wmap.num_cells, -1, dtype=np.int32))
+            self.target_index = frozen(np.full(wmap.num_cells, -1, dtype=np.int32))
             self.target_dist = self.target_hop = None
             self.max_target_distance = -1
             self.connected = False
@@ -218,7 +215,7 @@ class RouteTable:
             moves = np.stack(rows) if rows else np.zeros((0, len(cells)), np.uint8)
             moves = np.pad(moves, ((0, 0), (0, -len(cells) % 4))).reshape(len(moves), -1, 4)
             packed = moves[:, :, 0] | (moves[:, :, 1] << 2) | (moves[:, :, 2] << 4) | (moves[:, :, 3] << 6)
-            self._packed_dirs = _frozen(np.ascontiguousarray(packed, dtype=np.uint8))
+            self._packed_dirs = frozen(np.ascontiguousarray(packed, dtype=np.uint8))
         return self._packed_dirs
 
     def field(self, goal: int) -> np.ndarray:

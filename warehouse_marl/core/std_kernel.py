@@ -28,7 +28,8 @@ import math
 import numba
 import numpy as np
 
-from warehouse_marl.core.types import CONTACT_MODES, AmrState
+from warehouse_marl.core.config import CONTACT_MODES
+from warehouse_marl.core.types import AmrState
 
 # Rows of the per-AMR state array (int64, (AMR_ROWS, n)).
 CELL, STATE, TASK, IDX, HANDLE, HOLD, PARKED, MOVED, HELD, LENGTH, NEW_ROUTE = range(11)
@@ -48,9 +49,9 @@ _IDLE, _TO_PICKUP, _LOADING, _CARRYING, _UNLOADING, _PARKED = (int(s) for s in (
     AmrState.IDLE, AmrState.TO_PICKUP, AmrState.LOADING, AmrState.CARRYING, AmrState.UNLOADING, AmrState.PARKED))
 
 
-COMPILE_NOTICE = ("warehouse_marl: compiling the simulator's kernel with numba (once after an install or an upgrade: "
-                  "about 15-30 s; cached afterwards). WAREHOUSE_MARL_JIT=0 runs the pure-Python simulator instead.")
-"""The warning :func:`warehouse_marl.core.kernel.compiled_kernel` gives when :func:`cache_is_warm` is False."""
+COMPILE_NOTICE = ("warehouse_marl: compiling the simulator's kernel with numba (once after an install or an upgrade, "
+                  "about 10-20 s; cached afterwards); WAREHOUSE_MARL_JIT=0 runs the Python engine instead")
+"""The notice :func:`warehouse_marl.core.kernel.compiled_kernel` prints when :func:`cache_is_warm` is False."""
 
 
 def cache_is_warm() -> bool | None:

@@ -1,7 +1,8 @@
-"""The simulation's data types: AMR and task states, decisions, task sets, metrics, the contact modes.
+"""The simulation's data types: AMR and task states, decisions, task sets, metrics.
 
 Shared by both engines (the Python event loop in :mod:`.sim` and the compiled kernel in :mod:`.std_kernel`,
-which takes its state codes and contact modes from here) and by every layer above the core.
+which takes its state codes from here, and its contact modes from :data:`~.config.CONTACT_MODES`) and by every
+layer above the core.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from typing import Sequence
 
 import numpy as np
 
+from warehouse_marl.core.config import is_integral
 from warehouse_marl.core.grid import WarehouseMap
 
 class AmrState(enum.IntEnum):
@@ -34,10 +36,6 @@ class TaskKind(enum.IntEnum):
 
 TRAVELLING_STATES = (AmrState.TO_PICKUP, AmrState.CARRYING)
 HANDLING_STATES = (AmrState.LOADING, AmrState.UNLOADING)
-
-CONTACT_MODES = ("hold", "count", "ignore")
-"""What a new contact does, by kind of pair (:class:`~warehouse_marl.core.config.TrafficRules`); the compiled
-kernel codes each mode by its index here."""
 
 
 class InvalidDecision(ValueError):
@@ -181,7 +179,7 @@ def validate_decision(decision, assigned: np.ndarray, wmap: WarehouseMap, where:
         except TypeError:
             raise InvalidDecision(f"{where}: waypoints must be a sequence of (row, col), got {waypoints!r}")
         for p in points:
-            ok = len(p) == 2 and all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in p)
+            ok = len(p) == 2 and all(is_integral(v) for v in p)
             if not ok or not (0 <= p[0] < height and 0 <= p[1] < width):
                 raise InvalidDecision(f"{where}: waypoint {p!r} is not a (row, col) inside the map")
             cell = wmap.cell(int(p[0]), int(p[1]))

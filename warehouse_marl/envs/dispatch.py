@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import warnings
 from typing import Any
 
 import gymnasium as gym
@@ -22,7 +21,7 @@ import numpy as np
 from gymnasium import spaces
 
 from warehouse_marl.core import AmrState, DispatchRequest, SimConfig, WarehouseMap, load_map
-from warehouse_marl.core.config import PAPER_DISPATCH, DispatchRules
+from warehouse_marl.core.config import PAPER_DISPATCH, DispatchRules, is_integral
 from warehouse_marl.core.dispatch_episode import OUTCOMES, DispatchEpisode
 from warehouse_marl.core.dispatch_state import (
     DesRequestStream,
@@ -69,7 +68,7 @@ AGENT_COLOUR = (210, 0, 160)
 
 
 def _check_int(name: str, value, lo: int, hi: int) -> int:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or not lo <= value <= hi:
+    if not is_integral(value) or not lo <= value <= hi:
         raise ValueError(f"DispatchEnv {name} must be an integer in [{lo}, {hi}], got {value!r}")
     return int(value)
 
@@ -520,24 +519,16 @@ class DispatchEnv(gym.Env):
         :meth:`DispatchEpisode.safe_expert_action <warehouse_marl.core.dispatch_episode.DispatchEpisode.safe_expert_action>`)."""
         return self._started("safe_expert_action").safe_expert_action()
 
-    def planner_action(self, near_cost: float | None = None, *, near_penalty: float | None = None) -> int:
+    def planner_action(self, near_penalty: float = 0.0) -> int:
         """The planner expert (ours, for demonstrations and labels): the best conflict-free move now.
 
         The env knows where every active AMR will be at every step, so the planner
         (:meth:`DispatchEpisode.planner_action <warehouse_marl.core.dispatch_episode.DispatchEpisode.planner_action>`)
         finds the path to a pickup with the best paper return that meets no active AMR and fits in the steps
         left, paying ``near_penalty`` (reward units, as the env's own ``near_penalty``) per step ending within
-        4 ft of an active AMR. ``near_cost`` is the same penalty in moves (deprecated: ``near_cost = 3`` is
-        ``near_penalty = 0.15``). When no such path is left, the safe expert's move.
+        4 ft of an active AMR. When no such path is left, the safe expert's move.
         """
-        episode = self._started("planner_action")
-        if near_cost is not None:
-            if near_penalty is not None:
-                raise ValueError("planner_action takes near_penalty or near_cost (deprecated), not both")
-            warnings.warn("DispatchEnv.planner_action(near_cost) is deprecated: pass near_penalty (reward units)",
-                          DeprecationWarning, stacklevel=2)
-            near_penalty = near_cost * -episode.rules.reward_move
-        return episode.planner_action(0.0 if near_penalty is None else near_penalty)
+        return self._started("planner_action").planner_action(near_penalty)
 
     def expert_action(self) -> int:
         """The shortest-path expert's action now: the first move, in the order N, S, W, E, one step closer to

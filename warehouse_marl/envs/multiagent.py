@@ -20,6 +20,7 @@ import gymnasium
 import numpy as np
 
 from warehouse_marl.core import DispatchRequest, Replication, Simulation, open_replication, route_table
+from warehouse_marl.core.config import is_integral
 from warehouse_marl.core.scenarios import Scenario, custom_scenario, get_scenario
 from warehouse_marl.core.seeds import TRAINING_SEED_BASE
 from warehouse_marl.envs.aec_obs import FeatureEncoder, ImageEncoder
@@ -44,16 +45,12 @@ def _is_number(value) -> bool:
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
 
 
-def _is_int(value) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
-
-
 def resolve_scenario(scenario, map_path, num_amrs) -> Scenario:
     """The scenario a multi-agent env runs: a registered id or name, a ``Scenario``, or a map file and fleet size."""
     if map_path is not None:
         if scenario is not None:
             raise ValueError("give either scenario or map_path (with num_amrs), not both")
-        if not _is_int(num_amrs):
+        if not is_integral(num_amrs):
             raise ValueError(f"num_amrs must be an integer fleet size when map_path is given, got {num_amrs!r}")
         return custom_scenario(map_path, int(num_amrs))
     if num_amrs is not None:
@@ -98,13 +95,13 @@ class WarehouseBase:
     ) -> None:
         self.scenario = resolve_scenario(scenario, map_path, num_amrs)
         if max_steps is not None:
-            if not _is_int(max_steps) or max_steps < 1:
+            if not is_integral(max_steps) or max_steps < 1:
                 raise ValueError(f"max_steps must be a positive integer or None, got {max_steps!r}")
             config = dataclasses.replace(self.scenario.config, max_steps=int(max_steps))
             self.scenario = dataclasses.replace(self.scenario, config=config)
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
-        if not _is_int(render_scale) or not 1 <= render_scale <= 32:
+        if not is_integral(render_scale) or not 1 <= render_scale <= 32:
             raise ValueError(f"render_scale must be an integer in [1, 32], got {render_scale!r}")
         if obs_type not in OBS_TYPES:
             raise ValueError(f"obs_type must be one of {OBS_TYPES}, got {obs_type!r}")
@@ -116,7 +113,7 @@ class WarehouseBase:
         self.num_tasks = config.num_tasks
         if max_tasks is None:
             max_tasks = self.num_tasks
-        if not _is_int(max_tasks) or max_tasks < self.num_tasks:
+        if not is_integral(max_tasks) or max_tasks < self.num_tasks:
             raise ValueError(
                 f"max_tasks must be an integer >= the scenario's num_tasks ({self.num_tasks}), got {max_tasks!r}"
             )
@@ -251,7 +248,7 @@ class WarehouseBase:
     def _start_replication(self, seed: int | None) -> Simulation:
         """A new seeded replication (module docstring of each env: seeds and the training range)."""
         if seed is not None:
-            if not _is_int(seed) or seed < 0:
+            if not is_integral(seed) or seed < 0:
                 raise ValueError(f"seed must be an integer >= 0 or None, got {seed!r}")
             seed = int(seed)
             self._rng = np.random.default_rng(seed)

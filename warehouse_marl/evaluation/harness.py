@@ -55,7 +55,7 @@ from multiprocessing.connection import wait
 from pathlib import Path
 from typing import Callable, Sequence
 
-from warehouse_marl.core import InvalidDecision, Simulation
+from warehouse_marl.core import InvalidDecision, Replication, open_replication
 from warehouse_marl.core.scenarios import Scenario
 from warehouse_marl.evaluation.limits import (
     PHASE_DECIDE,
@@ -101,16 +101,24 @@ class SandboxResult:
     workers: int | None = None
 
 
-def _start_replication(scenario: Scenario, seed: int) -> Simulation:
-    """A replication's simulation, waiting at its first dispatch request.
+def _start_replication(scenario: Scenario, seed: int) -> Replication:
+    """A replication waiting at its first dispatch request, on the engine :func:`open_replication` picks.
 
     Of it the harness uses only ``sim.request`` (the pending request, ``None``
     once the replication is over), ``sim.dispatch(choice)`` (applies a choice,
     :class:`~warehouse_marl.core.InvalidDecision` for an invalid one),
     ``sim.metrics()`` and ``sim.policy_seed`` (the seed of the policy's
-    generator); any engine with that interface can stand here.
+    generator): the :class:`~warehouse_marl.core.Replication` interface.
     """
-    return scenario.simulation(seed)
+    return open_replication(scenario.simulation(seed))
+
+
+def _warm_engine(scenarios: Sequence[Scenario]) -> None:
+    """Load (or, after an install, compile) the compiled engine before any worker's clock runs: a first compile
+    takes seconds, which must not count against a policy's time limits."""
+    for scenario in scenarios[:1]:
+        open_replication(scenario.simulation(0)).metrics()
+        scenario.simulation(0).run_std()
 
 
 @dataclass
@@ -122,7 +130,7 @@ class _Worker:
     phase: int = PHASE_IDLE  # waiting for: 0 boot (or nothing), else the call the worker is in
     started: float = 0.0  # the parent's time.monotonic() when that call began
     job: tuple[int, int, int] | None = None  # (job id, scenario index, seed) being run
-    sim: Simulation | None = None
+    sim: Replication | None = None
     decision: int = 0
     forks: int = 0
     t: int = -1
@@ -181,6 +189,7 @@ class PolicyHarness:
         self.memory_limit = memory_limit
         self.policy_sha256 = hashlib.sha256(policy_bytes).hexdigest()
         self.weights_sha256 = None if weights_bytes is None else hashlib.sha256(weights_bytes).hexdigest()
+        _warm_engine(self.scenarios)
         self.start = time.monotonic()
         self._pool: list[_Worker] = []
         self._logs: list[Path] = []

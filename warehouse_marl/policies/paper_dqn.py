@@ -30,7 +30,7 @@ from pathlib import Path
 
 from warehouse_marl.core import DispatchRequest
 from warehouse_marl.policies.models import shipped_models_dir
-from warehouse_marl.policies.rollout import RolloutDispatch
+from warehouse_marl.policies.agent_episode import AgentEpisodeDispatch
 from warehouse_marl.rl.greedy import GreedyDQN  # also importable from here, where it used to live
 
 
@@ -39,7 +39,7 @@ def models_dir() -> Path:
     return shipped_models_dir("paper_dqn")
 
 
-class PaperDQNPolicy(RolloutDispatch):
+class PaperDQNPolicy(AgentEpisodeDispatch):
     """The ``paper-dqn`` dispatcher: a greedy DQN rollout per request, STD on failure.
 
     Args:

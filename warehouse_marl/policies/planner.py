@@ -15,10 +15,10 @@ from warehouse_marl.core import DispatchRequest
 from warehouse_marl.core.config import PAPER_DISPATCH, DispatchRules
 from warehouse_marl.core.dispatch_episode import DispatchEpisode
 from warehouse_marl.core.dispatch_state import state_from_request
-from warehouse_marl.policies.rollout import RolloutDispatch
+from warehouse_marl.policies.agent_episode import AgentEpisodeDispatch
 
 
-class PlannerDispatch(RolloutDispatch):
+class PlannerDispatch(AgentEpisodeDispatch):
     """Dispatch by the space-time planner's rollout of the dispatching-agent episode, STD on failure.
 
     Args:

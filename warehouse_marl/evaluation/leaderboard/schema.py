@@ -18,6 +18,7 @@ import re
 from datetime import datetime
 from typing import Sequence
 
+from warehouse_marl.core.config import is_int
 from warehouse_marl.core.scenarios import get_scenario, scenario_ids
 from warehouse_marl.core.seeds import seeds_for
 from warehouse_marl.evaluation.runner import MEASURES, forks_per_decision
@@ -80,10 +81,6 @@ def _fail(source: str, field: str, problem: str) -> EntryError:
     return EntryError(f"{source}: field {field}: {problem}")
 
 
-def _is_int(value) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
 def _is_num(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
@@ -139,8 +136,8 @@ def validate_entry(data, source: str = "<entry>", registry_check: bool = True) -
     """
     if isinstance(data, dict) and "schema_version" in data:  # first: another version has other fields
         version = data["schema_version"]
-        older = _is_int(version) and version < SCHEMA_VERSION
-        _want(source, "schema_version", _is_int(version) and version == SCHEMA_VERSION,
+        older = is_int(version) and version < SCHEMA_VERSION
+        _want(source, "schema_version", is_int(version) and version == SCHEMA_VERSION,
               f"{SCHEMA_VERSION}" + (" (the entry was written by an older version: score it again)" if older else ""),
               version)
     _keys(source, "", data, TOP_LEVEL_FIELDS)
@@ -166,7 +163,7 @@ def validate_entry(data, source: str = "<entry>", registry_check: bool = True) -
     _want(source, "seed_set", seed_set == "official", "\"official\" (entries are scored on the official seeds)",
           seed_set)
     n = data["replications"]
-    _want(source, "replications", _is_int(n) and n >= 1, "an integer >= 1", n)
+    _want(source, "replications", is_int(n) and n >= 1, "an integer >= 1", n)
     date = data["date"]
     ok = isinstance(date, str)
     if ok:
@@ -177,7 +174,7 @@ def validate_entry(data, source: str = "<entry>", registry_check: bool = True) -
     _want(source, "date", ok, "a UTC date like \"2025-01-31T12:00:00Z\"", date)
     _want(source, "wall_time_s", _is_num(data["wall_time_s"]) and data["wall_time_s"] >= 0, "a number >= 0",
           data["wall_time_s"])
-    _want(source, "workers", _is_int(data["workers"]) and data["workers"] >= 1, "an integer >= 1", data["workers"])
+    _want(source, "workers", is_int(data["workers"]) and data["workers"] >= 1, "an integer >= 1", data["workers"])
     _keys(source, "limits", data["limits"], LIMIT_FIELDS)
     for key in LIMIT_FIELDS:
         value = data["limits"][key]
@@ -221,7 +218,7 @@ def _validate_lookahead(source: str, field: str, value, forks: int, decisions: i
     _keys(source, field, value, LOOKAHEAD_FIELDS)
     for key, want in (("forks", forks), ("decisions", decisions)):
         got = value[key]
-        _want(source, f"{field}.{key}", _is_int(got) and got >= 0, "an integer >= 0", got)
+        _want(source, f"{field}.{key}", is_int(got) and got >= 0, "an integer >= 0", got)
         if got != want:
             raise _fail(source, f"{field}.{key}", f"{got} is not the sum of {parts}.{key} ({want})")
     ratio = value["forks_per_decision"]
@@ -246,7 +243,7 @@ def _validate_scenario(source: str, sid: str, block, n: int, seed_set: str, regi
                         f"{sha[:12]}... is not the map of the registered {sid} ({registered.map_sha256[:12]}...); "
                         "the entry is stale and must be scored again")
     truncated = block["truncated"]
-    _want(source, f"{base}.truncated", _is_int(truncated) and 0 <= truncated <= n, f"an integer in 0..{n}", truncated)
+    _want(source, f"{base}.truncated", is_int(truncated) and 0 <= truncated <= n, f"an integer in 0..{n}", truncated)
 
     reps = block["per_replication"]
     _want(source, f"{base}.per_replication", isinstance(reps, list) and len(reps) == n,
@@ -256,7 +253,7 @@ def _validate_scenario(source: str, sid: str, block, n: int, seed_set: str, regi
         field = f"{base}.per_replication[{i}]"
         _keys(source, field, rep, REPLICATION_FIELDS)
         for key in ("seed", "traffic", "distance", "makespan", "forks", "decisions"):
-            _want(source, f"{field}.{key}", _is_int(rep[key]) and rep[key] >= 0, "an integer >= 0", rep[key])
+            _want(source, f"{field}.{key}", is_int(rep[key]) and rep[key] >= 0, "an integer >= 0", rep[key])
         mft = rep["mft"]
         _want(source, f"{field}.mft", mft is None or (_is_num(mft) and mft >= 0),
               "a number >= 0, or null (nothing delivered)", mft)
@@ -294,7 +291,7 @@ def _validate_scenario(source: str, sid: str, block, n: int, seed_set: str, regi
         field = f"{base}.vs_std.{m}"
         d = diffs[m]
         _keys(source, field, d, DIFF_FIELDS)
-        _want(source, f"{field}.n", _is_int(d["n"]) and d["n"] == n, f"{n} (the entry's replications)", d["n"])
+        _want(source, f"{field}.n", is_int(d["n"]) and d["n"] == n, f"{n} (the entry's replications)", d["n"])
         _want(source, f"{field}.confidence", d["confidence"] == CONFIDENCE, f"{CONFIDENCE}", d["confidence"])
         for key in ("std_mean", "mean", "std", "percent", "ci_low", "ci_high"):
             _want(source, f"{field}.{key}", d[key] is None or _is_num(d[key]), "a number or null", d[key])

@@ -2,7 +2,7 @@
 
 Such a dispatcher builds a dispatching-agent episode from the live request, lets something drive the
 dispatching AMR until the episode ends, and turns a success into a ``Decision``: the task whose pickup was
-reached, with the path as waypoints. A failed rollout falls back to STD and is counted.
+reached, with the path as waypoints. A failed episode falls back to STD and is counted.
 """
 
 from __future__ import annotations
@@ -12,20 +12,20 @@ import numpy as np
 from warehouse_marl.core import Decision, DispatchRequest, std_task
 from warehouse_marl.core.dispatch_state import task_at_agent
 
-__all__ = ["RolloutDispatch", "task_at_agent"]
+__all__ = ["AgentEpisodeDispatch", "task_at_agent"]
 
 
-class RolloutDispatch:
-    """Base of the dispatchers that answer a request by a dispatching-agent rollout.
+class AgentEpisodeDispatch:
+    """Base of the dispatchers that answer a request by a dispatching-agent episode.
 
     Subclasses implement :meth:`drive`.
 
     Attributes:
-        fallbacks: Requests answered by STD because the rollout failed, this replication.
+        fallbacks: Requests answered by STD because the episode failed, this replication.
         decisions: Requests answered, this replication.
     """
 
-    name = "rollout"
+    name = "agent-episode"
 
     def __init__(self):
         self.fallbacks = 0
@@ -36,7 +36,7 @@ class RolloutDispatch:
         self.fallbacks = self.decisions = 0
 
     def drive(self, request: DispatchRequest) -> dict:
-        """Roll the dispatching agent out from ``request``; the episode's final ``info``."""
+        """Drive the dispatching agent through an episode from ``request``; the episode's final ``info``."""
         raise NotImplementedError
 
     def __call__(self, request: DispatchRequest) -> int | Decision:
