@@ -11,7 +11,7 @@ import pettingzoo
 import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
-import warehouse_marl.envs  # noqa: F401  registers the ids
+import warehouse_marl  # noqa: F401  registers the ids
 from warehouse_marl import env as aec_env
 from warehouse_marl import get_scenario, make_policy, parallel_env
 from warehouse_marl.core.seeds import seeds_for

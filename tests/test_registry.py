@@ -17,7 +17,7 @@ import numpy as np
 import pettingzoo
 import pytest
 
-import warehouse_marl.envs  # noqa: F401  registers the Gymnasium and PettingZoo ids
+import warehouse_marl  # noqa: F401  registers the Gymnasium and PettingZoo ids
 from warehouse_marl import get_scenario, make_policy, policy_names, scenario_ids
 from warehouse_marl.core.scenarios import example_scenario_ids
 from warehouse_marl.envs.registration import ENV_NAMESPACE, aec_env_id, dispatch_env_ids

@@ -33,7 +33,7 @@ from pathlib import Path
 PACKAGE = "warehouse_marl"
 
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("core", ("warehouse_marl._version", "warehouse_marl.core", "warehouse_marl.scenarios")),
+    ("core", ("warehouse_marl._version", "warehouse_marl.core")),
     ("render", ("warehouse_marl.render",)),
     ("envs", ("warehouse_marl.envs",)),
     ("rl", ("warehouse_marl.rl",)),

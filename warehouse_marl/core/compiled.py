@@ -1,16 +1,17 @@
-"""A replication driven from request to request by the compiled kernel: the envs' fast path.
+"""The compiled engine: a replication driven from request to request by the compiled kernel (numba).
 
 :class:`CompiledRun` holds a :class:`~warehouse_marl.core.sim.Simulation`'s state as the arrays of the compiled
-kernel (:mod:`warehouse_marl.core.std_kernel`, numba) and advances it one decision per kernel call, with no
-Python per boundary or contact. It answers what the envs read at every turn (the time, the requesting AMRs,
-the unassigned tasks, the delivery times, each AMR's state row, the metrics) from those arrays, and builds a
+kernel (:mod:`warehouse_marl.core.std_kernel`) and advances it one decision per kernel call, with no Python per
+boundary or contact. It answers what the evaluation and the envs read at every turn (the time, the requesting
+AMRs, the unassigned tasks, the delivery times, each AMR's state row, the metrics) from those arrays; its
+requests (:class:`KernelRequest`) are read from them field by field, when a policy reads a field; it builds a
 full :class:`~warehouse_marl.core.sim.Simulation` (:meth:`CompiledRun.simulation`) only when one is asked for
-(``env.sim``, rendering, a :class:`~warehouse_marl.core.sim.DispatchRequest`). Its results are the
-simulation's own, event for event (``tests/test_compiled.py``).
+(``env.sim``, rendering). Its results are the Python engine's, event for event (``tests/test_compiled.py``).
+:func:`~warehouse_marl.core.replication.open_replication` chooses it where :meth:`CompiledRun.supports` holds:
+numba installed, the engine on (:func:`~warehouse_marl.core.kernel.jit_enabled`), a dense route table whose floor
+is one connected component (so no route can be missing) and every task location in it.
 
-It runs where :meth:`CompiledRun.supports` says so: numba installed, the compiled path on
-(:func:`~warehouse_marl.core.sim.jit_enabled`), a dense route table whose floor is one connected component
-(so no route can be missing) and every task location in it. Elsewhere the envs drive the simulation itself.
+:class:`StdContinuations` is the rollout's step: every candidate's STD continuation from one request.
 """
 
 from __future__ import annotations
@@ -81,6 +82,11 @@ class _UnassignedTasks(TaskSet):
     dropoffs = _field(lambda self: self._take("dropoffs"))
 
 
+def _row_field(row: str, dtype) -> _field:
+    """A :class:`KernelRequest` field that is the kernel's per-AMR row ``row`` (``std_kernel.CELL``, ...)."""
+    return _field(lambda request: frozen(request._source.a[getattr(request._source.kernel, row)].astype(dtype)))
+
+
 class KernelRequest(DispatchRequest):
     """A :class:`DispatchRequest` read from the compiled engine's arrays, each field on its first read.
 
@@ -107,20 +113,19 @@ class KernelRequest(DispatchRequest):
         values = [getattr(self, field.name) for field in dataclasses.fields(DispatchRequest)]
         return DispatchRequest, tuple(values)
 
-    def _row(self, row: int, dtype) -> np.ndarray:
-        return frozen(self._source.a[row].astype(dtype))
-
-    @_field
-    def cells(self) -> np.ndarray:
-        return self._row(self._source.kernel.CELL, np.int32)
+    # The per-AMR fields: a row of the kernel's state array each, in the Python engine's dtype.
+    cells = _row_field("CELL", np.int32)
+    states = _row_field("STATE", np.int8)
+    hold_until = _row_field("HOLD", np.int64)
+    handling_until = _row_field("HANDLE", np.int64)
+    task_of = _row_field("TASK", np.int32)
+    parked_at = _row_field("PARKED", np.int64)
+    amr_distance = _row_field("MOVED", np.int64)
+    amr_hold_steps = _row_field("HELD", np.int64)
 
     @_field
     def positions(self) -> np.ndarray:
         return frozen(np.stack(np.divmod(self.cells, self.map.shape[1]), axis=1))
-
-    @_field
-    def states(self) -> np.ndarray:
-        return self._row(self._source.kernel.STATE, np.int8)
 
     @_field
     def held(self) -> np.ndarray:
@@ -148,30 +153,6 @@ class KernelRequest(DispatchRequest):
         target of the engine's dense route table)."""
         cell = self._source.a[self._source.kernel.CELL, self.amr]
         return self.route_table.target_dist[self._pickup_rows[self._unassigned], cell]
-
-    @_field
-    def hold_until(self) -> np.ndarray:
-        return self._row(self._source.kernel.HOLD, np.int64)
-
-    @_field
-    def handling_until(self) -> np.ndarray:
-        return self._row(self._source.kernel.HANDLE, np.int64)
-
-    @_field
-    def task_of(self) -> np.ndarray:
-        return self._row(self._source.kernel.TASK, np.int32)
-
-    @_field
-    def parked_at(self) -> np.ndarray:
-        return self._row(self._source.kernel.PARKED, np.int64)
-
-    @_field
-    def amr_distance(self) -> np.ndarray:
-        return self._row(self._source.kernel.MOVED, np.int64)
-
-    @_field
-    def amr_hold_steps(self) -> np.ndarray:
-        return self._row(self._source.kernel.HELD, np.int64)
 
     @_field
     def assigned(self) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""The discrete-time warehouse simulation (the paper's DES, made exact).
+"""The discrete-time warehouse simulation (the paper's DES, made exact), as the Python reference engine.
 
 One replication: at t = 0, ``num_tasks`` tasks are released (each a retrieval,
 shelf to dock, or a storage, dock to shelf); AMRs start on distinct random floor

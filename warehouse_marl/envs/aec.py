@@ -298,20 +298,8 @@ class WarehouseAecEnv(WarehouseBase, pettingzoo.AECEnv):
         self._turn_mask = self._task_mask()
         t = self._run.time
         metrics = self._metrics_info(final)
-        infos = {}
-        for agent in self.agents:
-            i = self._index[agent]
-            infos[agent] = {
-                "time": t,
-                "elapsed": t - self._decision_time[i],
-                "task": self._last_task[i],
-                "decisions": self._decisions[i],
-                "invalid_action": self._invalid[i],
-                **metrics,
-            }
-            if self.mask_in_infos:
-                infos[agent]["action_mask"] = self._mask_of(agent)
-        self.infos = infos
+        self.infos = {agent: self._agent_info(self._index[agent], t, metrics, lambda agent=agent: self._mask_of(agent))
+                      for agent in self.agents}
 
 
 raw_env = WarehouseAecEnv

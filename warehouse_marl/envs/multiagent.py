@@ -310,5 +310,14 @@ class WarehouseBase:
             return _NO_METRICS
         return {f"metrics_{name}": float(value) for name, value in self.final_metrics().items()}
 
+    def _agent_info(self, i: int, t: int, metrics: dict[str, float], mask, **extra) -> dict[str, Any]:
+        """AMR ``i``'s infos at time ``t``: the keys both envs have, then ``extra`` (the env's own), the metrics,
+        and ``mask()`` as ``"action_mask"`` where the observation has no mask (``obs_format="box"``)."""
+        info = {"time": t, "elapsed": t - self._decision_time[i], "task": self._last_task[i],
+                "decisions": self._decisions[i], "invalid_action": self._invalid[i], **extra, **metrics}
+        if self.mask_in_infos:
+            info["action_mask"] = mask()
+        return info
+
 
 __all__ = ["METRICS", "OBS_FORMATS", "OBS_TYPES", "RENDER_MODES", "REWARD_TYPES", "WarehouseBase", "resolve_scenario"]

@@ -197,18 +197,8 @@ class WarehouseParallelEnv(WarehouseBase, pettingzoo.ParallelEnv):
         infos = {}
         for agent in self.agents:
             i = self._index[agent]
-            infos[agent] = {
-                "time": t,
-                "acting": int(i in self._acting),
-                "elapsed": t - self._decision_time[i],
-                "task": self._last_task[i],
-                "decisions": self._decisions[i],
-                "invalid_action": self._invalid[i],
-                "clash": self._clash[i],
-                **metrics,
-            }
-            if self.mask_in_infos:
-                infos[agent]["action_mask"] = self._mask(i)
+            infos[agent] = self._agent_info(i, t, metrics, lambda i=i: self._mask(i), acting=int(i in self._acting),
+                                            clash=self._clash[i])
         return infos
 
 

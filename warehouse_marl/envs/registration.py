@@ -1,6 +1,6 @@
 """Every env id the package registers, in one place, by string entry point (nothing is imported to register).
 
-``import warehouse_marl.envs`` calls :func:`register_envs`:
+``import warehouse_marl`` (and ``import warehouse_marl.envs``) calls :func:`register_envs`:
 
 * Gymnasium: ``warehouse_marl/Dispatch-<scenario>`` (the paper's dispatching-agent view,
   :class:`~warehouse_marl.envs.dispatch.DispatchEnv`) for each of the paper's scenarios
