@@ -12,9 +12,8 @@ must agree between the two, or the benchmark fails. The ways:
 * ``run_std``: ``scenario.simulation(seed).run_std()``, STD without requests (what look-ahead uses);
 * ``python run(std)`` (this checkout only): ``run(std)`` on the Python reference engine (``WAREHOUSE_MARL_JIT=0``).
 
-Then, with ``--quickstart``, the README quickstart's main job (``warehouse-marl evaluate --scenario S2A4 --policy
-std,paper-dqn --replications 100 --workers 2``) timed as a whole command under both, and the first ``run_std`` of
-a fresh process with an empty numba cache (the cold compile) and with that cache.
+Then, with ``--quickstart``, the README quickstart's main job (:data:`QUICKSTART`) timed as a whole command under
+both, and the first ``run_std`` of a fresh process with an empty numba cache (the cold compile) and with that cache.
 
 Usage::
 
@@ -129,10 +128,14 @@ def measure(workers: dict[str, Worker], replications: int) -> list[tuple]:
     return rows
 
 
+QUICKSTART = "warehouse-marl evaluate --scenario S2A4 --policy std,paper-dqn,rollout,distilled --replications 100 --workers 2"
+"""The README quickstart's main job (``tests/test_docs.py`` checks that the README runs this command)."""
+
+
 def quickstart(baseline: Path, replications: int) -> dict[str, float]:
     """Wall seconds of the quickstart's main job under each package (alternating, best of two)."""
-    command = [sys.executable, "-m", "warehouse_marl", "evaluate", "--scenario", "S2A4", "--policy", "std,paper-dqn",
-               "--replications", str(replications), "--workers", "2", "--no-progress"]
+    command = [sys.executable, "-m", "warehouse_marl", *QUICKSTART.split()[1:], "--no-progress"]
+    command[command.index("--replications") + 1] = str(replications)
     best = {"baseline": float("inf"), "this checkout": float("inf")}
     for _ in range(2):
         for name, path in (("baseline", baseline), ("this checkout", ROOT)):
@@ -221,8 +224,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             if args.quickstart:
                 print()
                 times = quickstart(baseline, 3 if args.quick else 100)
-                print("The README quickstart's main job (evaluate S2A4, std and paper-dqn, 100 official seeds, "
-                      "2 workers), wall time, best of 2")
+                print(f"The README quickstart's main job ({QUICKSTART}), wall time, best of 2")
                 print_table(("package", "", "seconds"), [(name, "", f"{s:.1f}") for name, s in times.items()])
                 print()
                 print("Compiled kernel (numba, cache=True), first run_std in a fresh process: compile or cache load")

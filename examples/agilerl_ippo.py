@@ -33,7 +33,7 @@ masks cannot rule that out, so the count is printed.
 Install (its own venv; AgileRL imports ``peft`` without declaring it)::
 
     pip install torch==2.13.0 && pip install "agilerl==2.58.0" peft "stable-baselines3>=2.3" "sb3-contrib>=2.3" \\
-        "matplotlib>=3.7" "tqdm>=4.60" && pip install --no-deps .
+        "matplotlib>=3.7" "tqdm>=4.60" "numba>=0.59" && pip install --no-deps .
 
 Run::
 

@@ -99,6 +99,15 @@ def test_ci_runs_the_readme_test_command_verbatim():
     assert f"```bash\n{command}\n```" in readme
 
 
+def test_the_speed_benchmark_times_the_readme_main_job():
+    """``benchmarks/sim_speed.py --quickstart`` times the command the README's quickstart runs."""
+    spec = importlib.util.spec_from_file_location("sim_speed", ROOT / "benchmarks" / "sim_speed.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    readme = (ROOT / "README.md").read_text()
+    assert f".venv/bin/{module.QUICKSTART}\n```" in readme
+
+
 @pytest.mark.parametrize("page", ["README.md", "docs/environments.md", "docs/simulation.md"])
 def test_python_snippets_run(page, tmp_path, monkeypatch):
     """Each page's Python blocks, in order, in one namespace (a later block may use an earlier one's names)."""
