@@ -28,7 +28,8 @@ PAPER_STD = {
     "S2A4": (29.50, 2434.25, 344.76, 200.70),
 }
 MEASURES = ("traffic", "distance", "makespan", "mft")
-TOLERANCE = {"traffic": 0.35, "distance": 0.15, "makespan": 0.15, "mft": 0.15}  # the targets
+# The calibration's tolerances (docs/calibration.md): how far, relative, our STD means may be from PAPER_STD.
+TOLERANCE = {"traffic": 0.35, "distance": 0.15, "makespan": 0.15, "mft": 0.15}
 
 VARIANTS = {
     "v0 (ours)": V0_TRAFFIC,
