@@ -22,7 +22,7 @@ import weakref
 import numpy as np
 
 from warehouse_marl.core.forks import count_fork
-from warehouse_marl.core.kernel import compiled_kernel, kernel_state, load_kernel_state
+from warehouse_marl.core.kernel import compiled_kernel, kernel_state, load_kernel_state, simulation_at
 from warehouse_marl.core.request import DispatchRequest
 from warehouse_marl.core.sim import Simulation
 from warehouse_marl.core.types import AmrState, Decision, InvalidDecision, Metrics, TaskSet, frozen, validate_decision
@@ -382,9 +382,7 @@ class CompiledRun:
         A copy: dispatching on it does not move this run on.
         """
         if self._sim is None:
-            sim = self._base._copy()
-            load_kernel_state(sim, self._state)
-            self._sim = sim
+            self._sim = simulation_at(self._base, self._state)
         return self._sim
 
     def load_into(self, sim: Simulation) -> None:

@@ -196,4 +196,13 @@ def load_kernel_state(sim, state: KernelState) -> None:
     sim._request = PENDING if p[k.P_STATUS] == k.STATUS_REQUEST else None
 
 
-__all__ = ["JIT_VARIABLE", "KernelState", "compiled_kernel", "jit_enabled", "kernel_state", "load_kernel_state"]
+def simulation_at(template, state: KernelState):
+    """A new simulation in the state ``state`` holds: a copy of ``template`` (the simulation the kernel state was
+    taken from, unchanged since) with the state written in; ``template`` is not changed."""
+    sim = template._copy()  # not a fork: no look-ahead is counted for building a snapshot
+    load_kernel_state(sim, state)
+    return sim
+
+
+__all__ = ["JIT_VARIABLE", "KernelState", "compiled_kernel", "jit_enabled", "kernel_state", "load_kernel_state",
+           "simulation_at"]
