@@ -10,7 +10,8 @@ must agree between the two, or the benchmark fails. The ways:
 * ``run(std)``: ``scenario.run(make_policy("std"), seed)``, a policy called with a request per decision (what
   ``evaluate``, ``submit`` and every user policy go through);
 * ``run_std``: ``scenario.simulation(seed).run_std()``, STD without requests (what look-ahead uses);
-* ``python run(std)`` (this checkout only): ``run(std)`` on the Python reference engine (``WAREHOUSE_MARL_JIT=0``).
+* ``python run(std)``: ``run(std)`` with ``WAREHOUSE_MARL_JIT=0``: this checkout's Python reference engine (the
+  baseline's ``run(std)`` is Python either way).
 
 Then, with ``--quickstart``, the README quickstart's main job (:data:`QUICKSTART`) timed as a whole command under
 both, and the first ``run_std`` of a fresh process with an empty numba cache (the cold compile) and with that cache.
@@ -110,21 +111,20 @@ def measure(workers: dict[str, Worker], replications: int) -> list[tuple]:
     chunks = [list(range(k, replications, ROUNDS)) for k in range(ROUNDS)]
     chunks = [c for c in chunks if c]
     for sid in SCENARIOS:
-        for way in ("run(std)", "run_std"):
+        for label, way, jit in (("run(std)", "run(std)", "1"), ("run_std", "run_std", "1"),
+                                ("python run(std)", "run(std)", "0")):
             seconds = dict.fromkeys(workers, 0.0)
             summaries: dict[str, list] = {name: [] for name in workers}
             for chunk in chunks:
                 for name, worker in workers.items():
-                    out = worker.time(sid, way, chunk)
+                    out = worker.time(sid, way, chunk, jit)
                     seconds[name] += out["seconds"]
                     summaries[name] += out["summaries"]
             first = next(iter(summaries.values()))
             for name, values in summaries.items():
                 if values != first:
-                    raise AssertionError(f"{sid} {way}: {name} disagrees with the others")
-            rows.append((sid, way, {name: 1000 * s / replications for name, s in seconds.items()}))
-        python = workers["this checkout"].time(sid, "run(std)", list(range(replications)), jit="0")
-        rows.append((sid, "python run(std)", {"this checkout": 1000 * python["seconds"] / replications}))
+                    raise AssertionError(f"{sid} {label}: {name} disagrees with the others")
+            rows.append((sid, label, {name: 1000 * s / replications for name, s in seconds.items()}))
     return rows
 
 

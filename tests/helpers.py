@@ -83,3 +83,18 @@ def env_on(wmap, agent, pickups, amrs=(), pickup_tasks=None, **kwargs):
     state = DispatchState.from_cells(wmap, agent, pickups, amrs, pickup_tasks)
     obs, info = env.reset(seed=0, options={"state": state})
     return env, obs, info
+
+
+class KernelSpy:
+    """Stands for the compiled kernel module (``warehouse_marl.core.kernel._kernel``), counting its ``run`` calls."""
+
+    def __init__(self, kernel) -> None:
+        self.kernel, self.calls = kernel, 0
+
+    def __getattr__(self, name):
+        return getattr(self.kernel, name)
+
+    def run(self, *args):
+        self.calls += 1
+        return self.kernel.run(*args)
+

@@ -26,7 +26,7 @@ from tests.test_jit import end_state
 from tests.test_reference import RandomWaypoints, fast_policy
 from warehouse_marl.core import DispatchRequest, InvalidDecision, Simulation, TaskSet, fork_count
 from warehouse_marl.core.compiled import CompiledRun, StdContinuations
-from warehouse_marl.core.replication import run_policy
+from warehouse_marl.core.replication import open_replication, run_policy
 from warehouse_marl.core.scenarios import get_scenario
 from warehouse_marl.core.seeds import seeds_for
 from warehouse_marl.envs.aec import env as aec_env
@@ -136,15 +136,25 @@ def test_run_on_both_engines(monkeypatch_module, wmap, config, seed, policy):
         Simulation(wmap, config, seed)
     except ValueError:
         assume(False)
-    ends = []
+    ends, engines = [], []
     for jit in ("0", "1"):
         monkeypatch_module.setenv("WAREHOUSE_MARL_JIT", jit)
         sim = Simulation(wmap, config, seed)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the one notice for a map the compiled engine cannot take
             metrics = run_policy(sim, fast_policy(policy))
-        ends.append(end_state(sim, metrics))
+            replication = open_replication(Simulation(wmap, config, seed))  # the same run, kept to read its end
+            engine = type(replication).__name__
+            chosen = fast_policy(policy)
+            if hasattr(chosen, "reset"):
+                chosen.reset(np.random.default_rng(replication.policy_seed))
+            while replication.requesting_amr is not None:
+                replication.dispatch(chosen(replication.request))
+        assert _same_metrics(metrics, replication.metrics())
+        ends.append(end_state(replication.simulation(), metrics))
+        engines.append(engine)
     assert ends[0] == ends[1]
+    assert engines[0] == "Simulation"
 
 
 def _same_metrics(a, b) -> bool:

@@ -19,7 +19,7 @@ import warnings
 import numpy as np
 import pytest
 
-from tests.helpers import REPO_ROOT, TINY_ROWS, map_text
+from tests.helpers import REPO_ROOT, TINY_ROWS, KernelSpy, map_text
 from warehouse_marl.core import AmrState, Replication, Simulation, load_map, open_replication
 from warehouse_marl.core import kernel as kernel_module
 from warehouse_marl.core import replication as replication_module
@@ -42,27 +42,17 @@ def test_scenario_run_takes_the_compiled_engine_with_the_same_results(monkeypatc
     """On the paper's maps ``run(policy)`` dispatches through the compiled engine (a spy counts its kernel runs:
     one per decision) and gives the Python engine's metrics, for a rule, a random and a look-ahead policy."""
     kernel = kernel_module.compiled_kernel()
-    calls = []
-
-    class Spy:
-        def __getattr__(self, name):
-            return getattr(kernel, name)
-
-        def run(self, *args):
-            calls.append(1)
-            return kernel.run(*args)
-
     for sid, policy in (("S2A4", "std"), ("S1A2", "random"), ("S2A3", "rollout")):
         scenario = get_scenario(sid)
         results = []
         for jit in ("1", "0"):
             monkeypatch.setenv("WAREHOUSE_MARL_JIT", jit)
-            monkeypatch.setattr(kernel_module, "_kernel", Spy() if jit == "1" else kernel)
-            calls.clear()
+            spy = KernelSpy(kernel)
+            monkeypatch.setattr(kernel_module, "_kernel", spy if jit == "1" else kernel)
             metrics = scenario.run(make_policy(policy), seed=3)
             results.append((metrics.summary(), metrics.delivery_times.tolist(), metrics.amr_hold_steps.tolist()))
             if jit == "1" and policy != "rollout":  # the rollout's own continuations run the kernel too
-                assert len(calls) == scenario.config.num_tasks  # one run a decision: to the next request or the end
+                assert spy.calls == scenario.config.num_tasks  # one run a decision: to the next request or the end
         assert results[0] == results[1]
 
 

@@ -15,6 +15,7 @@ import sys
 import pytest
 from hypothesis import assume, given, settings
 
+from tests.helpers import KernelSpy
 from tests.reference.sim import ReferenceSim, reference_std
 from tests.strategies import SETTINGS, configs, examples, fits, seeds, warehouse_maps
 from tests.test_reference import assert_same
@@ -62,25 +63,15 @@ def test_the_switch(monkeypatch):
 def test_the_compiled_path_runs_when_on(monkeypatch):
     """On: the kernel runs (a spy sees it); off: it does not."""
     monkeypatch.setenv("WAREHOUSE_MARL_JIT", "1")
-    kernel = kernel_module.compiled_kernel()
-    calls = []
-
-    class Spy:
-        def __getattr__(self, name):
-            return getattr(kernel, name)
-
-        def run(self, *args):
-            calls.append(1)
-            return kernel.run(*args)
-
-    monkeypatch.setattr(kernel_module, "_kernel", Spy())
+    spy = KernelSpy(kernel_module.compiled_kernel())
+    monkeypatch.setattr(kernel_module, "_kernel", spy)
     scenario = get_scenario("S2A4")
     seed = seeds_for("S2A4-v0", "dev", 1)[0]
     scenario.simulation(seed).run_std()
-    assert calls == [1]
+    assert spy.calls == 1
     monkeypatch.setenv("WAREHOUSE_MARL_JIT", "0")
     scenario.simulation(seed).run_std()
-    assert calls == [1]
+    assert spy.calls == 1
 
 
 def test_without_numba_the_python_path_runs(monkeypatch):

@@ -22,7 +22,7 @@ import weakref
 import numpy as np
 
 from warehouse_marl.core.forks import count_fork
-from warehouse_marl.core.kernel import compiled_kernel, kernel_state, load_kernel_state, simulation_at
+from warehouse_marl.core.kernel import compiled_kernel, kernel_state, simulation_at
 from warehouse_marl.core.request import DispatchRequest
 from warehouse_marl.core.sim import Simulation
 from warehouse_marl.core.types import AmrState, Decision, InvalidDecision, Metrics, TaskSet, frozen, validate_decision
@@ -102,8 +102,7 @@ class KernelRequest(DispatchRequest):
         fields = self.__dict__  # the frozen dataclass refuses setattr; its fields are plain instance entries
         fields.update(run._request_fields)
         fields["_source"] = state
-        fields["time"] = int(state.p[run._k.P_SUBSTEP]) // run._speed
-        fields["amr"] = int(state.queue[0])
+        fields["time"], fields["amr"] = run._time, run._amr
 
     def _detach(self) -> None:
         """Read from here on a copy of the arrays as they are now (before the replication moves on)."""
@@ -223,7 +222,7 @@ class CompiledRun:
         self._p = state.p
         self._sim: Simulation | None = None  # the state as a Simulation, once built and while it is current
         self.tasks, self.map, self.config = sim.tasks, sim.map, sim.config
-        self.route_table, self.seed, self.policy_seed = sim.route_table, sim.seed, sim.policy_seed
+        self.route_table, self.seed = sim.route_table, sim.seed
         # What every request of this run shares (KernelRequest); _pickup_rows: each pickup's row of the table.
         self._request_fields = {"map": sim.map, "route_table": sim.route_table, "config": sim.config,
                                 "seed": sim.seed, "all_tasks": sim.tasks,
@@ -231,6 +230,7 @@ class CompiledRun:
         self._issued = None  # a weak reference to the last request handed out
         self._views()
         self._speed = int(state.p[kernel.P_SPEED])
+        self._read_turn()
         self._std_args = (state.a, state.assigned, sim.tasks.pickup_cells, sim.route_table.target_index,
                           sim.route_table.target_dist)
 
@@ -271,9 +271,14 @@ class CompiledRun:
 
     # ----------------------------------------------------------------- what the envs read
     @property
+    def policy_seed(self):
+        """The replication's policy stream (``Simulation.policy_seed``)."""
+        return self._base.policy_seed
+
+    @property
     def time(self) -> int:
         """The current boundary time (a request's time while one is pending)."""
-        return int(self._p[self._k.P_SUBSTEP]) // self._speed
+        return self._time
 
     @property
     def done(self) -> bool:
@@ -300,9 +305,13 @@ class CompiledRun:
     @property
     def requesting_amr(self) -> int | None:
         """The AMR of the pending request, or ``None`` once the replication ended."""
-        if self._p[self._k.P_STATUS] != self._k.STATUS_REQUEST:
-            return None
-        return int(self._state.queue[0])
+        return self._amr
+
+    def _read_turn(self) -> None:
+        """Keep the time and the requesting AMR as Python ints after each kernel run (they are read often)."""
+        p, k = self._p, self._k
+        self._time = int(p[k.P_SUBSTEP]) // self._speed
+        self._amr = int(self._state.queue[0]) if p[k.P_STATUS] == k.STATUS_REQUEST else None
 
     @property
     def cells(self) -> np.ndarray:
@@ -361,6 +370,7 @@ class CompiledRun:
         self._state.run(task, stop=True)
         if self._state.status == self._k.STATUS_FALLBACK:  # supports() rules it out
             raise RuntimeError("the compiled kernel found a goal outside the route table")
+        self._read_turn()
 
     def _assign_route(self, amr: int, task: int, cells: np.ndarray) -> None:
         """The kernel's ``_assign`` for a route given as cells (never empty: an empty one is the shortest route)."""
@@ -384,10 +394,6 @@ class CompiledRun:
         if self._sim is None:
             self._sim = simulation_at(self._base, self._state)
         return self._sim
-
-    def load_into(self, sim: Simulation) -> None:
-        """Write the replication's state now into ``sim``, the simulation this run started from."""
-        load_kernel_state(sim, self._state)
 
     @property
     def request(self) -> DispatchRequest | None:

@@ -138,10 +138,11 @@ def open_replication(sim: Simulation) -> Replication:
 
 def run_policy(sim: Simulation, policy) -> Metrics:
     """Dispatch every request of ``sim`` with ``policy`` to the end, on the engine :func:`open_replication`
-    picks; the metrics. ``sim`` holds the end state afterwards.
+    picks; the metrics (the same on either engine, tested).
 
     As :meth:`Simulation.run`: ``policy.reset(rng)``, if the policy has it, is called first with a generator
-    from the replication's policy stream; the results are the same on either engine (tested).
+    from the replication's policy stream. ``sim`` is where the replication starts, not a handle on it: drive
+    the replication that :func:`open_replication` returns for its state along the way or at the end.
     """
     reset = getattr(policy, "reset", None)
     if callable(reset):
@@ -151,9 +152,7 @@ def run_policy(sim: Simulation, policy) -> Metrics:
     replication = open_replication(sim)
     while replication.requesting_amr is not None:
         replication.dispatch(policy(replication.request))
-    if replication is not sim:
-        replication.load_into(sim)
-    return sim.metrics()
+    return replication.metrics()
 
 
 __all__ = ["Replication", "compiled_unsupported", "open_replication", "run_policy"]

@@ -42,7 +42,7 @@ from warehouse_marl.core.grid import WarehouseMap
 from warehouse_marl.core import request as request_module
 from warehouse_marl.core.request import PENDING, DispatchRequest
 from warehouse_marl.core.routing import route_table
-from warehouse_marl.core.streams import draw_starts, generate_tasks, replication_streams
+from warehouse_marl.core.streams import draw_starts, generate_tasks, replication_stream
 from warehouse_marl.core.types import (
     HANDLING_STATES,
     TRAVELLING_STATES,
@@ -90,11 +90,13 @@ class Simulation(ContactDetection):
         self.config = config
         self.seed = seed
         self.route_table = route_table(wmap)
-        task_ss, start_ss, self.policy_seed = replication_streams(seed)
-        self.tasks = frozen_tasks(tasks) if tasks is not None else generate_tasks(wmap, config, np.random.default_rng(task_ss))
+        if tasks is not None:
+            self.tasks = frozen_tasks(tasks)
+        else:
+            self.tasks = generate_tasks(wmap, config, np.random.default_rng(replication_stream(seed, "tasks")))
         n = config.num_amrs
         if starts is None:
-            starts = draw_starts(wmap, n, np.random.default_rng(start_ss))
+            starts = draw_starts(wmap, n, np.random.default_rng(replication_stream(seed, "starts")))
         starts = np.asarray(starts, dtype=np.int64)
         if starts.shape != (n,) or not wmap.passable[starts].all():
             raise ValueError(f"starts must be {n} passable cells, got {starts.tolist()}")
@@ -180,7 +182,6 @@ class Simulation(ContactDetection):
         wmap, config, n = request.map, request.config, len(request.cells)
         sim.map, sim.config, sim.seed = wmap, config, request.seed
         sim.route_table = request.route_table
-        sim.policy_seed = replication_streams(request.seed)[2]
         sim.tasks = request.all_tasks
         sim._n, sim._width = n, wmap.shape[1]
         sim._speed = config.speed_cells
@@ -278,6 +279,11 @@ class Simulation(ContactDetection):
         else:  # a sparse table, or a custom task's pickup off the shelf and dock cells
             dist = table.distances(self.tasks.pickup_cells[ids], self._cells[self._queue[0]])
         return int(ids[dist.argmin()])
+
+    @property
+    def policy_seed(self) -> np.random.SeedSequence:
+        """The replication's policy stream (what a policy's ``reset`` gets a generator from)."""
+        return replication_stream(self.seed, "policy")
 
     def simulation(self) -> Simulation:
         """This simulation (the :class:`~warehouse_marl.core.replication.Replication` interface)."""

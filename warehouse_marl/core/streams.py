@@ -31,11 +31,22 @@ def draw_starts(wmap: WarehouseMap, num_amrs: int, rng: np.random.Generator) -> 
     return rng.choice(wmap.start_cells, size=num_amrs, replace=False).astype(np.int64)
 
 
+STREAMS = ("tasks", "starts", "policy")
+"""A replication's child streams, in spawn order: a new random feature appends its name."""
+
+
+def replication_stream(seed: int, name: str) -> np.random.SeedSequence:
+    """One child stream of a replication: ``SeedSequence(seed).spawn(...)``'s child for ``name`` in
+    :data:`STREAMS`, made directly (the same entropy and spawn key, without making the parent and its siblings).
+    """
+    return np.random.SeedSequence(seed, spawn_key=(STREAMS.index(name),))
+
+
 def replication_streams(seed: int) -> tuple[np.random.SeedSequence, ...]:
-    """The child seed streams of a replication: ``(tasks, starts, policy)``.
+    """The child seed streams of a replication: ``(tasks, starts, policy)``, as ``SeedSequence(seed).spawn(3)``.
 
     New random features get new children appended, so existing seeds keep their
     tasks and starts.
     """
-    return tuple(np.random.SeedSequence(seed).spawn(3))
+    return tuple(replication_stream(seed, name) for name in STREAMS)
 
