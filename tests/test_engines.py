@@ -180,3 +180,13 @@ def test_torchrl_rolls_out_the_default_aec_env():
     env = PettingZooWrapper(env=warehouse_marl.env(scenario="S1A2"), use_mask=True, seed=0)
     rollout = env.rollout(30, break_when_any_done=False)
     assert rollout.batch_size[0] == 30
+
+
+@pytest.mark.parametrize("seed", [0, 1, 1205762772, 2**31 + 5, 2**62 + 3])
+def test_the_streams_are_spawns_children(seed):
+    """``replication_streams`` makes each child directly; it must be ``SeedSequence(seed).spawn(3)``'s, draw for draw."""
+    from warehouse_marl.core.streams import replication_streams
+
+    for ours, spawned in zip(replication_streams(seed), np.random.SeedSequence(seed).spawn(3)):
+        assert (ours.entropy, ours.spawn_key) == (spawned.entropy, spawned.spawn_key)
+        assert np.array_equal(ours.generate_state(16), spawned.generate_state(16))
