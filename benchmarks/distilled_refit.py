@@ -46,14 +46,14 @@ def main(argv=None) -> None:
         parser.error(f"--run {args.run}: no data/round_*.npz")
     clips = [float("inf") if c.strip() == "none" else float(c) for c in args.clip.split(",")]
 
+    from warehouse_marl.core.scenarios import get_scenario
     from warehouse_marl.core.seeds import all_seeds
     from warehouse_marl.rl.distill_config import DistillConfig
     from warehouse_marl.rl.distill_fit import refit_member
     from warehouse_marl.rl.distill_pool import WorkerPool, evaluate_dev
-    from warehouse_marl.rl.scorer_files import load_scorer
     from warehouse_marl.rl.scorer import stack_members
+    from warehouse_marl.rl.scorer_files import load_scorer
     from warehouse_marl.rl.weights import read_weights
-    from warehouse_marl.core.scenarios import get_scenario
 
     config = DistillConfig.from_dict(meta["config"])
     scenarios = [get_scenario(s) for s in config.scenarios]

@@ -237,11 +237,11 @@ def paper_dqn_decision_times(replications: int) -> dict:
     """Mean wall time of one ``paper-dqn`` decision per scenario (empty if no model is shipped)."""
     import time
 
+    from warehouse_marl.core.dispatch_state import task_at_agent
     from warehouse_marl.core.scenarios import get_scenario
     from warehouse_marl.core.seeds import seeds_for
     from warehouse_marl.policies import make_policy
     from warehouse_marl.policies.paper_dqn import models_dir
-    from warehouse_marl.core.dispatch_state import task_at_agent
 
     out = {}
     policy = make_policy("paper-dqn")

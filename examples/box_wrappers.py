@@ -87,7 +87,8 @@ def _doubled(space):
 
 
 def masked_rollout(env, api: str, steps: int, seed: int) -> tuple[int, int]:
-    """Play ``steps`` masked random actions (masks from the infos); ``(decisions, invalid)``.
+    """Play ``steps`` masked random actions; ``(decisions, invalid)``. The mask comes from the infos with
+    ``obs_format="box"``, from the observation with a Dict observation (the one AEC row on ``"dict"``).
 
     In the Parallel env the AMRs asking at one epoch get distinct tasks (there are at least as many tasks
     as AMRs asking until the last ones), so every invalid action would be a wrong mask, not a clash.
@@ -100,11 +101,12 @@ def masked_rollout(env, api: str, steps: int, seed: int) -> tuple[int, int]:
             if not env.agents:
                 env.reset()
             agent = env.agent_selection
-            _, _, terminated, truncated, info = env.last()
+            obs, _, terminated, truncated, info = env.last()
             if terminated or truncated:
                 env.step(None)
                 continue
-            env.step(int(rng.choice(np.flatnonzero(info["action_mask"]))))
+            mask = obs["action_mask"] if isinstance(obs, dict) else info["action_mask"]
+            env.step(int(rng.choice(np.flatnonzero(mask))))
             decisions += 1
             invalid += int(env.infos[agent]["invalid_action"])
         return decisions, invalid

@@ -33,8 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-import warehouse_marl
-import warehouse_marl  # noqa: F401  registers the Gymnasium ids (gymnasium.make in the play row)
+import warehouse_marl  # also registers the Gymnasium ids (gymnasium.make in the play row)
 
 ROWS = ("pettingzoo", "sb3", "play", "ray")
 NEEDS = {"pettingzoo": "pettingzoo", "sb3": "sb3_contrib", "play": "pygame", "ray": "ray"}

@@ -20,6 +20,8 @@ with warnings.catch_warnings():  # pettingzoo.test imports a classic env through
 
 from tests.reference.aec_observations import reference_features, reference_image
 from warehouse_marl.core import scenarios as scenarios_module
+from warehouse_marl.core.scenarios import custom_scenario, get_scenario, scenario_ids
+from warehouse_marl.core.seeds import TRAINING_SEED_BASE, seeds_for
 from warehouse_marl.envs import aec
 from warehouse_marl.envs.aec import (
     AMR_FEATURES,
@@ -30,9 +32,7 @@ from warehouse_marl.envs.aec import (
     raw_env,
 )
 from warehouse_marl.envs.registration import aec_env_id, register_envs
-from warehouse_marl.core.seeds import TRAINING_SEED_BASE, seeds_for
 from warehouse_marl.policies import make_policy
-from warehouse_marl.core.scenarios import custom_scenario, get_scenario, scenario_ids
 
 # api_test's advice for envs without action masks; a Dict of observation and action_mask is PettingZoo's own pattern.
 pytestmark = [

@@ -18,9 +18,18 @@ import pytest
 
 from warehouse_marl.cli import main
 from warehouse_marl.core.scenarios import get_scenario
-from warehouse_marl.evaluation import backends, evaluate, run_replication, seeds_for, submission
+from warehouse_marl.evaluation import (
+    Limits,
+    PolicyHarness,
+    SubmissionRejected,
+    backends,
+    evaluate,
+    run_policy_file,
+    run_replication,
+    seeds_for,
+    submission,
+)
 from warehouse_marl.evaluation.bounds import compute_bounds
-from warehouse_marl.evaluation import Limits, PolicyHarness, SubmissionRejected, run_policy_file
 from warehouse_marl.policies import registry as policy_registry
 from warehouse_marl.policies.rules import ShortestTravelDistance
 

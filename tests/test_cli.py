@@ -17,12 +17,12 @@ import pytest
 
 from tests.helpers import TINY_ROWS, map_text
 from warehouse_marl import policies as policies_mod
-from warehouse_marl.policies import registry as policy_registry
-from warehouse_marl.core import scenarios as scenarios_mod
 from warehouse_marl.cli import main, resolve_scenarios
+from warehouse_marl.core import scenarios as scenarios_mod
 from warehouse_marl.evaluation import MEASURES, evaluate, seeds_for
 from warehouse_marl.evaluation import bounds as bounds_mod
 from warehouse_marl.evaluation.runner import gap_closed
+from warehouse_marl.policies import registry as policy_registry
 
 ROOT = Path(__file__).resolve().parents[1]
 REAL_MAPS = all((ROOT / "maps" / name).is_file() for name in ("S1.txt", "S2.txt"))

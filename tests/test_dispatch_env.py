@@ -22,6 +22,9 @@ from tests.reference.bfs import distances_from
 from tests.reference.dispatch import ReferenceDispatch
 from tests.strategies import SETTINGS, examples, scenes
 from warehouse_marl.core import DOCK, OBSTACLE, SHELF, Decision, route_table
+from warehouse_marl.core.dispatch_state import DispatchState, sample_paper_state, state_from_request
+from warehouse_marl.core.scenarios import get_scenario
+from warehouse_marl.core.seeds import is_training_seed
 from warehouse_marl.envs.dispatch import (
     ACTIVE_COLOUR,
     AGENT_COLOUR,
@@ -36,9 +39,6 @@ from warehouse_marl.envs.dispatch import (
     REWARD_PICKUP,
     DispatchEnv,
 )
-from warehouse_marl.core.dispatch_state import DispatchState, sample_paper_state, state_from_request
-from warehouse_marl.core.scenarios import get_scenario
-from warehouse_marl.core.seeds import is_training_seed
 from warehouse_marl.envs.registration import dispatch_env_ids, register_envs
 
 DISPATCH_ENV_IDS = dispatch_env_ids()

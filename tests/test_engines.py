@@ -23,9 +23,9 @@ from tests.helpers import REPO_ROOT, TINY_ROWS, KernelSpy, map_text
 from warehouse_marl.core import AmrState, Replication, Simulation, load_map, open_replication
 from warehouse_marl.core import kernel as kernel_module
 from warehouse_marl.core import replication as replication_module
+from warehouse_marl.core.config import CONTACT_MODES
 from warehouse_marl.core.replication import run_policy
 from warehouse_marl.core.scenarios import custom_scenario, get_scenario
-from warehouse_marl.core.config import CONTACT_MODES
 from warehouse_marl.policies import make_policy
 
 numba = pytest.importorskip("numba", reason="the compiled engine needs numba")

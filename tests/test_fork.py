@@ -17,8 +17,8 @@ from hypothesis import strategies as st
 from tests.helpers import Deterministic
 from tests.strategies import SETTINGS, configs, examples, fits, seeds, warehouse_maps
 from warehouse_marl.core import DispatchRequest, RouteTable, SimConfig, Simulation, TaskSet, WarehouseMap
-from warehouse_marl.policies import ShortestTravelDistance
 from warehouse_marl.core.scenarios import get_scenario
+from warehouse_marl.policies import ShortestTravelDistance
 
 
 def policy_for(name: str):

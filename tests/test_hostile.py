@@ -23,9 +23,15 @@ from pathlib import Path
 import pytest
 
 from tests.helpers import snapshot
-from warehouse_marl.evaluation import seeds_for, submission
+from warehouse_marl.evaluation import (
+    Limits,
+    SubmissionRejected,
+    run_policy_file,
+    run_replication,
+    seeds_for,
+    submission,
+)
 from warehouse_marl.evaluation import leaderboard as lb
-from warehouse_marl.evaluation import Limits, SubmissionRejected, run_policy_file, run_replication
 from warehouse_marl.evaluation.policy_file import load_policy_factory
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -18,13 +18,11 @@ from pathlib import Path
 import pytest
 
 from tests.helpers import snapshot
-from warehouse_marl.policies import registry as policy_registry
 from warehouse_marl.cli import main
-from warehouse_marl.evaluation import evaluate, seeds_for
+from warehouse_marl.evaluation import Limits, SubmissionRejected, evaluate, run_policy_file, seeds_for, submission
 from warehouse_marl.evaluation import bounds as bounds_mod
 from warehouse_marl.evaluation import leaderboard as lb
-from warehouse_marl.evaluation import submission
-from warehouse_marl.evaluation import Limits, SubmissionRejected, run_policy_file
+from warehouse_marl.policies import registry as policy_registry
 
 ROOT = Path(__file__).resolve().parents[1]
 BOARD = ROOT / "leaderboard"
@@ -709,7 +707,7 @@ def test_board_shows_the_lower_bound_row_and_the_gap_closed(tiny, board, capsys,
     assert "| Rank | Entry | Look-ahead | Score | " + tiny.id + " | gap closed | Package | Date |" in md
     assert f"| - | {lb.BOUND_LABEL} | - | {ratio} | {ratio} | 100.0% | - | - |" in md  # first, unranked
     assert "| 1 | std | none | 1.000 | 1.000 [1.000, 1.000] | 0.0% |" in md
-    assert f"| 2 | random | none | " in md and f"| {closed:.1f}% |" in md
+    assert "| 2 | random | none | " in md and f"| {closed:.1f}% |" in md
     row = next(line for line in md.splitlines() if line.startswith(f"| {lb.BOUND_LABEL} |"))  # the scenario table
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[1:8] == ["-"] * 7  # look-ahead, traffic and distance

@@ -9,9 +9,9 @@ from hypothesis import strategies as st
 
 from tests.strategies import SETTINGS, configs, examples, fits, seeds, warehouse_maps
 from warehouse_marl.core import Simulation, fork_count
+from warehouse_marl.core.scenarios import get_scenario
 from warehouse_marl.core.seeds import seeds_for
 from warehouse_marl.policies import Rollout, ShortestTravelDistance, make_policy
-from warehouse_marl.core.scenarios import get_scenario
 
 
 def flow(metrics) -> int:

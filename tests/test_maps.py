@@ -9,8 +9,8 @@ from tests.helpers import map_text
 from tests.reference.bfs import distance_field
 from warehouse_marl.core import DOCK, SHELF, MapError, load_map, parse_map
 from warehouse_marl.core.routing import RouteTable
-from warehouse_marl.policies import make_policy
 from warehouse_marl.core.scenarios import custom_scenario, get_scenario, maps_dir
+from warehouse_marl.policies import make_policy
 
 HEADER = "name: t\nsource: test\nnotes: none\n\n"
 

@@ -12,11 +12,11 @@ pytest.importorskip("sb3_contrib")
 import torch  # noqa: E402
 
 from warehouse_marl.core import Decision  # noqa: E402
+from warehouse_marl.core.scenarios import get_scenario  # noqa: E402
 from warehouse_marl.evaluation import evaluate  # noqa: E402
 from warehouse_marl.policies import make_policy  # noqa: E402
 from warehouse_marl.policies.paper_dqn import GreedyDQN, PaperDQNPolicy, models_dir  # noqa: E402
 from warehouse_marl.rl.train import TrainConfig, train, warm_start_steps  # noqa: E402
-from warehouse_marl.core.scenarios import get_scenario  # noqa: E402
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -184,8 +184,8 @@ def test_shipped_models_evaluate_with_fallback_counts():
 
 
 def test_potential_shaping_telescopes():
-    from warehouse_marl.envs.dispatch import DispatchEnv
     from warehouse_marl.core.experts import nearest_pickup_field
+    from warehouse_marl.envs.dispatch import DispatchEnv
     from warehouse_marl.rl.wrappers import PotentialShaping
 
     plain = DispatchEnv(scenario="S2A3")

@@ -18,9 +18,9 @@ from tests.strategies import SETTINGS, configs, examples, fits, seeds, warehouse
 from warehouse_marl.core import SimConfig, Simulation
 from warehouse_marl.core.mission import makespan_of, mission_at, work_bound
 from warehouse_marl.core.mission_solver import solve
+from warehouse_marl.core.scenarios import get_scenario
 from warehouse_marl.core.seeds import seeds_for
 from warehouse_marl.policies import PlanDispatch, ShortestTravelDistance, make_policy
-from warehouse_marl.core.scenarios import get_scenario
 
 
 def realised_plan(sim: Simulation, amrs, task_ids) -> list[list[int]]:
@@ -184,8 +184,8 @@ def test_a_shipped_bound_matches_a_fresh_solve():
 
 def test_plan_and_bounds_handle_more_tasks_than_the_exact_solver_takes():
     """30 tasks: plan follows greedy plans (counted unproven) and never crashes; the bound row is the work bound."""
-    from warehouse_marl.evaluation.bounds import seed_bound
     from warehouse_marl.core.scenarios import Scenario
+    from warehouse_marl.evaluation.bounds import seed_bound
 
     base = get_scenario("S2A4")
     big = Scenario("S2A4T30-v0", base.map_path, base.map_sha256, SimConfig(num_amrs=4, num_tasks=30,

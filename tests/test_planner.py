@@ -16,8 +16,8 @@ from hypothesis import strategies as st
 
 from tests.helpers import OPEN, env_on, grid
 from tests.strategies import SETTINGS, examples, scenes
-from warehouse_marl.envs.dispatch import REWARD_MOVE, REWARD_PICKUP, DispatchEnv
 from warehouse_marl.core.experts import PLAN_MOVE_COST, plan_episode
+from warehouse_marl.envs.dispatch import REWARD_MOVE, REWARD_PICKUP, DispatchEnv
 
 N, S, W, E = 0, 1, 2, 3
 
@@ -125,9 +125,9 @@ def test_plan_errors():
 
 def test_planner_policies_dispatch_whole_replications_and_count_fallbacks():
     from warehouse_marl.core import Decision
+    from warehouse_marl.core.scenarios import get_scenario
     from warehouse_marl.evaluation import evaluate
     from warehouse_marl.policies import make_policy
-    from warehouse_marl.core.scenarios import get_scenario
 
     results = evaluate(["S2A4"], ["std", "planner", "planner-traffic"], replications=2, seed_set="dev",
                        progress=False)

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from warehouse_marl.core import AmrState, SimConfig, Simulation, TaskSet, parse_map
+from warehouse_marl.core.scenarios import get_scenario
 from warehouse_marl.policies import make_policy
 from warehouse_marl.render import AMR_COLOURS, MapCanvas, render_simulation
 from warehouse_marl.render.rgb import HOLD_COLOUR, PALLET_COLOUR
 from warehouse_marl.render.video import render_replication, simulation_frames, step_boundaries, write_video
-from warehouse_marl.core.scenarios import get_scenario
 
 CORRIDOR = parse_map("name: c\nsource: t\nnotes: t\n\n###############\n#S...........D#\n###############\n")
 

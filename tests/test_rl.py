@@ -43,6 +43,7 @@ from warehouse_marl.rl import (
     warm_start_weights,
 )
 
+
 @pytest.fixture(autouse=True, scope="module")
 def one_torch_thread():
     """Run torch on one thread: on a busy 2-core machine two intra-op threads spin and run ~10x slower."""

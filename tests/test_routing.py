@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 from warehouse_marl.core import RouteBudgetError, RouteTable, routing
-from warehouse_marl.policies import ShortestTravelDistance
 from warehouse_marl.core.scenarios import example_scenario_ids, get_scenario, maps_dir, scenario_ids
+from warehouse_marl.policies import ShortestTravelDistance
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from warehouse_marl.core import MapError, SimConfig, TrafficRules
-from warehouse_marl.policies import make_policy, policy_names
 from warehouse_marl.core.scenarios import Scenario, custom_scenario, get_scenario, scenario_ids
+from warehouse_marl.policies import make_policy, policy_names
 
 # STD on the first official seeds. These pin the v0 rules and maps: if a change moves them, the change needs a
 # new scenario version (and these numbers regenerated), never a silent edit.

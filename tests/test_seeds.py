@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from warehouse_marl.core import seeds as seeds_mod
+from warehouse_marl.core.scenarios import scenario_ids
 from warehouse_marl.core.seeds import (
     DEV_SEEDS,
     OFFICIAL_SEEDS,
@@ -21,7 +22,6 @@ from warehouse_marl.core.seeds import (
     seeds_for,
     training_seeds,
 )
-from warehouse_marl.core.scenarios import scenario_ids
 
 PAPER = ("S1A2", "S2A3", "S2A4")
 PACKAGE = Path(seeds_mod.__file__).resolve().parents[1]

@@ -10,11 +10,10 @@ from pathlib import Path
 import pytest
 
 from tests.helpers import snapshot
-from warehouse_marl.core import scenarios as scenarios_mod
 from warehouse_marl.cli import main
+from warehouse_marl.core import scenarios as scenarios_mod
+from warehouse_marl.evaluation import Limits, run_policy_file, seeds_for, submission
 from warehouse_marl.evaluation import leaderboard as lb
-from warehouse_marl.evaluation import seeds_for, submission
-from warehouse_marl.evaluation import Limits, run_policy_file
 
 ROOT = Path(__file__).resolve().parents[1]
 STD_FILE = ROOT / "leaderboard" / "baselines" / "std.py"

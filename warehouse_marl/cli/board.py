@@ -182,10 +182,9 @@ def _add_verify_parser(sub) -> None:
 def _cmd_submit(args: argparse.Namespace) -> int:
     # Imported when the subcommand runs, not with the parser: keeps `warehouse-marl --help` fast.
     from warehouse_marl.core import MapError
+    from warehouse_marl.evaluation import Limits, SubmissionRejected, submission
     from warehouse_marl.evaluation import leaderboard as lb
-    from warehouse_marl.evaluation import submission
     from warehouse_marl.evaluation.backends import BackendError
-    from warehouse_marl.evaluation import Limits, SubmissionRejected
 
     where = f"{PROG} submit"
     limits = Limits(args.decision_timeout, args.setup_timeout, args.time_limit)
@@ -312,10 +311,9 @@ def _std_differences(entries: list[dict], workers: int, backend=None):
 
 def _cmd_verify(args: argparse.Namespace) -> int:
     # Imported when the subcommand runs, not with the parser: keeps `warehouse-marl --help` fast.
+    from warehouse_marl.evaluation import SubmissionRejected, submission
     from warehouse_marl.evaluation import leaderboard as lb
-    from warehouse_marl.evaluation import submission
     from warehouse_marl.evaluation.backends import BackendError
-    from warehouse_marl.evaluation import SubmissionRejected
 
     where = f"{PROG} verify"
     backend = backend_from_args(args)

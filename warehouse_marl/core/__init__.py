@@ -17,11 +17,11 @@ Depends on numpy alone; the environments, policies, training, evaluation and CLI
 """
 
 from warehouse_marl.core.config import PAPER_DISPATCH, TRAINING_NEAR_PENALTY, DispatchRules, SimConfig, TrafficRules
+from warehouse_marl.core.forks import fork_count
 from warehouse_marl.core.grid import DOCK, FLOOR, GLYPHS, OBSTACLE, SHELF, MapError, WarehouseMap, load_map, parse_map
+from warehouse_marl.core.kernel import jit_enabled
 from warehouse_marl.core.mission import Mission, Solution, makespan_of, mission_at, work_bound
 from warehouse_marl.core.mission_solver import solve
-from warehouse_marl.core.forks import fork_count
-from warehouse_marl.core.kernel import jit_enabled
 from warehouse_marl.core.replication import Replication, open_replication
 from warehouse_marl.core.request import DispatchRequest, std_task
 from warehouse_marl.core.routing import RouteBudgetError, RouteTable, bfs_fields, route_table

@@ -27,9 +27,9 @@ import numpy as np
 
 from warehouse_marl.core.config import SimConfig
 from warehouse_marl.core.grid import WarehouseMap
-from warehouse_marl.core.seeds import training_seeds
 from warehouse_marl.core.request import DispatchRequest, std_task
 from warehouse_marl.core.routing import route_table
+from warehouse_marl.core.seeds import training_seeds
 from warehouse_marl.core.sim import Simulation
 from warehouse_marl.core.streams import draw_starts, generate_tasks
 

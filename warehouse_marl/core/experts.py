@@ -12,8 +12,7 @@ import numpy as np
 
 from warehouse_marl.core.config import PAPER_DISPATCH, DispatchRules
 from warehouse_marl.core.grid import WarehouseMap
-from warehouse_marl.core.routing import UNREACHABLE, bfs_fields
-from warehouse_marl.core.routing import route_table
+from warehouse_marl.core.routing import UNREACHABLE, bfs_fields, route_table
 
 _INT64_MAX = np.iinfo(np.int64).max
 

@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import os
 import sys
+
 import numpy as np
 
+from warehouse_marl.core.config import CONTACT_MODES
 from warehouse_marl.core.request import PENDING
 from warehouse_marl.core.routing import RouteTable
-from warehouse_marl.core.config import CONTACT_MODES
 from warehouse_marl.core.types import AmrState, Metrics, TaskSet, frozen, replication_metrics
 
 JIT_VARIABLE = "WAREHOUSE_MARL_JIT"
@@ -115,7 +116,8 @@ class KernelState:
                                    p[k.P_CONTACTS], p[k.P_TRUNCATED])
 
     def run(self, task: int, stop: bool = False) -> None:
-        """Dispatch ``task`` to the pending request (-1: none), then run to the end, or to the next request (``stop``)."""
+        """Dispatch ``task`` to the pending request (-1: none), then run to the end, or to the next request
+        (``stop``)."""
         k = self.kernel
         self.p[k.P_STOP] = stop
         events, num = k.run(*self._args, task)

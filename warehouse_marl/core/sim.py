@@ -35,11 +35,11 @@ from typing import Sequence
 import numpy as np
 
 from warehouse_marl.core import kernel as _kernel
+from warehouse_marl.core import request as request_module
 from warehouse_marl.core.config import SimConfig
 from warehouse_marl.core.contacts import ContactDetection
 from warehouse_marl.core.forks import count_fork
 from warehouse_marl.core.grid import WarehouseMap
-from warehouse_marl.core import request as request_module
 from warehouse_marl.core.request import PENDING, DispatchRequest
 from warehouse_marl.core.routing import route_table
 from warehouse_marl.core.streams import draw_starts, generate_tasks, replication_stream
@@ -48,6 +48,7 @@ from warehouse_marl.core.types import (
     TRAVELLING_STATES,
     AmrState,
     Decision,
+    InvalidDecision,
     Metrics,
     TaskSet,
     frozen,

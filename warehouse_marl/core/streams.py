@@ -12,6 +12,7 @@ from warehouse_marl.core.config import SimConfig
 from warehouse_marl.core.grid import WarehouseMap
 from warehouse_marl.core.types import TaskKind, TaskSet, frozen
 
+
 def generate_tasks(wmap: WarehouseMap, config: SimConfig, rng: np.random.Generator) -> TaskSet:
     """Draw the tasks of a replication: kind, then shelf and dock location, uniformly."""
     n = config.num_tasks

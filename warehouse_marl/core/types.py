@@ -16,6 +16,7 @@ import numpy as np
 from warehouse_marl.core.config import is_integral
 from warehouse_marl.core.grid import WarehouseMap
 
+
 class AmrState(enum.IntEnum):
     """What an AMR is doing. A traffic hold is separate (``held``)."""
 

@@ -77,7 +77,8 @@ class WarehouseParallelEnv(WarehouseBase, pettingzoo.ParallelEnv):
     ``infos[agent]`` holds numbers only, the same keys from the reset on: ``time``, ``acting`` (1 if the agent
     acts at this epoch), ``elapsed`` (time since its last decision), ``task`` (its last task, -1 before any),
     ``decisions``, ``invalid_action``, ``clash``, ``action_mask`` (with ``obs_format="box"`` only) and
-    ``metrics_<name>`` (-1.0 until the end, as in the AEC env). After the last step every mask is all zero (there is nothing left to choose).
+    ``metrics_<name>`` (-1.0 until the end, as in the AEC env). After the last step every mask is all zero
+    (there is nothing left to choose).
 
     ## Arguments
 

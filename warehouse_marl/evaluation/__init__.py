@@ -23,7 +23,6 @@ from warehouse_marl.evaluation.harness import PolicyHarness, SandboxResult, run_
 from warehouse_marl.evaluation.limits import Limits
 from warehouse_marl.evaluation.rejection import SubmissionRejected
 from warehouse_marl.evaluation.runner import MEASURES, evaluate, run_replication
-from warehouse_marl.evaluation.worker import DEFAULT_MEMORY_LIMIT
 from warehouse_marl.evaluation.stats import (
     PairedDifference,
     json_safe,
@@ -35,6 +34,7 @@ from warehouse_marl.evaluation.stats import (
     t_quantile,
     t_sf,
 )
+from warehouse_marl.evaluation.worker import DEFAULT_MEMORY_LIMIT
 
 __all__ = [
     "DEFAULT_MEMORY_LIMIT", "DEV_SEEDS", "MEASURES", "OFFICIAL_SEEDS", "SEED_SETS", "SEEDS_PER_SET",

@@ -24,10 +24,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from warehouse_marl.core.files import atomic_write
 from warehouse_marl.core.mission import greedy_plan, makespan_of, mission_at, work_bound
 from warehouse_marl.core.mission_solver import MAX_SOLVE_TASKS, solve
 from warehouse_marl.core.scenarios import Scenario, get_scenario, maps_dir
-from warehouse_marl.core.files import atomic_write
 
 BOUNDS_FILE = "bounds.json"
 """The bounds data file's name, in the shipped maps folder."""

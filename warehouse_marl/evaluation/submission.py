@@ -47,8 +47,8 @@ from warehouse_marl.evaluation.policy_file import check_policy_path
 from warehouse_marl.evaluation.rejection import SubmissionRejected
 from warehouse_marl.evaluation.runner import MEASURES, evaluate, forks_per_decision
 from warehouse_marl.evaluation.stats import json_safe, mean, paired_difference, summarize
-from warehouse_marl.evaluation.worker import DEFAULT_MEMORY_LIMIT
 from warehouse_marl.evaluation.text_table import text_table
+from warehouse_marl.evaluation.worker import DEFAULT_MEMORY_LIMIT
 
 LEADERBOARD_SCENARIOS = tuple(get_scenario(sid).name for sid in paper_scenario_ids())
 """The scenarios every entry is scored on (their latest versions): the paper's, ``("S1A2", "S2A3", "S2A4")``."""

@@ -29,8 +29,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from warehouse_marl.core import DispatchRequest
-from warehouse_marl.policies.models import shipped_models_dir
 from warehouse_marl.policies.agent_episode import AgentEpisodeDispatch
+from warehouse_marl.policies.models import shipped_models_dir
 from warehouse_marl.rl.greedy import GreedyDQN  # also importable from here, where it used to live
 
 
