@@ -201,7 +201,7 @@ class CompiledRun:
 
     def __init__(self, sim: Simulation):
         if not self.supports(sim):
-            raise ValueError("CompiledRun needs numba, the compiled path on, a dense connected route table, every "
+            raise ValueError("CompiledRun needs numba, the compiled engine on, a dense connected route table, every "
                              "task location in it and a pending request (CompiledRun.supports)")
         self._start(sim)
 
@@ -427,7 +427,7 @@ class StdContinuations:
     def __init__(self, sim: Simulation):
         if not CompiledRun.supports(sim):
             raise ValueError("StdContinuations needs what CompiledRun.supports checks (a pending request, numba, "
-                             "the compiled path on, a dense connected route table holding every task location)")
+                             "the compiled engine on, a dense connected route table holding every task location)")
         self._take(sim)
 
     def _take(self, sim: Simulation) -> None:

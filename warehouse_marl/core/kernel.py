@@ -90,7 +90,7 @@ class KernelState:
             setattr(self, name, value)
         self.kernel = compiled_kernel()
         if self.kernel is None:
-            raise RuntimeError("this KernelState was pickled with the compiled path; here numba is missing or "
+            raise RuntimeError("this KernelState was pickled with the compiled engine; here numba is missing or "
                                "WAREHOUSE_MARL_JIT=0")
 
     @property

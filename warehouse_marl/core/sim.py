@@ -246,7 +246,7 @@ class Simulation(ContactDetection):
         per decision: the fast path of look-ahead dispatchers whose base policy is STD.
 
         Which path runs: the compiled kernel (:mod:`warehouse_marl.core.std_kernel`, numba) where numba is
-        installed, the compiled path is on (:func:`jit_enabled`: not ``WAREHOUSE_MARL_JIT=0``) and the route
+        installed, the compiled engine is on (:func:`jit_enabled`: not ``WAREHOUSE_MARL_JIT=0``) and the route
         table is dense (the paper's maps); otherwise, or if a goal is outside the dense table or unreachable,
         the pure-Python loop. Both give identical metrics, events and final state (tested).
         """

@@ -3,7 +3,7 @@ the envs' :class:`~warehouse_marl.core.compiled.CompiledRun`.
 
 Imported only on first use, by :func:`warehouse_marl.core.kernel.compiled_kernel` (so ``import warehouse_marl.core``
 never imports numba); importing this module raises ``ImportError`` where numba is not installed, and the
-simulator then runs its pure-Python path, with the same results.
+simulator then runs on its Python engine, with the same results.
 
 :func:`run` is the replication from a simulation's state to its end under STD (:func:`run_std`), or to its next
 dispatch request (``P_STOP``: the envs' compiled replication, :class:`warehouse_marl.core.compiled.CompiledRun`),

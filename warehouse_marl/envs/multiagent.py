@@ -177,7 +177,7 @@ class WarehouseBase:
         """The replication as a :class:`~warehouse_marl.core.Simulation` (``None`` before the first reset); read it,
         do not dispatch on it (act through ``step``).
 
-        Where the compiled path runs (:class:`~warehouse_marl.core.compiled.CompiledRun`: numba installed, not
+        Where the compiled engine runs (:class:`~warehouse_marl.core.compiled.CompiledRun`: numba installed, not
         ``WAREHOUSE_MARL_JIT=0``, the paper's maps) the env advances the kernel's arrays, and this is a snapshot
         built when first read after a step; otherwise it is the live simulation. Both hold the same state.
         """
