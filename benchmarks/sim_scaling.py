@@ -69,11 +69,15 @@ def one(size: int, fleet: int, replications: int) -> dict:
     seconds = time.perf_counter() - start
     python_ms = None
     if size == 110:  # the Python engine on the same seeds (on the larger maps it takes minutes a row)
+        switch = os.environ.get("WAREHOUSE_MARL_JIT")
         os.environ["WAREHOUSE_MARL_JIT"] = "0"
         start = time.perf_counter()
         pythons = [Simulation(wmap, config, seed).run_std().summary() for seed in range(replications)]
         python_ms = 1000 * (time.perf_counter() - start) / replications
-        os.environ.pop("WAREHOUSE_MARL_JIT")
+        if switch is None:
+            os.environ.pop("WAREHOUSE_MARL_JIT")
+        else:
+            os.environ["WAREHOUSE_MARL_JIT"] = switch
         if pythons != [Simulation(wmap, config, seed).run_std().summary() for seed in range(replications)]:
             raise AssertionError("the compiled and the Python engine disagree")
     table = route_table(wmap)

@@ -22,7 +22,7 @@ import weakref
 import numpy as np
 
 from warehouse_marl.core.forks import count_fork
-from warehouse_marl.core.kernel import compiled_kernel, kernel_state, simulation_at
+from warehouse_marl.core.kernel import JIT_VARIABLE, compiled_kernel, jit_enabled, kernel_state, simulation_at
 from warehouse_marl.core.request import DispatchRequest
 from warehouse_marl.core.sim import Simulation
 from warehouse_marl.core.types import AmrState, Decision, InvalidDecision, Metrics, TaskSet, frozen, validate_decision
@@ -33,6 +33,10 @@ def _unassigned_task(task, assigned: np.ndarray) -> int:
     if isinstance(task, Decision):
         raise InvalidDecision(f"continuation: expected a task id (int), got {task!r}")
     return validate_decision(task, assigned, None, "continuation")[0]
+
+
+def _NOTHING_ISSUED() -> None:  # noqa: N802  (stands where a weak reference to an issued request would)
+    return None
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:
@@ -227,7 +231,7 @@ class CompiledRun:
         self._request_fields = {"map": sim.map, "route_table": sim.route_table, "config": sim.config,
                                 "seed": sim.seed, "all_tasks": sim.tasks,
                                 "_pickup_rows": sim.route_table.target_index[sim.tasks.pickup_cells]}
-        self._issued = None  # a weak reference to the last request handed out
+        self._issued = _NOTHING_ISSUED  # a weak reference to the last request handed out
         self._views()
         self._speed = int(state.p[kernel.P_SPEED])
         self._read_turn()
@@ -251,23 +255,29 @@ class CompiledRun:
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
-        self._k, self._issued = self._state.kernel, None
+        self._k, self._issued = self._state.kernel, _NOTHING_ISSUED
         self._views()
 
     @staticmethod
     def supports(sim: Simulation) -> bool:
-        """Whether ``sim`` can run compiled: numba, the switch on, a dense connected table holding every task
-        location, and a request pending."""
-        table = sim.route_table
-        if sim.requesting_amr is None or not table.dense or not table.connected or compiled_kernel() is None:
-            return False
-        return CompiledRun.task_cells_supported(sim)
+        """Whether ``sim`` can run compiled: a request pending and nothing :meth:`unsupported` names."""
+        return sim.requesting_amr is not None and CompiledRun.unsupported(sim) is None
 
     @staticmethod
-    def task_cells_supported(sim: Simulation) -> bool:
-        """Whether every task's pickup and drop-off is a target of ``sim``'s dense route table."""
-        index = sim.route_table.target_index
-        return bool((index[sim.tasks.pickup_cells] >= 0).all() and (index[sim.tasks.dropoff_cells] >= 0).all())
+    def unsupported(sim: Simulation) -> str | None:
+        """Why the compiled engine cannot run ``sim``'s replication (a phrase for a notice), or ``None``: it needs
+        numba, the engine on, and a dense route table over one connected floor holding every task location."""
+        if compiled_kernel() is None:
+            return "numba is not installed" if jit_enabled() else f"{JIT_VARIABLE}=0"
+        table = sim.route_table
+        if not table.dense:
+            return "its route table is over the memory budget for a dense one"
+        if not table.connected:
+            return "its floor is not one connected area"
+        index = table.target_index
+        if not ((index[sim.tasks.pickup_cells] >= 0).all() and (index[sim.tasks.dropoff_cells] >= 0).all()):
+            return "a task location is outside the route table"
+        return None
 
     # ----------------------------------------------------------------- what the envs read
     @property
@@ -359,10 +369,10 @@ class CompiledRun:
                 cells = table.route_via(here, waypoints, int(self.tasks.pickup_cells[task]))
             except ValueError as exc:  # a waypoint in a pocket the AMR cannot reach
                 raise InvalidDecision(f"t={self.time}, amr_{amr}: waypoints {decision.waypoints!r}: {exc}") from None
-        issued = self._issued() if self._issued is not None else None
+        issued = self._issued()
         if issued is not None:  # someone kept the request: it keeps this boundary's arrays
             issued._detach()
-        self._issued = self._sim = None
+        self._issued, self._sim = _NOTHING_ISSUED, None
         if cells:  # the kernel's dispatch, with the policy's route instead of the shortest one
             self._assign_route(amr, task, np.asarray(cells, np.int64))
             self._views()  # the route array may have grown
@@ -400,7 +410,7 @@ class CompiledRun:
         """The pending request (a :class:`KernelRequest`, read from the arrays on demand), or ``None``."""
         if self.requesting_amr is None:
             return None
-        request = self._issued() if self._issued is not None else None
+        request = self._issued()
         if request is None:
             request = KernelRequest(self)
             self._issued = weakref.ref(request)

@@ -23,7 +23,7 @@ import numpy as np
 from warehouse_marl.core.compiled import CompiledRun
 from warehouse_marl.core.config import SimConfig
 from warehouse_marl.core.grid import WarehouseMap
-from warehouse_marl.core.kernel import JIT_VARIABLE, compiled_kernel, jit_enabled
+from warehouse_marl.core.kernel import JIT_VARIABLE, jit_enabled
 from warehouse_marl.core.request import DispatchRequest
 from warehouse_marl.core.routing import RouteTable
 from warehouse_marl.core.sim import Simulation
@@ -99,22 +99,6 @@ class Replication(Protocol):
         """The replication now as a :class:`Simulation` (for rendering and the full state)."""
 
 
-def compiled_unsupported(sim: Simulation) -> str | None:
-    """Why the compiled engine cannot run ``sim``'s map, or ``None`` where it can (or the switch is off)."""
-    if not jit_enabled():
-        return None
-    if compiled_kernel() is None:
-        return "numba is not installed"
-    table = sim.route_table
-    if not table.dense:
-        return "its route table is over the memory budget for a dense one"
-    if not table.connected:
-        return "its floor is not one connected area"
-    if not CompiledRun.task_cells_supported(sim):
-        return "a task location is outside the route table"
-    return None
-
-
 def open_replication(sim: Simulation) -> Replication:
     """The engine that runs ``sim`` from its pending request on: the compiled one where it can, else ``sim`` itself.
 
@@ -127,8 +111,8 @@ def open_replication(sim: Simulation) -> Replication:
     run = CompiledRun.of(sim)
     if run is not None:
         return run
-    reason = compiled_unsupported(sim)
-    if reason is not None and sim.map.sha256 not in _NOTICED:
+    if jit_enabled() and sim.map.sha256 not in _NOTICED:  # WAREHOUSE_MARL_JIT=0 chose the Python engine
+        reason = CompiledRun.unsupported(sim)
         _NOTICED.add(sim.map.sha256)
         warnings.warn(f"warehouse_marl: map {sim.map.name!r} runs on the Python engine ({reason}); the results are "
                       f"the same, only slower ({JIT_VARIABLE}=0 chooses it without this notice)", UserWarning,
@@ -155,4 +139,4 @@ def run_policy(sim: Simulation, policy) -> Metrics:
     return replication.metrics()
 
 
-__all__ = ["Replication", "compiled_unsupported", "open_replication", "run_policy"]
+__all__ = ["Replication", "open_replication", "run_policy"]

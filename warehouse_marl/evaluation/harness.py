@@ -115,10 +115,10 @@ def _start_replication(scenario: Scenario, seed: int) -> Replication:
 
 def _warm_engine(scenarios: Sequence[Scenario]) -> None:
     """Load (or, after an install, compile) the compiled engine before any worker's clock runs: a first compile
-    takes seconds, which must not count against a policy's time limits."""
-    for scenario in scenarios[:1]:
-        open_replication(scenario.simulation(0)).metrics()
-        scenario.simulation(0).run_std()
+    takes seconds, which must not count against a policy's time limits. One run of the kernel compiles it for
+    every replication (the types of its arguments are the same on every map)."""
+    if scenarios:
+        scenarios[0].simulation(0).run_std()
 
 
 @dataclass
