@@ -26,6 +26,7 @@ from warehouse_marl.core import replication as replication_module
 from warehouse_marl.core.config import CONTACT_MODES
 from warehouse_marl.core.replication import run_policy
 from warehouse_marl.core.scenarios import custom_scenario, get_scenario
+from warehouse_marl.core.streams import STREAMS
 from warehouse_marl.policies import make_policy
 
 numba = pytest.importorskip("numba", reason="the compiled engine needs numba")
@@ -187,6 +188,6 @@ def test_the_streams_are_spawns_children(seed):
     """``replication_streams`` makes each child directly; it must be ``SeedSequence(seed).spawn(3)``'s, draw for draw."""
     from warehouse_marl.core.streams import replication_streams
 
-    for ours, spawned in zip(replication_streams(seed), np.random.SeedSequence(seed).spawn(3)):
+    for ours, spawned in zip(replication_streams(seed), np.random.SeedSequence(seed).spawn(len(STREAMS)), strict=True):
         assert (ours.entropy, ours.spawn_key) == (spawned.entropy, spawned.spawn_key)
         assert np.array_equal(ours.generate_state(16), spawned.generate_state(16))

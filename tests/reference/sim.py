@@ -143,7 +143,7 @@ class ReferenceSim:
     def __init__(self, wmap: WarehouseMap, config: SimConfig, seed: int = 0, *, tasks=None, starts=None,
                  route_table=None):
         self.map, self.config, self.seed = wmap, config, seed
-        task_ss, start_ss, self.policy_seed = replication_streams(seed)
+        task_ss, start_ss, self.policy_seed = replication_streams(seed)[:3]
         if tasks is None:
             tasks = generate_tasks(wmap, config, np.random.default_rng(task_ss))
         self.tasks: TaskSet = tasks

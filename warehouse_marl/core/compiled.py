@@ -35,7 +35,7 @@ def _unassigned_task(task, assigned: np.ndarray) -> int:
     return validate_decision(task, assigned, None, "continuation")[0]
 
 
-def _NOTHING_ISSUED() -> None:  # noqa: N802  (stands where a weak reference to an issued request would)
+def _NOTHING_ISSUED() -> None:
     return None
 
 
@@ -65,7 +65,7 @@ class _field:
 class _UnassignedTasks(TaskSet):
     """The unassigned tasks of a :class:`KernelRequest`, each array taken from the replication's on first read."""
 
-    def __init__(self, tasks: TaskSet, unassigned: np.ndarray):  # noqa: D107  (nothing is built yet)
+    def __init__(self, tasks: TaskSet, unassigned: np.ndarray):
         object.__setattr__(self, "_all", tasks)
         object.__setattr__(self, "_unassigned", unassigned)
 
@@ -101,7 +101,7 @@ class KernelRequest(DispatchRequest):
     snapshot of its boundary). It pickles as a plain :class:`DispatchRequest`.
     """
 
-    def __init__(self, run: CompiledRun):  # noqa: D107  (not the dataclass's constructor: nothing is built yet)
+    def __init__(self, run: CompiledRun):
         state = run._state
         fields = self.__dict__  # the frozen dataclass refuses setattr; its fields are plain instance entries
         fields.update(run._request_fields)
@@ -269,6 +269,8 @@ class CompiledRun:
         numba, the engine on, and a dense route table over one connected floor holding every task location."""
         if compiled_kernel() is None:
             return "numba is not installed" if jit_enabled() else f"{JIT_VARIABLE}=0"
+        if sim.config.lifelong:
+            return "the compiled kernel runs batch replications only"
         table = sim.route_table
         if not table.dense:
             return "its route table is over the memory budget for a dense one"

@@ -86,6 +86,123 @@ class TrafficRules:
                 raise ValueError(f"TrafficRules.{name} must be one of {CONTACT_MODES}, got {getattr(self, name)!r}")
 
 
+TASK_STREAMS = ("batch", "poisson", "pool", "trace")
+"""How a replication's tasks arrive (:class:`TaskStream`)."""
+
+
+@dataclass(frozen=True)
+class TaskStream:
+    """How tasks arrive over a replication.
+
+    - ``"batch"`` (the paper's): ``SimConfig.num_tasks`` tasks, all known at t = 0; the replication ends at the
+      last delivery.
+    - ``"poisson"``: at each boundary ``t = 1, 2, ...`` below the horizon, a Poisson number of new tasks with
+      mean ``rate`` (tasks per step), or with the piecewise-constant rate ``rates``.
+    - ``"pool"``: ``pool_size`` tasks visible from t = 0; each delivery reveals a new task at once (the closed
+      loop of the League of Robot Runners).
+    - ``"trace"``: a user's order log, a CSV file (``arrival,pickup_row,pickup_col,dropoff_row,dropoff_col``,
+      one task a row, arrival steps non-decreasing; :func:`warehouse_marl.core.trace.load_trace`).
+
+    Task locations are drawn as the batch draws them (kind, shelf, dock) from the replication's ``tasks`` stream;
+    arrival times from its ``arrivals`` stream. So two rates on a seed give the same task locations in the same
+    order.
+
+    Attributes:
+        kind: One of :data:`TASK_STREAMS`.
+        rate: ``"poisson"``: tasks per step (> 0).
+        rates: ``"poisson"``: a piecewise-constant rate instead, ``((start_step, rate), ...)``; the first piece
+            starts at step 0, starts increase.
+        pool_size: ``"pool"``: tasks visible at once (at most the map's shelf locations).
+        trace: ``"trace"``: the CSV file.
+        trace_sha256: ``"trace"``: the file's sha256, checked on load (``None``: unchecked).
+    """
+
+    kind: str = "batch"
+    rate: float | None = None
+    rates: tuple[tuple[int, float], ...] | None = None
+    pool_size: int | None = None
+    trace: str | None = None
+    trace_sha256: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind not in TASK_STREAMS:
+            raise ValueError(f"TaskStream.kind must be one of {TASK_STREAMS}, got {self.kind!r}")
+        given = {name for name in ("rate", "rates", "pool_size", "trace") if getattr(self, name) is not None}
+        wanted = {"batch": set(), "poisson": {"rate", "rates"}, "pool": {"pool_size"}, "trace": {"trace"}}[self.kind]
+        extra = given - wanted
+        if extra:
+            raise ValueError(f"TaskStream.{sorted(extra)[0]} does not apply to a {self.kind!r} stream")
+        if self.kind == "poisson":
+            if (self.rate is None) == (self.rates is None):
+                raise ValueError("TaskStream: a 'poisson' stream needs exactly one of rate and rates")
+            if self.rate is not None and (not _is_real(self.rate) or self.rate <= 0):
+                raise ValueError(f"TaskStream.rate must be a number > 0 (tasks per step), got {self.rate!r}")
+            if self.rates is not None:
+                pieces = tuple(tuple(piece) for piece in self.rates)
+                object.__setattr__(self, "rates", pieces)
+                if not pieces or any(len(piece) != 2 for piece in pieces):
+                    raise ValueError(f"TaskStream.rates must be ((start_step, rate), ...), got {self.rates!r}")
+                starts = [start for start, _ in pieces]
+                if starts[0] != 0 or any(not is_int(s) for s in starts) or starts != sorted(set(starts)):
+                    raise ValueError(f"TaskStream.rates: start steps must be integers from 0, increasing, got {starts}")
+                for start, rate in pieces:
+                    if not _is_real(rate) or rate <= 0:
+                        raise ValueError(f"TaskStream.rates: the rate from step {start} must be > 0, got {rate!r}")
+        if self.kind == "pool" and (not is_int(self.pool_size) or self.pool_size < 1):
+            raise ValueError(f"TaskStream.pool_size must be an integer >= 1, got {self.pool_size!r}")
+        if self.kind == "trace" and not isinstance(self.trace, str):
+            raise ValueError(f"TaskStream.trace must be a CSV file's path, got {self.trace!r}")
+        if self.trace_sha256 is not None and self.kind != "trace":
+            raise ValueError("TaskStream.trace_sha256 applies to a 'trace' stream only")
+
+    def rate_at(self, steps: np.ndarray) -> np.ndarray:
+        """The Poisson rate (tasks per step) at each step of ``steps``."""
+        if self.rate is not None:
+            return np.full(len(steps), float(self.rate))
+        starts = np.array([start for start, _ in self.rates])
+        values = np.array([rate for _, rate in self.rates], dtype=float)
+        return values[np.searchsorted(starts, steps, side="right") - 1]
+
+
+@dataclass(frozen=True)
+class Disruption:
+    """Incidents that stop an AMR where it is for a while: breakdowns, or short delays.
+
+    While up, an AMR meets one with probability ``prob`` at each boundary ``t >= 1`` (a geometric time between
+    incidents); it then stops for a whole number of steps drawn uniformly from ``[min_steps, max_steps]``.
+
+    Attributes:
+        prob: Probability per AMR and step, in [0, 1].
+        min_steps: Shortest duration (steps, >= 1).
+        max_steps: Longest duration (steps, >= ``min_steps``).
+    """
+
+    prob: float
+    min_steps: int = 15
+    max_steps: int = 50
+
+    def __post_init__(self) -> None:
+        if not _is_real(self.prob) or not 0.0 <= self.prob <= 1.0:
+            raise ValueError(f"Disruption.prob must be a probability in [0, 1], got {self.prob!r}")
+        if not is_int(self.min_steps) or not 1 <= self.min_steps <= 1_000_000:
+            raise ValueError(f"Disruption.min_steps must be an integer in [1, 1000000], got {self.min_steps!r}")
+        if not is_int(self.max_steps) or not self.min_steps <= self.max_steps <= 1_000_000:
+            raise ValueError(
+                f"Disruption.max_steps must be an integer in [min_steps={self.min_steps}, 1000000], "
+                f"got {self.max_steps!r}"
+            )
+
+
+ON_BREAKDOWN = ("resume", "release")
+"""What happens to a broken-down AMR's task (``SimConfig.on_breakdown``)."""
+
+LIFELONG_DEFAULTS = {"stream": TaskStream(), "horizon": None, "warmup": 0, "max_visible": None, "breakdowns": None,
+                     "delays": None, "on_breakdown": "resume"}
+"""The :class:`SimConfig` fields of lifelong scenarios, at the values that make a batch replication (the paper's).
+:func:`~warehouse_marl.core.scenarios.config_sha256` leaves fields at these values out, so the paper's configs
+keep their sha256."""
+
+
 @dataclass(frozen=True)
 class SimConfig:
     """Everything about a replication except the map and the seed.
@@ -100,6 +217,16 @@ class SimConfig:
             rather than a storage (dock to shelf); the paper: 1/2.
         max_steps: Safety cap; a replication still running then is truncated.
         traffic: The traffic rules.
+        stream: How tasks arrive (:class:`TaskStream`; the paper's batch by default).
+        horizon: Lifelong scenarios: the boundary at which a replication ends (``None``: a batch replication
+            ends at its last delivery). Needed by every stream but ``"batch"``.
+        warmup: Steps at the start left out of the lifelong measures (below ``horizon``).
+        max_visible: Most unassigned tasks a dispatcher sees at once, the oldest first (the rest wait in arrival
+            order); ``None``: all of them.
+        breakdowns: AMR breakdowns (:class:`Disruption`), or ``None``.
+        delays: Short delays (:class:`Disruption`; the task always resumes), or ``None``.
+        on_breakdown: A broken-down AMR's task: ``"resume"`` (the default: it carries on after the repair), or
+            ``"release"`` (a task not yet picked up goes back to the unassigned tasks; a loaded one resumes).
     """
 
     num_amrs: int
@@ -110,6 +237,13 @@ class SimConfig:
     retrieval_prob: float = 0.5
     max_steps: int = 20_000
     traffic: TrafficRules = field(default_factory=TrafficRules)
+    stream: TaskStream = field(default_factory=TaskStream)
+    horizon: int | None = None
+    warmup: int = 0
+    max_visible: int | None = None
+    breakdowns: Disruption | None = None
+    delays: Disruption | None = None
+    on_breakdown: str = "resume"
 
     def __post_init__(self) -> None:
         for name, lo, hi in (
@@ -127,6 +261,36 @@ class SimConfig:
             raise ValueError(f"SimConfig.retrieval_prob must be a number in [0, 1], got {self.retrieval_prob!r}")
         if not isinstance(self.traffic, TrafficRules):
             raise ValueError(f"SimConfig.traffic must be a TrafficRules, got {type(self.traffic).__name__}")
+        if not isinstance(self.stream, TaskStream):
+            raise ValueError(f"SimConfig.stream must be a TaskStream, got {type(self.stream).__name__}")
+        if self.horizon is not None and (not is_int(self.horizon) or not 1 <= self.horizon <= self.max_steps):
+            raise ValueError(f"SimConfig.horizon must be an integer in [1, max_steps={self.max_steps}], "
+                             f"got {self.horizon!r}")
+        if self.stream.kind != "batch" and self.horizon is None:
+            raise ValueError(f"SimConfig.horizon is needed by a {self.stream.kind!r} stream")
+        if not is_int(self.warmup) or self.warmup < 0:
+            raise ValueError(f"SimConfig.warmup must be an integer >= 0, got {self.warmup!r}")
+        if self.warmup and (self.horizon is None or self.warmup >= self.horizon):
+            raise ValueError(f"SimConfig.warmup must be below the horizon ({self.horizon}), got {self.warmup!r}")
+        if self.max_visible is not None and (not is_int(self.max_visible) or self.max_visible < 1):
+            raise ValueError(f"SimConfig.max_visible must be an integer >= 1, got {self.max_visible!r}")
+        for name in ("breakdowns", "delays"):
+            value = getattr(self, name)
+            if value is not None and not isinstance(value, Disruption):
+                raise ValueError(f"SimConfig.{name} must be a Disruption or None, got {type(value).__name__}")
+            if value is not None and self.horizon is None:
+                raise ValueError(f"SimConfig.{name} needs a horizon")
+        if self.on_breakdown not in ON_BREAKDOWN:
+            raise ValueError(f"SimConfig.on_breakdown must be one of {ON_BREAKDOWN}, got {self.on_breakdown!r}")
+
+    @property
+    def lifelong(self) -> bool:
+        """A lifelong replication (it ends at the horizon), not the paper's batch."""
+        return self.horizon is not None
+
+    def replace(self, **changes) -> SimConfig:
+        """A copy with ``changes`` (validated)."""
+        return dataclasses.replace(self, **changes)
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 
-from warehouse_marl.core.types import HANDLING_STATES, TRAVELLING_STATES, AmrState
+from warehouse_marl.core.types import HANDLING_STATES, STOPPED_STATES, TRAVELLING_STATES
 
 SWEEP_FROM = 12
 """Fleets larger than this find the pairs that can meet by a sweep, not by testing all pairs."""
@@ -24,7 +24,7 @@ class ContactDetection:
         rules = self.config.traffic
         if self.state[i] in HANDLING_STATES or self.state[j] in HANDLING_STATES:
             return rules.handling_contacts
-        if self.state[i] == AmrState.PARKED or self.state[j] == AmrState.PARKED:
+        if self.state[i] in STOPPED_STATES or self.state[j] in STOPPED_STATES:
             return rules.parked_contacts
         return "hold"
 
@@ -59,8 +59,8 @@ class ContactDetection:
             gap_c = abs(ci - cj) - e
             if gap_r >= radius or gap_c >= radius:
                 continue
-            gap_r = gap_r if gap_r > 0 else 0
-            gap_c = gap_c if gap_c > 0 else 0
+            gap_r = max(0, gap_r)
+            gap_c = max(0, gap_c)
             if gap_r * gap_r + gap_c * gap_c < r2:
                 near.append(pair)
         if not near:
@@ -72,8 +72,7 @@ class ContactDetection:
                 k = self._first_contact(pair, ends, stop)
                 if k is not None:
                     first[pair] = k
-                    if k < stop:
-                        stop = k
+                    stop = min(stop, k)
         at = {}  # (row, col) after ``stop`` sub-steps
         for i in {a for pair in near for a in pair}:
             k = min(stop, ends[i])

@@ -71,7 +71,7 @@ class KernelState:
     :attr:`Simulation.events` holds them.
     """
 
-    __slots__ = ("kernel", "p", "a", "routes", "queue", "close", "assigned", "delivery", "events", "_args")
+    __slots__ = ("_args", "a", "assigned", "close", "delivery", "events", "kernel", "p", "queue", "routes")
 
     def __init__(self, kernel, p, radius2, a, routes, queue, close, assigned, delivery, tasks: TaskSet,
                  table: RouteTable):

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -65,6 +65,15 @@ class DispatchRequest:
         queue: The AMRs asking at this boundary, in the order they are served (``queue[0] == amr``).
         traffic: Traffic events so far (in ``TrafficRules.event_unit``).
         contacts: Pair contacts so far.
+        release_times: ``(num_tasks,) int64`` the boundary at which each task arrived (0 in a batch).
+        dispatch_times: ``(num_tasks,) int64`` the boundary at which each task was dispatched, -1 if not yet.
+        amr_idle_before: ``(num_amrs,) int64`` steps each AMR was parked in spells that ended.
+        broken_until: ``(num_amrs,) int64`` for a stopped (``BROKEN``) AMR, the boundary its incident ends.
+        resume_states: ``(num_amrs,) int64`` the :class:`AmrState` a stopped AMR goes back to.
+
+    In a lifelong replication ``all_tasks`` and the per-task arrays hold the tasks revealed so far (ids ``0 ..
+    len(all_tasks) - 1``, in arrival order) and ``tasks`` the visible unassigned ones (``SimConfig.max_visible``);
+    nothing in a request tells of tasks not yet arrived or incidents not yet started.
     """
 
     time: int
@@ -92,6 +101,11 @@ class DispatchRequest:
     queue: tuple[int, ...] = ()
     traffic: int = 0
     contacts: int = 0
+    release_times: np.ndarray | None = None
+    dispatch_times: np.ndarray | None = None
+    amr_idle_before: np.ndarray | None = None
+    broken_until: np.ndarray | None = None
+    resume_states: np.ndarray | None = None
 
     def distances_to_pickups(self) -> np.ndarray:
         """``(M,) int32`` grid steps from the requesting AMR to each task's pickup."""

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from warehouse_marl.core.config import SimConfig, TrafficRules
+from warehouse_marl.core.config import LIFELONG_DEFAULTS, SimConfig, TrafficRules
 from warehouse_marl.core.grid import MapError, WarehouseMap, load_map, map_sha256
 from warehouse_marl.core.replication import run_policy
 from warehouse_marl.core.sim import Simulation
@@ -40,11 +40,19 @@ V0_TRAFFIC = TrafficRules(
 
 
 def config_sha256(config: SimConfig) -> str:
-    """The sha256 of a :class:`SimConfig` as canonical JSON (sorted keys): changes with any rule or fleet field."""
+    """The sha256 of a :class:`SimConfig` as canonical JSON (sorted keys): changes with any rule or fleet field.
+
+    Lifelong fields at their batch values (:data:`~warehouse_marl.core.config.LIFELONG_DEFAULTS`) are left out,
+    so a batch config hashes as it did before those fields existed.
+    """
     import dataclasses
     import json
 
-    text = json.dumps(dataclasses.asdict(config), sort_keys=True, separators=(",", ":"))
+    data = dataclasses.asdict(config)
+    for name, default in LIFELONG_DEFAULTS.items():
+        if getattr(config, name) == default:
+            del data[name]
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
 
 

@@ -32,8 +32,8 @@ from __future__ import annotations
 
 import functools
 import hashlib
+from collections.abc import Mapping
 from types import MappingProxyType
-from typing import Mapping
 
 SEED_SETS = ("official", "dev")
 """The names of the evaluation seed sets."""
@@ -288,6 +288,14 @@ def seeds_for(scenario_id: str, seed_set: str = "official", n: int | None = None
 
 
 __all__ = [
-    "DEV_SEEDS", "OFFICIAL_SEEDS", "SEED_SETS", "SEEDS_PER_SET", "TRAINING_SEED_BASE",
-    "all_seeds", "is_training_seed", "scenario_name", "seeds_for", "training_seeds",
+    "DEV_SEEDS",
+    "OFFICIAL_SEEDS",
+    "SEEDS_PER_SET",
+    "SEED_SETS",
+    "TRAINING_SEED_BASE",
+    "all_seeds",
+    "is_training_seed",
+    "scenario_name",
+    "seeds_for",
+    "training_seeds",
 ]

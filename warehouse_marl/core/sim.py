@@ -30,7 +30,7 @@ give identical results, event for event.
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -40,9 +40,17 @@ from warehouse_marl.core.config import SimConfig
 from warehouse_marl.core.contacts import ContactDetection
 from warehouse_marl.core.forks import count_fork
 from warehouse_marl.core.grid import WarehouseMap
+from warehouse_marl.core.measures import lifelong_measures
 from warehouse_marl.core.request import PENDING, DispatchRequest
 from warehouse_marl.core.routing import route_table
-from warehouse_marl.core.streams import draw_starts, generate_tasks, replication_stream
+from warehouse_marl.core.streams import (
+    NO_DISRUPTIONS,
+    Disruptions,
+    draw_arrivals,
+    draw_disruptions,
+    draw_starts,
+    replication_stream,
+)
 from warehouse_marl.core.types import (
     HANDLING_STATES,
     TRAVELLING_STATES,
@@ -58,6 +66,11 @@ from warehouse_marl.core.types import (
 )
 
 _EMPTY_ROUTE = frozen(np.empty(0, np.int64))
+
+
+def _list_or(values: np.ndarray | None, n: int, default: int) -> list[int]:
+    """``values`` as a list, or ``n`` defaults (a request made without the lifelong fields)."""
+    return [default] * n if values is None else values.tolist()
 
 
 class Simulation(ContactDetection):
@@ -92,9 +105,18 @@ class Simulation(ContactDetection):
         self.seed = seed
         self.route_table = route_table(wmap)
         if tasks is not None:
+            if config.stream.kind != "batch":
+                raise ValueError("tasks= overrides a batch replication's tasks; a lifelong one takes a trace stream")
             self.tasks = frozen_tasks(tasks)
+            self.release = np.zeros(len(self.tasks), np.int64)
+            self._revealed = 0
         else:
-            self.tasks = generate_tasks(wmap, config, np.random.default_rng(replication_stream(seed, "tasks")))
+            arrivals = draw_arrivals(wmap, config, seed)
+            self.tasks, self.release, self._revealed = arrivals.tasks, arrivals.release.copy(), arrivals.initial
+        self._total = len(self.tasks)  # tasks this replication can reveal (a fork: those revealed so far)
+        self._pool = config.stream.kind == "pool"
+        self._disruptions = draw_disruptions(config, seed)
+        self._next_incident = 0
         n = config.num_amrs
         if starts is None:
             starts = draw_starts(wmap, n, np.random.default_rng(replication_stream(seed, "starts")))
@@ -122,12 +144,16 @@ class Simulation(ContactDetection):
         self.parked_at = [-1] * n
         self._moved = [0] * n  # ft moved per AMR
         self._held_steps = [0] * n  # hold steps per AMR
-        # Tasks.
+        self._idle_before = [0] * n  # steps parked in spells that ended (a lifelong AMR parks and leaves again)
+        self.broken_until = [0] * n  # boundary at which a stopped (BROKEN) AMR's incident ends
+        self._resume = [0] * n  # the state a stopped AMR goes back to
+        # Tasks: the first ``_revealed`` are known (all of a batch); revealing one makes it unassigned.
         m = len(self.tasks)
         self.assigned = np.full(m, -1, np.int32)  # AMR per task
         self.delivery_time = np.full(m, -1, np.int64)
+        self.dispatch_time = np.full(m, -1, np.int64)
         self.num_delivered = 0
-        self._num_unassigned = m
+        self._num_unassigned = self._revealed
         self._task_rows: np.ndarray | None = None  # the tasks as one int32 table, for requests (made on demand)
         self._pickup_rows: np.ndarray | None = None  # each task's pickup row of the dense table (made on demand)
         # Contacts: the pairs (i < j) closer than the radius now; start contacts are not events.
@@ -148,19 +174,31 @@ class Simulation(ContactDetection):
     # Mutable state that a fork copies; everything else (map, route table, config, tasks, the
     # route arrays, the pending request) is read-only and shared.
     _COPIED_LISTS = ("state", "task_of", "route", "_rows", "_cols", "_route_rc", "route_idx", "handling_until",
-                     "hold_until", "parked_at", "_moved", "_held_steps", "events", "_queue", "_cells")
-    _COPIED_ARRAYS = ("assigned", "delivery_time")
+                     "hold_until", "parked_at", "_moved", "_held_steps", "events", "_queue", "_cells",
+                     "_idle_before", "broken_until", "_resume")
+    _COPIED_ARRAYS = ("assigned", "delivery_time", "dispatch_time", "release")
 
     def fork(self) -> Simulation:
-        """An independent copy of this simulation, positioned where it is now.
+        """An independent copy of this simulation, positioned where it is now, knowing only the present.
 
         The map, route table, config, tasks and route arrays are shared (all
         read-only); every mutable field is copied, so dispatching in the fork
-        leaves this simulation untouched and vice versa. Under the same
-        deterministic policy both have identical futures.
+        leaves this simulation untouched and vice versa. A batch fork under the
+        same deterministic policy has the same future as this simulation. A
+        lifelong fork knows the tasks revealed so far and no future arrival,
+        breakdown or delay (an AMR stopped now stays stopped until its incident
+        ends, which is known): what a dispatcher can know.
         """
         count_fork()
-        return self._copy()
+        twin = self._copy()
+        twin._forget_future()
+        return twin
+
+    def _forget_future(self) -> None:
+        """Drop the tasks not yet revealed and the incidents not yet started (what a fork cannot know)."""
+        self._total = self._revealed
+        self._disruptions = NO_DISRUPTIONS
+        self._next_incident = 0
 
     def _copy(self) -> Simulation:
         """:meth:`fork` without counting it (:func:`fork_count` counts the policies' look-ahead)."""
@@ -184,6 +222,9 @@ class Simulation(ContactDetection):
         sim.map, sim.config, sim.seed = wmap, config, request.seed
         sim.route_table = request.route_table
         sim.tasks = request.all_tasks
+        sim._revealed = sim._total = len(sim.tasks)
+        sim._pool = config.stream.kind == "pool"
+        sim._disruptions, sim._next_incident = NO_DISRUPTIONS, 0
         sim._n, sim._width = n, wmap.shape[1]
         sim._speed = config.speed_cells
         sim._radius = float(config.traffic.radius_ft)
@@ -204,8 +245,14 @@ class Simulation(ContactDetection):
         sim.parked_at = request.parked_at.tolist()
         sim._moved = request.amr_distance.tolist()
         sim._held_steps = request.amr_hold_steps.tolist()
+        m = len(sim.tasks)
+        sim._idle_before = _list_or(request.amr_idle_before, n, 0)
+        sim.broken_until = _list_or(request.broken_until, n, 0)
+        sim._resume = _list_or(request.resume_states, n, 0)
         sim.assigned = request.assigned.copy()
         sim.delivery_time = request.delivery_times.copy()
+        sim.dispatch_time = np.full(m, -1, np.int64) if request.dispatch_times is None else request.dispatch_times.copy()
+        sim.release = np.zeros(m, np.int64) if request.release_times is None else request.release_times.copy()
         sim.num_delivered = int((sim.delivery_time >= 0).sum())
         sim._num_unassigned = int((sim.assigned < 0).sum())
         sim._task_rows = sim._pickup_rows = None
@@ -250,7 +297,7 @@ class Simulation(ContactDetection):
         table is dense (the paper's maps); otherwise, or if a goal is outside the dense table or unreachable,
         the pure-Python loop. Both give identical metrics, events and final state (tested).
         """
-        if not self.done and self.route_table.dense:
+        if not self.done and self.route_table.dense and not self.config.lifelong:
             kernel = _kernel.compiled_kernel()
             if kernel is not None and self._run_std_compiled(kernel):
                 return self.metrics()
@@ -270,7 +317,7 @@ class Simulation(ContactDetection):
 
     def std_choice(self) -> int:
         """STD's task for the pending request: the nearest pickup by grid steps, ties to the lowest id."""
-        ids = np.flatnonzero(self.assigned < 0)
+        ids = self._visible()
         table = self.route_table
         rows = self._pickup_rows
         if rows is None and table.dense:
@@ -369,7 +416,11 @@ class Simulation(ContactDetection):
         self._queue.pop(0)
         t = self.time
         self.assigned[task] = amr
+        self.dispatch_time[task] = t
         self._num_unassigned -= 1
+        if self.parked_at[amr] >= 0:  # a lifelong AMR that waited for a task
+            self._idle_before[amr] += t - self.parked_at[amr]
+            self.parked_at[amr] = -1
         self.task_of[amr] = task
         self._set_route(amr, AmrState.TO_PICKUP, path)
         if not len(path[0]):
@@ -397,13 +448,36 @@ class Simulation(ContactDetection):
             self._move(until)
 
     def metrics(self) -> Metrics:
-        """The replication's metrics (final once :attr:`done`)."""
+        """The replication's metrics (final once :attr:`done`); a lifelong one's with its measures."""
+        config = self.config
+        lifelong = None
+        if config.lifelong:
+            lifelong = lifelong_measures(config, self.release, self.dispatch_time, self.delivery_time,
+                                         self._revealed, self._disruptions.lost_steps(config.warmup, config.horizon))
         return replication_metrics(self.delivery_time, self.num_delivered, self.time, self._moved, self._held_steps,
-                                   self.parked_at, self.traffic, self.contacts, self.truncated)
+                                   self.parked_at, self.traffic, self.contacts, self.truncated,
+                                   idle_before=self._idle_before, release=self.release if config.lifelong else None,
+                                   lifelong=lifelong)
 
     def unassigned(self) -> np.ndarray:
-        """Ids of unassigned tasks."""
-        return np.flatnonzero(self.assigned < 0).astype(np.int32)
+        """Ids of the revealed unassigned tasks, oldest first."""
+        return np.flatnonzero(self.assigned[: self._revealed] < 0).astype(np.int32)
+
+    def _visible(self) -> np.ndarray:
+        """Ids of the tasks a dispatcher may choose: the oldest ``max_visible`` revealed unassigned ones."""
+        ids = np.flatnonzero(self.assigned[: self._revealed] < 0)
+        limit = self.config.max_visible
+        return ids if limit is None else ids[:limit]
+
+    @property
+    def revealed(self) -> int:
+        """How many tasks have been revealed (ids ``0 .. revealed - 1``; all of a batch's)."""
+        return self._revealed
+
+    @property
+    def disruptions(self) -> Disruptions:
+        """The replication's breakdowns and delays, drawn up front (none in a fork: it cannot know them)."""
+        return self._disruptions
 
     def remaining_route(self, amr: int) -> np.ndarray:
         """Flat cells of an AMR's route still ahead of it."""
@@ -423,7 +497,8 @@ class Simulation(ContactDetection):
 
     # ----------------------------------------------------------------- internals
     def _validate(self, decision) -> tuple[int, list[int]]:
-        return validate_decision(decision, self.assigned, self.map, f"t={self.time}, amr_{self._queue[0]}")
+        return validate_decision(decision, self.assigned[: self._revealed], self.map,
+                                 f"t={self.time}, amr_{self._queue[0]}", self.config.max_visible)
 
     def _set_route(self, amr: int, state: AmrState, path: tuple[np.ndarray, list[int], list[int]]) -> None:
         """Start a route given as :meth:`RouteTable.path` returns it (shared with the route cache and forks)."""
@@ -456,11 +531,65 @@ class Simulation(ContactDetection):
             self.task_of[amr] = -1
             self.state[amr] = AmrState.IDLE
             self._queue.append(amr)
+            if self._pool and self._revealed < self._total:  # the pool's replacement, revealed at once
+                self.release[self._revealed] = t
+                self._revealed += 1
+                self._num_unassigned += 1
+
+    def _incidents(self, t: int) -> None:
+        """At boundary ``t``: stopped AMRs whose incident ends go back to what they did; new incidents start.
+
+        A stopped AMR stays where it is; a loading or unloading one finishes that much later. An idle or parked
+        one leaves the queue and asks again when it is back. A breakdown of an AMR on its way to a pickup under
+        ``on_breakdown="release"`` sends the task back to the unassigned tasks.
+        """
+        state = self.state
+        for i in range(self._n):
+            if state[i] == AmrState.BROKEN and self.broken_until[i] <= t:
+                state[i] = self._resume[i]
+                if state[i] == AmrState.IDLE:
+                    self._queue.append(i)
+        incidents = self._disruptions
+        while self._next_incident < len(incidents) and incidents.start[self._next_incident] <= t:
+            k = self._next_incident
+            self._next_incident += 1
+            i, end = int(incidents.amr[k]), int(incidents.end[k])
+            resume = state[i]
+            if resume in (AmrState.IDLE, AmrState.PARKED):
+                self._queue.remove(i)
+                if self.parked_at[i] >= 0:
+                    self._idle_before[i] += t - self.parked_at[i]
+                    self.parked_at[i] = -1
+                resume = AmrState.IDLE
+            elif resume in HANDLING_STATES:
+                self.handling_until[i] += end - t
+            elif (resume == AmrState.TO_PICKUP and incidents.breakdown[k]
+                  and self.config.on_breakdown == "release"):
+                task = self.task_of[i]
+                self.assigned[task] = -1
+                self.dispatch_time[task] = -1
+                self._num_unassigned += 1
+                self.task_of[i] = -1
+                self._set_route(i, AmrState.IDLE, (_EMPTY_ROUTE, [], []))
+                resume = AmrState.IDLE
+            state[i] = AmrState.BROKEN
+            self._resume[i] = resume
+            self.broken_until[i] = end
+
+    def _reveal(self, t: int) -> None:
+        """Reveal the tasks whose arrival is boundary ``t`` or earlier (the pool's come with deliveries)."""
+        release, k = self.release, self._revealed
+        while k < self._total and 0 <= release[k] <= t:
+            k += 1
+        self._num_unassigned += k - self._revealed
+        self._revealed = k
 
     def _boundary(self, t: int) -> None:
-        """Arrivals, handling completions and dispatch requests at boundary ``t``."""
+        """Incidents, arrivals at goals, handling completions, new tasks and dispatch requests at boundary ``t``."""
         self._boundary_done = t
         n, state = self._n, self.state
+        if self._next_incident < len(self._disruptions) or AmrState.BROKEN in state:
+            self._incidents(t)
         for i in range(n):
             if state[i] in TRAVELLING_STATES and self.route_idx[i] == len(self._rows[i]):
                 self._start_handling(i, t)
@@ -469,23 +598,33 @@ class Simulation(ContactDetection):
                 self._finish_handling(i, t)
         if t == 0:
             self._queue = [i for i in range(n) if self.state[i] == AmrState.IDLE]
+        if self._revealed < self._total:
+            self._reveal(t)
 
     def _serve(self, t: int) -> None:
         """At a boundary: end the replication, or pose the first queued AMR's request.
 
-        AMRs that find no unassigned task park.
+        A batch replication ends at its last delivery; a lifelong one at the horizon, or once every task it can
+        reveal is delivered. AMRs that find no visible unassigned task park, and stay in the queue in their
+        order: they ask again when a task is revealed.
         """
-        if self.num_delivered == len(self.tasks):
+        horizon = self.config.horizon
+        if self.num_delivered == self._total and self._revealed == self._total:
+            self.done = True
+            return
+        if horizon is not None and t >= horizon:
             self.done = True
             return
         if t >= self.config.max_steps:
             self.done = self.truncated = True
             return
-        while self._queue and not self._num_unassigned:
-            amr = self._queue.pop(0)
-            self.state[amr] = AmrState.PARKED
-            self.parked_at[amr] = t
         if not self._queue:
+            return
+        if not self._num_unassigned:
+            for amr in self._queue:
+                if self.state[amr] == AmrState.IDLE:
+                    self.state[amr] = AmrState.PARKED
+                    self.parked_at[amr] = t
             return
         self._request = PENDING
 
@@ -496,14 +635,18 @@ class Simulation(ContactDetection):
         if self._task_rows is None:  # (M, 7) int32: id, pickup and dropoff cell, pickup and dropoff (row, col)
             self._task_rows = frozen(np.column_stack([tk.ids, tk.pickup_cells, tk.dropoff_cells, tk.pickups,
                                                        tk.dropoffs]).astype(np.int32))
-        ids = np.flatnonzero(self.assigned < 0)
+        ids = self._visible()
         rows = frozen(self._task_rows[ids])
         tasks = TaskSet(rows[:, 0], frozen(tk.kinds[ids]), rows[:, 1], rows[:, 2], rows[:, 3:5], rows[:, 5:7])
         w = self._width
         per_amr = frozen(np.array([self._cells, self.task_of, [c // w for c in self._cells],
                                     [c % w for c in self._cells]], dtype=np.int32))  # (4, n)
         timers = frozen(np.array([self.hold_until, self.handling_until, self.parked_at, self._moved,
-                                   self._held_steps], dtype=np.int64))  # (5, n)
+                                   self._held_steps, self._idle_before, self.broken_until, self._resume],
+                                  dtype=np.int64))  # (8, n)
+        known = self._revealed
+        all_tasks = tk if known == len(tk) else TaskSet(*(frozen(a[:known]) for a in (
+            tk.ids, tk.kinds, tk.pickup_cells, tk.dropoff_cells, tk.pickups, tk.dropoffs)))
         return DispatchRequest(
             time=t,
             amr=self._queue[0],
@@ -523,27 +666,46 @@ class Simulation(ContactDetection):
             parked_at=timers[2],
             amr_distance=timers[3],
             amr_hold_steps=timers[4],
-            all_tasks=self.tasks,
-            assigned=frozen(self.assigned.copy()),
-            delivery_times=frozen(self.delivery_time.copy()),
+            all_tasks=all_tasks,
+            assigned=frozen(self.assigned[:known].copy()),
+            delivery_times=frozen(self.delivery_time[:known].copy()),
+            dispatch_times=frozen(self.dispatch_time[:known].copy()),
+            release_times=frozen(self.release[:known].copy()),
+            amr_idle_before=timers[5],
+            broken_until=timers[6],
+            resume_states=timers[7],
             in_contact=frozen(self.in_contact),
             queue=tuple(self._queue),
             traffic=self.traffic,
             contacts=self.contacts,
         )
 
+    def _next_change(self) -> int:
+        """The first boundary after now at which the stream or the incidents change something, or the end."""
+        config = self.config
+        change = config.max_steps if config.horizon is None else config.horizon
+        k = self._revealed
+        if k < self._total and 0 <= self.release[k] < change:
+            change = int(self.release[k])
+        k = self._next_incident
+        if k < len(self._disruptions) and self._disruptions.start[k] < change:
+            change = int(self._disruptions.start[k])
+        return change
+
     def _move(self, until: int | None) -> None:
         """Advance motion to the next scheduled change, or to the first new contact before it."""
         speed, u = self._speed, self.substep
         t = u // speed
-        horizon = self.config.max_steps
+        horizon = self._next_change()
         if until is not None and until < horizon:
             horizon = until
         state, route_idx, rows, hold_until = self.state, self.route_idx, self._rows, self.hold_until
         mobile = []
         for i in range(self._n):
             s = state[i]
-            if s in HANDLING_STATES:
+            if s == AmrState.BROKEN:
+                change = self.broken_until[i]
+            elif s in HANDLING_STATES:
                 change = self.handling_until[i]
             elif s in TRAVELLING_STATES:
                 remaining = len(rows[i]) - route_idx[i]
@@ -556,8 +718,7 @@ class Simulation(ContactDetection):
                     change = -(-(u + remaining) // speed)  # the boundary after its last cell
             else:
                 continue
-            if change < horizon:
-                horizon = change
+            horizon = min(horizon, change)
         end = max(horizon, t + 1) * speed
         if not mobile:
             self.substep = end

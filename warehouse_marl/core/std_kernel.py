@@ -144,8 +144,7 @@ def _room(gap_a, gap_b, radius2):
     coming within the radius: the largest ``e`` with ``max(gap_a - e, 0)^2 + max(gap_b - e, 0)^2 >= radius2``
     (-1 if they are within it now). That sum never grows with ``e``."""
     e = gap_a - math.ceil(math.sqrt(radius2))  # the larger gap alone stays at least the radius
-    if e < -1:
-        e = -1
+    e = max(e, -1)
     while e + 1 <= gap_a:  # the two gaps together may allow a little more (a couple of cells at most)
         da, db = gap_a - e - 1, max(gap_b - e - 1, 0)
         if da * da + db * db < radius2:
@@ -183,17 +182,17 @@ def _safe_span(a, moved, steps, span, width, radius2):
             e = _room(gap_r, gap_c, radius2) if gap_r >= gap_c else _room(gap_c, gap_r, radius2)
             if li + lj <= e:
                 continue  # both finish their routes with room to spare
-            lo = li if li < lj else lj
+            lo = min(lj, li)
             s = e - lo if 2 * lo <= e else e // 2
             if s < span:
-                span = s if s > 0 else 0
+                span = max(0, s)
                 if span == 0:
                     return 0
     for i in range(n):
         steps[i] = 0
         if moved[i]:
             left = a[LENGTH, i] - a[IDX, i]
-            steps[i] = span if span < left else left
+            steps[i] = min(left, span)
     return span
 
 
@@ -374,20 +373,17 @@ def run(p, radius2, a, routes, queue, close, assigned, delivery, pickup_cells, d
                     moved[i] = True
                     any_moved = True
                     arrive = (u + a[LENGTH, i] - a[IDX, i] + speed - 1) // speed
-                    if arrive < reach:
-                        reach = arrive
+                    reach = min(reach, arrive)
                     continue
             elif s == _LOADING or s == _UNLOADING:
                 change = a[HANDLE, i]
             else:
                 continue
-            if change < horizon:
-                horizon = change
+            horizon = min(horizon, change)
         if not any_moved:
-            u = (horizon if horizon > t + 1 else t + 1) * speed
+            u = (max(t + 1, horizon)) * speed
             continue
-        if horizon < reach:
-            reach = horizon
+        reach = min(reach, horizon)
         span = _safe_span(a, moved, steps, reach * speed - u, width, radius2)
         if span:
             _jump(a, routes, steps)
@@ -431,11 +427,10 @@ def run(p, radius2, a, routes, queue, close, assigned, delivery, pickup_cells, d
                             for b in (i, j):
                                 sb = a[STATE, b]
                                 if p[P_HOLDERS_ALL] == 1 or sb == _TO_PICKUP or sb == _CARRYING:
-                                    start = a[HOLD, b] if a[HOLD, b] > t + 1 else t + 1
+                                    start = max(t + 1, a[HOLD, b])
                                     if until > start:
                                         a[HELD, b] += until - start
-                                    if until > a[HOLD, b]:
-                                        a[HOLD, b] = until
+                                    a[HOLD, b] = max(a[HOLD, b], until)
                 close[i, j] = now
         if counted:
             if p[P_UNIT_AMR] == 1:

@@ -8,13 +8,17 @@ layer above the core.
 from __future__ import annotations
 
 import enum
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from warehouse_marl.core.config import is_integral
 from warehouse_marl.core.grid import WarehouseMap
+
+if TYPE_CHECKING:
+    from warehouse_marl.core.measures import LifelongMeasures
 
 
 class AmrState(enum.IntEnum):
@@ -25,7 +29,8 @@ class AmrState(enum.IntEnum):
     LOADING = 2
     CARRYING = 3
     UNLOADING = 4
-    PARKED = 5  # no unassigned task was left when it asked
+    PARKED = 5  # no unassigned task was visible when it asked (it asks again when one is)
+    BROKEN = 6  # stopped by a breakdown or a delay (a parked AMR to the traffic rules)
 
 
 class TaskKind(enum.IntEnum):
@@ -37,6 +42,8 @@ class TaskKind(enum.IntEnum):
 
 TRAVELLING_STATES = (AmrState.TO_PICKUP, AmrState.CARRYING)
 HANDLING_STATES = (AmrState.LOADING, AmrState.UNLOADING)
+STOPPED_STATES = (AmrState.PARKED, AmrState.BROKEN)
+"""States the traffic rules treat as a parked AMR (``TrafficRules.parked_contacts``)."""
 
 
 class InvalidDecision(ValueError):
@@ -101,6 +108,8 @@ class Metrics:
         amr_hold_steps: ``(num_amrs,)`` time steps each AMR spent in traffic holds.
         amr_idle_steps: ``(num_amrs,)`` time steps each AMR spent parked before the end.
         delivery_times: ``(num_tasks,)`` delivery time per task, -1 if not delivered.
+        lifelong: A lifelong replication's measures (:class:`~warehouse_marl.core.measures.LifelongMeasures`),
+            ``None`` for a batch one.
     """
 
     makespan: int
@@ -114,26 +123,37 @@ class Metrics:
     amr_hold_steps: np.ndarray
     amr_idle_steps: np.ndarray
     delivery_times: np.ndarray
+    lifelong: LifelongMeasures | None = None
 
     def summary(self) -> dict[str, int | float]:
-        """The paper's four measures as plain numbers (``mft`` is NaN if nothing was delivered)."""
-        return {
+        """The paper's four measures as plain numbers (``mft`` is NaN if nothing was delivered), and a lifelong
+        replication's measures after them."""
+        out = {
             "traffic": int(self.traffic),
             "distance": int(self.distance),
             "makespan": int(self.makespan),
             "mft": float(self.mft),
         }
+        if self.lifelong is not None:
+            out.update(self.lifelong.summary())
+        return out
 
 
 def replication_metrics(delivery_time: np.ndarray, num_delivered: int, time: int, moved, held_steps, parked_at,
-                        traffic: int, contacts: int, truncated: bool) -> Metrics:
-    """:class:`Metrics` from a replication's state now (``moved``, ``held_steps``, ``parked_at``: per AMR)."""
-    delivered = delivery_time[delivery_time >= 0]
-    makespan = int(delivered.max()) if num_delivered == len(delivery_time) else time
+                        traffic: int, contacts: int, truncated: bool, *, idle_before=None, release=None,
+                        lifelong: LifelongMeasures | None = None) -> Metrics:
+    """:class:`Metrics` from a replication's state now (``moved``, ``held_steps``, ``parked_at``,
+    ``idle_before`` (steps parked in earlier spells): per AMR; ``release``: per task, its arrival; batch: 0)."""
+    done = delivery_time >= 0
+    delivered = delivery_time[done]
+    makespan = int(delivered.max()) if num_delivered == len(delivery_time) and lifelong is None else time
     idle = np.array([max(makespan - p, 0) if p >= 0 else 0 for p in parked_at], np.int64)
+    if idle_before is not None:
+        idle += np.asarray(idle_before, np.int64)
+    flow = delivered if release is None else delivered - release[done]
     return Metrics(
         makespan=makespan,
-        mft=float(delivered.mean()) if len(delivered) else float("nan"),
+        mft=float(flow.mean()) if len(flow) else float("nan"),
         distance=int(sum(moved)),
         traffic=int(traffic),
         contacts=int(contacts),
@@ -143,21 +163,25 @@ def replication_metrics(delivery_time: np.ndarray, num_delivered: int, time: int
         amr_hold_steps=np.array(held_steps, dtype=np.int64),
         amr_idle_steps=idle,
         delivery_times=delivery_time.copy(),
+        lifelong=lifelong,
     )
 
 
 
-def validate_decision(decision, assigned: np.ndarray, wmap: WarehouseMap, where: str) -> tuple[int, list[int]]:
+def validate_decision(decision, assigned: np.ndarray, wmap: WarehouseMap, where: str,
+                      max_visible: int | None = None) -> tuple[int, list[int]]:
     """A policy's choice checked against the replication: ``(task id, waypoint cells)``; both engines use it.
 
     Args:
         decision: A task id or a :class:`Decision`.
-        assigned: ``(num_tasks,)`` the AMR each task went to, -1 if unassigned.
+        assigned: ``(num_tasks,)`` the AMR each revealed task went to, -1 if unassigned.
         wmap: The map (waypoints must be passable cells on it).
         where: The request's place in the replication, for the message (``"t=12, amr_1"``).
+        max_visible: Only the first this many unassigned tasks may be chosen (``SimConfig.max_visible``).
 
     Raises:
-        InvalidDecision: Not an unassigned task id, or waypoints that are not passable ``(row, col)`` cells.
+        InvalidDecision: Not a visible unassigned task id, or waypoints that are not passable ``(row, col)``
+            cells.
     """
     waypoints = None
     if isinstance(decision, Decision):
@@ -167,9 +191,11 @@ def validate_decision(decision, assigned: np.ndarray, wmap: WarehouseMap, where:
     if isinstance(task, (bool, np.bool_)) or not isinstance(task, (int, np.integer)):
         raise InvalidDecision(f"{where}: expected a task id (int) or Decision, got {decision!r}")
     task = int(task)
-    if not 0 <= task < len(assigned) or assigned[task] >= 0:
-        unassigned = np.flatnonzero(assigned < 0).tolist()
-        raise InvalidDecision(f"{where}: task {task} is not unassigned (unassigned: {unassigned})")
+    if not 0 <= task < len(assigned) or assigned[task] >= 0 or (
+            max_visible is not None and (assigned[:task] < 0).sum() >= max_visible):
+        unassigned = np.flatnonzero(assigned < 0)[:max_visible].tolist()
+        what = "unassigned (unassigned" if max_visible is None else "a visible unassigned task (visible"
+        raise InvalidDecision(f"{where}: task {task} is not {what}: {unassigned})")
     cells = []
     if waypoints is not None:
         height, width = wmap.shape
