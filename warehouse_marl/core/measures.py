@@ -91,3 +91,19 @@ def lifelong_measures(config: SimConfig, release: np.ndarray, dispatch: np.ndarr
         arrivals=int(in_window.sum()),
         deliveries=delivered,
     )
+
+
+def primary_measure(config: SimConfig) -> str:
+    """The measure a scenario with this config is scored by (:data:`PRIMARY_MEASURES`): ``"makespan"`` for a
+    batch, ``"flow_mean"`` for Poisson arrivals and traces, ``"throughput"`` for a pool."""
+    return {"batch": "makespan", "poisson": "flow_mean", "trace": "flow_mean", "pool": "throughput"}[config.stream.kind]
+
+
+def measure_of(metrics, name: str) -> float:
+    """One measure of a replication's :class:`~warehouse_marl.core.types.Metrics` by name (``"makespan"``,
+    ``"mft"``, ``"traffic"``, ``"distance"`` or a :class:`LifelongMeasures` field)."""
+    if name in ("makespan", "mft", "traffic", "distance"):
+        return float(getattr(metrics, name))
+    if metrics.lifelong is None:
+        raise ValueError(f"{name!r} is a lifelong measure; this replication is a batch")
+    return float(getattr(metrics.lifelong, name))
