@@ -56,6 +56,25 @@ def replication_streams(seed: int) -> tuple[np.random.SeedSequence, ...]:
 
 
 
+TASK_BLOCK = 64
+"""Lifelong tasks are drawn in blocks of this many (:func:`generate_task_stream`)."""
+
+
+def generate_task_stream(wmap: WarehouseMap, config: SimConfig, rng: np.random.Generator, count: int) -> TaskSet:
+    """The first ``count`` tasks of a lifelong replication's endless sequence of tasks.
+
+    Drawn as :func:`generate_tasks` draws a batch, in blocks of :data:`TASK_BLOCK`, so the ``k``-th task does not
+    depend on how many are drawn: two arrival rates on a seed give the same tasks in the same order.
+    """
+    blocks = [generate_tasks(wmap, config, rng, TASK_BLOCK) for _ in range(-(-count // TASK_BLOCK))]
+    if not blocks:
+        blocks = [generate_tasks(wmap, config, rng, 0)]
+    fields = [np.concatenate([getattr(b, name) for b in blocks])[:count] for name in
+              ("ids", "kinds", "pickup_cells", "dropoff_cells", "pickups", "dropoffs")]
+    fields[0] = np.arange(count, dtype=np.int32)
+    return TaskSet(*(frozen(a) for a in fields))
+
+
 def pool_capacity(config: SimConfig) -> int:
     """How many tasks a pool replication can reveal at most: the pool, and one more per delivery, of which an AMR
     makes at most one per ``load_steps + unload_steps`` steps (at least one step) up to the horizon."""
@@ -82,8 +101,8 @@ class Arrivals:
 def draw_arrivals(wmap: WarehouseMap, config: SimConfig, seed: int) -> Arrivals:
     """A replication's tasks and their release times (:class:`Arrivals`) under its config's task stream.
 
-    Locations come from the ``tasks`` stream exactly as the batch draws them (so a batch replication's tasks are
-    unchanged), arrival counts from the ``arrivals`` stream: a Poisson count at each boundary ``1 .. horizon -
+    Locations come from the ``tasks`` stream (a batch's exactly as before; a lifelong stream's in blocks,
+    :func:`generate_task_stream`), arrival counts from the ``arrivals`` stream: a Poisson count at each boundary ``1 .. horizon -
     1``. A trace is read from its file (:func:`~warehouse_marl.core.trace.load_trace`); every seed replays it.
     """
     stream = config.stream
@@ -97,14 +116,14 @@ def draw_arrivals(wmap: WarehouseMap, config: SimConfig, seed: int) -> Arrivals:
         tasks, arrivals = load_trace(stream.trace, wmap, stream.trace_sha256)
         return Arrivals(tasks, arrivals)
     if stream.kind == "pool":
-        tasks = generate_tasks(wmap, config, task_rng, pool_capacity(config))
+        tasks = generate_task_stream(wmap, config, task_rng, pool_capacity(config))
         release = np.full(len(tasks), -1, np.int64)
         release[: stream.pool_size] = 0
         return Arrivals(tasks, frozen(release), stream.pool_size)
     steps = np.arange(1, config.horizon)
     counts = np.random.default_rng(replication_stream(seed, "arrivals")).poisson(stream.rate_at(steps))
     release = frozen(np.repeat(steps, counts).astype(np.int64))
-    return Arrivals(generate_tasks(wmap, config, task_rng, len(release)), release)
+    return Arrivals(generate_task_stream(wmap, config, task_rng, len(release)), release)
 
 
 @dataclass(frozen=True)
