@@ -131,7 +131,7 @@ class TaskStream:
         wanted = {"batch": set(), "poisson": {"rate", "rates"}, "pool": {"pool_size"}, "trace": {"trace"}}[self.kind]
         extra = given - wanted
         if extra:
-            raise ValueError(f"TaskStream.{sorted(extra)[0]} does not apply to a {self.kind!r} stream")
+            raise ValueError(f"TaskStream.{min(extra)} does not apply to a {self.kind!r} stream")
         if self.kind == "poisson":
             if (self.rate is None) == (self.rates is None):
                 raise ValueError("TaskStream: a 'poisson' stream needs exactly one of rate and rates")
