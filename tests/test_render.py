@@ -9,7 +9,7 @@ from warehouse_marl.core import AmrState, SimConfig, Simulation, TaskSet, parse_
 from warehouse_marl.core.scenarios import get_scenario
 from warehouse_marl.policies import make_policy
 from warehouse_marl.render import AMR_COLOURS, MapCanvas, render_simulation
-from warehouse_marl.render.rgb import HOLD_COLOUR, PALLET_COLOUR
+from warehouse_marl.render.rgb import HOLD_COLOUR, PALLET_COLOUR, PICKUP_COLOUR
 from warehouse_marl.render.video import render_replication, simulation_frames, step_boundaries, write_video
 
 CORRIDOR = parse_map("name: c\nsource: t\nnotes: t\n\n###############\n#S...........D#\n###############\n")
@@ -187,3 +187,55 @@ def test_record_video_wrappers(tmp_path):
         aec.step(None if term or trunc else int(np.flatnonzero(aec.observe(agent)["action_mask"])[0]))
     aec.close()
     assert list((tmp_path / "aec").glob("*.mp4"))
+
+
+def lifelong_with_breakdowns(horizon=300):
+    """S2 with 4 AMRs, Poisson arrivals and frequent breakdowns (unpicked tasks released), a short horizon."""
+    from warehouse_marl.core.config import Disruption, TaskStream
+    from warehouse_marl.core.scenarios import custom_scenario, maps_dir
+
+    return custom_scenario(maps_dir() / "S2.txt", 4, "S2A4-LLB-v0", stream=TaskStream("poisson", rate=0.047),
+                           horizon=horizon, warmup=50, max_visible=8, breakdowns=Disruption(0.004, 15, 50),
+                           on_breakdown="release")
+
+
+def cell_pixel(frame, wmap, cell, scale):
+    """The pixel at the centre of a map cell."""
+    row, col = divmod(int(cell), wmap.shape[1])
+    return tuple(int(v) for v in frame[row * scale + scale // 2, col * scale + scale // 2])
+
+
+def test_a_lifelong_frame_shows_a_broken_amr_and_the_waiting_tasks(tmp_path):
+    imageio = pytest.importorskip("imageio.v2")
+    scenario = lifelong_with_breakdowns()
+    sim, scale = scenario.simulation(1), 4
+    shot = None
+    for t in step_boundaries(sim, make_policy("std")):
+        broken = [i for i, s in enumerate(sim.state) if s == AmrState.BROKEN]
+        if broken and len(sim.unassigned()):
+            shot = (t, broken, sim.cells.copy(), sim.unassigned(), render_simulation(sim, scale=scale))
+            break
+    assert shot is not None, "an AMR breaks down while tasks wait (0.4 % per AMR-step)"
+    t, broken, cells, waiting, frame = shot
+    png = tmp_path / "frame.png"
+    imageio.imwrite(png, frame)
+    image = imageio.imread(png)  # the picture as a viewer opens it
+    for i in broken:
+        assert cell_pixel(image, sim.map, cells[i], scale) == AMR_COLOURS[AmrState.BROKEN]
+    others = [i for i in range(len(cells)) if i not in broken]
+    assert all(cell_pixel(image, sim.map, cells[i], scale) != AMR_COLOURS[AmrState.BROKEN] for i in others)
+    near_amr = {int(sim.map.cell(r + dr, c + dc)) for r, c in sim.map.rc(cells) for dr in (-1, 0, 1)
+                for dc in (-1, 0, 1)}  # an AMR's 3 x 3 ft square covers what is under it
+    shown = [cell_pixel(image, sim.map, c, scale) == PICKUP_COLOUR
+             for c in sim.tasks.pickup_cells[waiting] if int(c) not in near_amr]
+    assert shown and all(shown)  # every waiting task's pickup is a dark green dot
+    # The same frame inside a GIF of the replication: the broken AMR's cell is still the BROKEN colour.
+    out = tmp_path / "run.gif"
+    count = render_replication(scenario, make_policy("std"), 1, out, scale=scale, every=t, progress=False)
+    frames = imageio.mimread(out, memtest=False)
+    horizon, start = scenario.config.horizon, scenario.simulation(1).time  # the first arrival's request
+    times = [u for u in range(start, horizon + 1) if u % t == 0 or u == horizon]
+    assert count == len(frames) == len(times) and start > 0
+    gif = np.asarray(frames[times.index(t)])[..., :3]
+    for i in broken:
+        assert np.abs(np.array(cell_pixel(gif, sim.map, cells[i], scale)) - AMR_COLOURS[AmrState.BROKEN]).max() <= 8

@@ -366,6 +366,12 @@ class Simulation(ContactDetection):
         return np.array(self._cells, dtype=np.int64)
 
     @property
+    def resume_states(self) -> np.ndarray:
+        """``(num_amrs,) int64`` the :class:`AmrState` each stopped (``BROKEN``) AMR goes back to (a new array;
+        ``request.resume_states`` at a request; meaningless for an AMR that is not stopped)."""
+        return np.array(self._resume, dtype=np.int64)
+
+    @property
     def amr_distance(self) -> np.ndarray:
         """``(num_amrs,) int64`` ft moved so far per AMR (a new array)."""
         return np.array(self._moved, dtype=np.int64)

@@ -34,6 +34,8 @@ from warehouse_marl.envs.aec_obs import (  # noqa: F401  the feature names are p
     AMR_FEATURES,
     GLOBAL_FEATURES,
     IMAGE_CHANNELS,
+    LIFELONG_AMR_FEATURES,
+    LIFELONG_GLOBAL_FEATURES,
     TASK_FEATURES,
     TIME_SCALE,
 )
@@ -168,6 +170,42 @@ class WarehouseAecEnv(WarehouseBase, pettingzoo.AECEnv):
     STD, all agents): -1.0 until the episode ends, then the final values.
     :meth:`final_metrics` gives them as a dict at any time.
 
+    ## Lifelong Scenarios
+
+    A lifelong scenario (``scenario.config.horizon`` set: tasks keep arriving, e.g. ``"S2A4-P85-v0"``) changes
+    four things; everything above holds otherwise.
+
+    * Actions: ``Discrete(max_tasks)`` with ``max_tasks`` defaulting to the scenario's ``max_visible`` (fixed per
+      scenario). Slot ``k`` is the ``k``-th oldest *visible* task: the unassigned tasks revealed so far, oldest
+      first, the first ``max_visible`` of them (``request.tasks``); the rest wait in arrival order and move up as
+      slots empty. The mask is 1 for the slots holding a task (a prefix); an empty slot is an invalid action
+      (STD's choice among the visible tasks, penalised). The slots are fixed from the start of a turn to its
+      action (the Parallel env: of an epoch).
+    * Observations (``"features"``): the global block is :data:`LIFELONG_GLOBAL_FEATURES` (time; visible tasks /
+      ``max_visible``; tasks waiting behind them / ``max_visible``, at most 1), each AMR block
+      :data:`LIFELONG_AMR_FEATURES` (the batch features, whose one-hot includes ``state_broken``, then
+      ``stopped_left``: steps until a broken-down or delayed AMR is back, over the longest incident the scenario
+      draws; a stopped AMR's target is that of the task it resumes), and task slot ``k`` describes the ``k``-th
+      visible task, its ``age`` the steps since it arrived / 1000. Time features are bounded by ``horizon / 1000``.
+      ``"image"``: the waiting-task channels show the visible tasks. Nothing tells of tasks not yet arrived or
+      incidents not yet started.
+    * Rewards: ``reward="flow_time"`` only (``"makespan"`` is refused: the episode lasts until the horizon
+      whatever the dispatching). After every decision each live AMR receives minus the flow time accrued since
+      the last decision, the steps every open task (revealed, not delivered) waited in between, times
+      ``reward_scale`` (shared, as in a batch). An AMR's return is ``-reward_scale * sum over the revealed tasks
+      of (min(delivery, end) - arrival)``: minus the total flow time, open tasks counted up to the end, warm-up
+      included. Default scale ``1 / horizon``: the return is minus the mean number of open tasks over the
+      episode (Little's law: arrival rate times mean flow time).
+    * Episode end: at the horizon every agent is *truncated* (``truncations`` all True); an episode that ends
+      earlier because every task the replication can reveal is delivered (a finite trace) *terminates*.
+      ``infos`` also hold the lifelong measures as ``metrics_<name>``
+      (:data:`~warehouse_marl.envs.multiagent.LIFELONG_METRICS`: ``throughput``, ``flow_mean``, ...; -1.0 until
+      the end); ``metrics_truncated`` stays the ``max_steps`` cap's flag.
+
+    A broken-down or delayed AMR (``AmrState.BROKEN``) is never asked: it is not ``agent_selection`` while
+    stopped (in the Parallel env it only waits), and asks again when it is back and idle. AMRs that find no
+    visible task park and ask again when a task arrives.
+
     ## Arguments
 
     Args:
@@ -188,9 +226,10 @@ class WarehouseAecEnv(WarehouseBase, pettingzoo.AECEnv):
         num_amrs: Fleet size of the custom scenario (only with ``map_path``).
         max_steps: Override the scenario's truncation cap (time steps).
         max_tasks: Action and observation slots, at least the scenario's
-            ``num_tasks`` (default); more lets one policy serve scenarios with
-            different task counts.
-        reward_scale: Multiplier of the cost (positive); ``None``: the defaults above.
+            ``num_tasks`` (default; lifelong: ``max_visible``); more lets one
+            policy serve scenarios with different task counts.
+        reward_scale: Multiplier of the cost (positive); ``None``: the defaults above
+            (lifelong: ``1 / horizon``).
         invalid_action_penalty: Extra cost of an invalid action (``>= 0``), in reward units.
         obs_format: ``"dict"`` (default), ``"box"`` or ``"rllib"`` (Observation Space).
 
@@ -268,7 +307,7 @@ class WarehouseAecEnv(WarehouseBase, pettingzoo.AECEnv):
         self._accumulate_rewards()
 
         if sim.done:
-            ended = self.truncations if sim.truncated else self.terminations
+            ended = self.truncations if self._ended_truncated() else self.terminations
             for a in self.agents:
                 ended[a] = True
             self._update_infos(final=True)
@@ -294,7 +333,9 @@ class WarehouseAecEnv(WarehouseBase, pettingzoo.AECEnv):
         return np.zeros(self.num_actions, np.int8)
 
     def _update_infos(self, final: bool = False) -> None:
-        """The infos after a change (reset or step); also the turn's task mask, which :meth:`_mask_of` copies."""
+        """The infos after a change (reset or step); also the turn's slots and task mask, which :meth:`_mask_of`
+        copies."""
+        self._refresh_slots()
         self._turn_mask = self._task_mask()
         t = self._run.time
         metrics = self._metrics_info(final)
@@ -370,7 +411,8 @@ def env(
 
 
 __all__ = [
-    "AMR_FEATURES", "ENV_NAMESPACE", "GLOBAL_FEATURES", "IMAGE_CHANNELS", "OBS_TYPES", "RENDER_MODES",
+    "AMR_FEATURES", "ENV_NAMESPACE", "GLOBAL_FEATURES", "IMAGE_CHANNELS", "LIFELONG_AMR_FEATURES",
+    "LIFELONG_GLOBAL_FEATURES", "OBS_TYPES", "RENDER_MODES",
     "REWARD_TYPES", "TASK_FEATURES", "TIME_SCALE", "TRAINING_SEED_BASE", "OrderEnforcing", "WarehouseAecEnv", "env",
     "raw_env",
 ]

@@ -20,38 +20,38 @@ TIME_SCALE = 1000.0
 """Time features are sim time steps divided by this (a replication takes a few hundred steps)."""
 
 GLOBAL_FEATURES = ("time", "unassigned_fraction", "delivered_fraction")
-"""Features of the whole system, first in the ``"features"`` vector."""
+"""Features of the whole system, first in the ``"features"`` vector (batch scenarios)."""
+
+LIFELONG_GLOBAL_FEATURES = ("time", "visible_fraction", "backlog_fraction")
+"""The global features of a lifelong scenario: time; visible unassigned tasks / ``max_visible``; the unassigned
+tasks waiting behind them / ``max_visible``, at most 1."""
 
 AMR_FEATURES = (
     "row", "col",
     *(f"state_{s.name.lower()}" for s in AmrState),
     "held", "route_left", "handling_left", "hold_left", "target_row", "target_col",
 )
-"""Features of one AMR; one block per AMR follows the global features, the observing AMR first."""
+"""Features of one AMR; one block per AMR follows the global features, the observing AMR first (batch scenarios;
+``state_broken`` is always 0 there)."""
+
+LIFELONG_AMR_FEATURES = (*AMR_FEATURES, "stopped_left")
+"""The AMR features of a lifelong scenario: the batch ones, then ``stopped_left``, the steps until a stopped
+(``BROKEN``) AMR's breakdown or delay ends, divided by the longest incident the scenario draws (0 for an AMR
+that is not stopped)."""
 
 TASK_FEATURES = (
     "valid", "retrieval", "pickup_row", "pickup_col", "dropoff_row", "dropoff_col",
     "distance_to_pickup", "pickup_to_dropoff", "age",
 )
-"""Features of one task slot; one block per slot comes last. All zero unless the slot's task is unassigned."""
+"""Features of one task slot; one block per slot comes last. All zero unless the slot holds an unassigned task
+(lifelong: a visible one)."""
 
 IMAGE_CHANNELS = (
     "obstacle", "shelf", "dock", "waiting_pickup", "waiting_dropoff", "other_amr", "other_route", "self",
 )
 """Channels of the ``"image"`` observation, in order; each cell is 255 where the channel holds, else 0."""
 
-# Where each feature sits in its block (named, so the encoder reads like the tables above).
-_A = {name: k for k, name in enumerate(AMR_FEATURES)}
 _T = {name: k for k, name in enumerate(TASK_FEATURES)}
-_STATE0 = _A[f"state_{AmrState(0).name.lower()}"]
-_ROW = _A["row"]
-_COL = _A["col"]
-_HELD = _A["held"]
-_ROUTE_LEFT = _A["route_left"]
-_HANDLING_LEFT = _A["handling_left"]
-_HOLD_LEFT = _A["hold_left"]
-_TARGET_ROW = _A["target_row"]
-_TARGET_COL = _A["target_col"]
 _HANDLING = (AmrState.LOADING, AmrState.UNLOADING)
 _CARRYING_TASK = (AmrState.LOADING, AmrState.CARRYING, AmrState.UNLOADING)
 
@@ -59,35 +59,48 @@ _CARRYING_TASK = (AmrState.LOADING, AmrState.CARRYING, AmrState.UNLOADING)
 class FeatureEncoder:
     """The ``"features"`` vector of a simulation, as AMR ``i`` sees it.
 
+    A batch scenario's task slot ``k`` is task ``k``; a lifelong scenario's is the ``k``-th oldest visible
+    unassigned task (the ``tasks`` :meth:`encode` is given), and its blocks are the lifelong ones
+    (:data:`LIFELONG_GLOBAL_FEATURES`, :data:`LIFELONG_AMR_FEATURES`).
+
     Args:
         wmap: The map.
         config: The scenario's rules and fleet.
         routes: The map's route table (distances).
-        max_tasks: Task slots (at least ``config.num_tasks``).
+        max_tasks: Task slots (at least ``config.num_tasks``; lifelong: ``config.max_visible``).
     """
 
     def __init__(self, wmap: WarehouseMap, config: SimConfig, routes: RouteTable, max_tasks: int):
         height, width = wmap.shape
         self.map, self.routes = wmap, routes
+        self.lifelong = config.lifelong
         self.num_amrs, self.num_tasks, self.max_tasks = config.num_amrs, config.num_tasks, max_tasks
+        self.max_visible = config.max_visible
+        self.global_features = LIFELONG_GLOBAL_FEATURES if self.lifelong else GLOBAL_FEATURES
+        self.amr_features = LIFELONG_AMR_FEATURES if self.lifelong else AMR_FEATURES
+        self._a = {name: k for k, name in enumerate(self.amr_features)}
         self._row_scale = 1.0 / max(height - 1, 1)
         self._col_scale = 1.0 / max(width - 1, 1)
         self._dist_scale = 1.0 / max(routes.max_distance(), 1)
         self._handling_scale = 1.0 / max(config.load_steps, config.unload_steps, 1)
         self._hold_scale = 1.0 / max(config.traffic.hold_steps, 1)
-        self.max_time = config.max_steps / TIME_SCALE
-        self._amr_start = len(GLOBAL_FEATURES)
-        self._task_start = self._amr_start + self.num_amrs * len(AMR_FEATURES)
+        incidents = [d.max_steps for d in (config.breakdowns, config.delays) if d is not None]
+        self._stopped_scale = 1.0 / max(incidents, default=1)
+        self.max_time = (config.horizon if self.lifelong else config.max_steps) / TIME_SCALE
+        self._amr_start = len(self.global_features)
+        self._task_start = self._amr_start + self.num_amrs * len(self.amr_features)
         self.size = self._task_start + max_tasks * len(TASK_FEATURES)
         self._static_tasks = np.zeros((0, len(TASK_FEATURES)), np.float32)
         self._kernel_args = None  # (run, compiled encoder, its arguments) for the last compiled run encoded
         # The compiled encoder's scales and block layout (envs/features_kernel.py's ``scales`` and ``layout``).
+        A = self._a
         self._kernel_constants = (
             np.array([self._row_scale, self._col_scale, self._dist_scale, self._handling_scale, self._hold_scale,
                       TIME_SCALE], np.float64),
-            np.array([self._amr_start, self._task_start, len(AMR_FEATURES), len(TASK_FEATURES), width, _ROW, _COL,
-                      _STATE0, _HELD, _ROUTE_LEFT, _HANDLING_LEFT, _HOLD_LEFT, _TARGET_ROW, _TARGET_COL,
-                      _T["distance_to_pickup"], _T["age"]], np.int64),
+            np.array([self._amr_start, self._task_start, len(self.amr_features), len(TASK_FEATURES), width,
+                      A["row"], A["col"], A["state_idle"], A["held"], A["route_left"], A["handling_left"],
+                      A["hold_left"], A["target_row"], A["target_col"], _T["distance_to_pickup"], _T["age"]],
+                     np.int64),
         )
 
     def __getstate__(self) -> dict:
@@ -97,7 +110,7 @@ class FeatureEncoder:
     def slices(self) -> dict[str, slice]:
         """Where each block sits: ``"global"``, ``"amr<k>"`` (``amr0`` the observing AMR), ``"task<k>"``."""
         out = {"global": slice(0, self._amr_start)}
-        a, t = len(AMR_FEATURES), len(TASK_FEATURES)
+        a, t = len(self.amr_features), len(TASK_FEATURES)
         out.update({f"amr{k}": slice(self._amr_start + k * a, self._amr_start + (k + 1) * a)
                     for k in range(self.num_amrs)})
         out.update({f"task{k}": slice(self._task_start + k * t, self._task_start + (k + 1) * t)
@@ -106,22 +119,24 @@ class FeatureEncoder:
 
     def names(self) -> list[str]:
         """Name of every entry, e.g. ``"amr1_held"``, ``"task7_age"``."""
-        names = list(GLOBAL_FEATURES)
-        names += [f"amr{k}_{f}" for k in range(self.num_amrs) for f in AMR_FEATURES]
+        names = list(self.global_features)
+        names += [f"amr{k}_{f}" for k in range(self.num_amrs) for f in self.amr_features]
         names += [f"task{k}_{f}" for k in range(self.max_tasks) for f in TASK_FEATURES]
         return names
 
     def highs(self) -> np.ndarray:
-        """``(size,) float32`` upper bounds: 1, except the time features (``max_steps / 1000``)."""
+        """``(size,) float32`` upper bounds: 1, except the time features (``max_steps / 1000``; lifelong:
+        ``horizon / 1000``)."""
         highs = np.ones(self.size, np.float32)
-        highs[GLOBAL_FEATURES.index("time")] = self.max_time
+        highs[self.global_features.index("time")] = self.max_time
         highs[self._task_start :].reshape(self.max_tasks, -1)[:, _T["age"]] = self.max_time
         return highs
 
     def begin(self, sim: Simulation) -> None:
-        """A new replication: the task features that never change, computed once."""
+        """A new replication: the task features that never change, computed once (lifelong: for every task
+        the replication holds, read slot by slot as they become visible)."""
         tasks = sim.tasks
-        static = np.zeros((self.num_tasks, len(TASK_FEATURES)), np.float32)
+        static = np.zeros((len(tasks), len(TASK_FEATURES)), np.float32)
         static[:, _T["valid"]] = 1.0
         static[:, _T["retrieval"]] = tasks.kinds == TaskKind.RETRIEVAL
         static[:, _T["pickup_row"]] = tasks.pickups[:, 0] * self._row_scale
@@ -132,56 +147,82 @@ class FeatureEncoder:
         static[:, _T["pickup_to_dropoff"]] = np.minimum(carry * self._dist_scale, 1.0)
         self._static_tasks = static
 
-    def encode(self, sim: Simulation | CompiledRun, i: int) -> np.ndarray:
+    def encode(self, sim: Simulation | CompiledRun, i: int, tasks: np.ndarray | None = None) -> np.ndarray:
         """``(size,) float32``: the vector as AMR ``i`` sees it now (the others in cyclic order after it).
 
         ``sim`` is a :class:`Simulation` or a :class:`~warehouse_marl.core.compiled.CompiledRun` (then the compiled
-        encoder of :mod:`warehouse_marl.envs.features_kernel` writes the same values).
+        encoder of :mod:`warehouse_marl.envs.features_kernel` writes the same values for a batch replication; a
+        lifelong one is encoded from the run's :meth:`~warehouse_marl.core.compiled.CompiledRun.simulation`).
+        ``tasks``: a lifelong scenario's task in each slot, oldest first (the visible unassigned tasks).
         """
+        if self.lifelong:
+            if tasks is None:
+                raise ValueError("a lifelong scenario's features need the slots' tasks (encode(..., tasks=ids))")
+            return self._encode(sim.simulation(), i, np.asarray(tasks, np.int64))
         if isinstance(sim, CompiledRun):
             return self._encode_compiled(sim, i)
+        ids = np.flatnonzero(sim.assigned < 0) if not sim.done else np.zeros(0, np.int64)
+        return self._encode(sim, i, ids)
+
+    def _encode(self, sim: Simulation, i: int, ids: np.ndarray) -> np.ndarray:
+        """The vector with task ``ids[k]`` in slot ``k`` (batch: ``ids`` are the unassigned tasks, each in the
+        slot of its own id)."""
         t = sim.time
         tasks = sim.tasks
-        m = self.num_tasks
+        A = self._a
         out = np.zeros(self.size, np.float32)
-        unassigned = sim.assigned < 0 if not sim.done else np.zeros(m, bool)  # (num_tasks,) bool
         out[0] = t / TIME_SCALE
-        out[1] = unassigned.sum() / m
-        out[2] = sim.num_delivered / m
+        if self.lifelong:
+            slots = np.arange(len(ids))
+            waiting = 0 if sim.done else len(sim.unassigned())
+            out[1] = len(ids) / self.max_visible
+            out[2] = min((waiting - len(ids)) / self.max_visible, 1.0)
+            resume = sim.resume_states
+        else:
+            slots = ids
+            out[1] = len(ids) / self.num_tasks
+            out[2] = sim.num_delivered / self.num_tasks
         rows, cols = self.map.rows, self.map.cols
         n = self.num_amrs
-        amrs = out[self._amr_start : self._task_start].reshape(n, len(AMR_FEATURES))
+        amrs = out[self._amr_start : self._task_start].reshape(n, len(self.amr_features))
         cells = sim.cells
+        row, col, state0, held = A["row"], A["col"], A["state_idle"], A["held"]
+        route_left, handling_left, hold_at = A["route_left"], A["handling_left"], A["hold_left"]
+        target_row, target_col = A["target_row"], A["target_col"]
         for k in range(n):
             j = (i + k) % n
             cell = int(cells[j])
             state = sim.state[j]
             block = amrs[k]
-            block[_ROW] = rows[cell] * self._row_scale
-            block[_COL] = cols[cell] * self._col_scale
-            block[_STATE0 + int(state)] = 1.0
+            block[row] = rows[cell] * self._row_scale
+            block[col] = cols[cell] * self._col_scale
+            block[state0 + int(state)] = 1.0
             hold_left = sim.hold_until[j] - t
-            block[_HELD] = hold_left > 0
-            block[_ROUTE_LEFT] = min((len(sim.route[j]) - sim.route_idx[j]) * self._dist_scale, 1.0)
+            block[held] = hold_left > 0
+            block[route_left] = min((len(sim.route[j]) - sim.route_idx[j]) * self._dist_scale, 1.0)
+            goal = state
+            if state == AmrState.BROKEN:
+                block[A["stopped_left"]] = min(max(sim.broken_until[j] - t, 0) * self._stopped_scale, 1.0)
+                goal = AmrState(resume[j])  # where it goes once it is back
             if state in _HANDLING:
-                block[_HANDLING_LEFT] = min((sim.handling_until[j] - t) * self._handling_scale, 1.0)
-            block[_HOLD_LEFT] = min(max(hold_left, 0) * self._hold_scale, 1.0)
+                block[handling_left] = min((sim.handling_until[j] - t) * self._handling_scale, 1.0)
+            block[hold_at] = min(max(hold_left, 0) * self._hold_scale, 1.0)
             task = sim.task_of[j]
-            if state == AmrState.TO_PICKUP:
+            if goal == AmrState.TO_PICKUP:
                 target = int(tasks.pickup_cells[task])
-            elif state in _CARRYING_TASK:
+            elif goal in _CARRYING_TASK:
                 target = int(tasks.dropoff_cells[task])
             else:
                 target = cell
-            block[_TARGET_ROW] = rows[target] * self._row_scale
-            block[_TARGET_COL] = cols[target] * self._col_scale
-        ids = np.flatnonzero(unassigned)
+            block[target_row] = rows[target] * self._row_scale
+            block[target_col] = cols[target] * self._col_scale
         if len(ids):  # task blocks: the static part, then the distance and age now
-            slots = out[self._task_start :].reshape(self.max_tasks, len(TASK_FEATURES))
-            slots[ids] = self._static_tasks[ids]
+            blocks = out[self._task_start :].reshape(self.max_tasks, len(TASK_FEATURES))
+            blocks[slots] = self._static_tasks[ids]
             dist = self.routes.distances(tasks.pickup_cells[ids], int(cells[i]))
-            slots[ids, _T["distance_to_pickup"]] = np.minimum(dist * self._dist_scale, 1.0)
-            slots[ids, _T["age"]] = t / TIME_SCALE
+            blocks[slots, _T["distance_to_pickup"]] = np.minimum(dist * self._dist_scale, 1.0)
+            release = sim.release[ids] if self.lifelong else 0
+            blocks[slots, _T["age"]] = (t - release) / TIME_SCALE
         return out
 
     def _encode_compiled(self, run: CompiledRun, i: int) -> np.ndarray:
@@ -216,12 +257,15 @@ class ImageEncoder:
         self.num_amrs = num_amrs
         self.shape = static.shape
 
-    def encode(self, sim: Simulation | CompiledRun, i: int) -> np.ndarray:
-        """``(C, H, W) uint8``: the map's planes, the waiting tasks, the other AMRs and their routes, and ``i``."""
+    def encode(self, sim: Simulation | CompiledRun, i: int, tasks: np.ndarray | None = None) -> np.ndarray:
+        """``(C, H, W) uint8``: the map's planes, the waiting tasks, the other AMRs and their routes, and ``i``.
+
+        ``tasks``: the waiting tasks to draw (a lifelong scenario's visible ones); ``None``: every unassigned task.
+        """
         image = self.static.copy()
         flat = image.reshape(len(IMAGE_CHANNELS), -1)  # (C, H*W) view
         if not sim.done:
-            ids = np.flatnonzero(sim.assigned < 0)
+            ids = np.flatnonzero(sim.assigned < 0) if tasks is None else np.asarray(tasks, np.int64)
             flat[IMAGE_CHANNELS.index("waiting_pickup"), sim.tasks.pickup_cells[ids]] = 255
             flat[IMAGE_CHANNELS.index("waiting_dropoff"), sim.tasks.dropoff_cells[ids]] = 255
         cells = sim.cells
@@ -234,5 +278,5 @@ class ImageEncoder:
         return image
 
 
-__all__ = ["AMR_FEATURES", "GLOBAL_FEATURES", "IMAGE_CHANNELS", "TASK_FEATURES", "TIME_SCALE", "FeatureEncoder",
-           "ImageEncoder"]
+__all__ = ["AMR_FEATURES", "GLOBAL_FEATURES", "IMAGE_CHANNELS", "LIFELONG_AMR_FEATURES", "LIFELONG_GLOBAL_FEATURES",
+           "TASK_FEATURES", "TIME_SCALE", "FeatureEncoder", "ImageEncoder"]

@@ -225,7 +225,9 @@ class DispatchEnv(gym.Env):
     Args:
         scenario: A registered scenario id or name (``"S2A3-v0"``, ``"S1A2"``)
             or a ``Scenario`` (e.g. from ``custom_scenario``): its map and fleet.
-            Give this or ``wmap``.
+            Give this or ``wmap``. A lifelong scenario (``SimConfig.horizon``
+            set) is refused with a ``ValueError``: this view is the paper's,
+            built on a batch of tasks.
         wmap: A custom map: a ``WarehouseMap`` (e.g. from ``parse_map``) or a
             map file path. Needs ``num_amrs`` or ``sim_config``.
         num_amrs: Fleet size, dispatching AMR included (overrides the
@@ -310,6 +312,13 @@ class DispatchEnv(gym.Env):
             raise ValueError(f"DispatchEnv sim_config must be a SimConfig, got {type(config).__name__}")
         if num_amrs is not None and num_amrs != config.num_amrs:
             config = dataclasses.replace(config, num_amrs=_check_int("num_amrs", num_amrs, 1, 64))
+        if config.lifelong:
+            name = self.scenario_id or f"map {self.map.name!r}"
+            raise ValueError(
+                f"DispatchEnv: {name} is a lifelong scenario ({config.stream.kind} stream, horizon "
+                f"{config.horizon}); the paper's dispatching-agent view needs a batch scenario (use the AEC or "
+                "Parallel env)"
+            )
         self.sim_config = config
         self.num_amrs = config.num_amrs
         if view not in VIEWS:

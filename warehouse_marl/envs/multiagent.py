@@ -21,6 +21,7 @@ import numpy as np
 
 from warehouse_marl.core import DispatchRequest, Replication, Simulation, open_replication, route_table
 from warehouse_marl.core.config import is_integral
+from warehouse_marl.core.measures import LifelongMeasures
 from warehouse_marl.core.scenarios import Scenario, custom_scenario, get_scenario
 from warehouse_marl.core.seeds import TRAINING_SEED_BASE
 from warehouse_marl.envs.aec_obs import FeatureEncoder, ImageEncoder
@@ -37,8 +38,13 @@ RENDER_MODES = ("rgb_array", "human")
 METRICS = ("makespan", "mft", "distance", "traffic", "contacts", "delivered", "truncated", "fallbacks")
 """The replication's measures in ``infos[agent]["metrics_<name>"]``: -1 until the episode ends (floats)."""
 
+LIFELONG_METRICS = tuple(LifelongMeasures.__dataclass_fields__)
+"""A lifelong scenario's measures, also in ``infos[agent]["metrics_<name>"]`` after :data:`METRICS`
+(:class:`~warehouse_marl.core.measures.LifelongMeasures`; -1 until the episode ends)."""
+
 
 _NO_METRICS = {f"metrics_{name}": -1.0 for name in METRICS}  # before the end (copied into each agent's infos)
+_NO_LIFELONG_METRICS = {**_NO_METRICS, **{f"metrics_{name}": -1.0 for name in LIFELONG_METRICS}}
 
 
 def _is_number(value) -> bool:
@@ -71,6 +77,9 @@ class WarehouseBase:
     Attributes:
         num_actions: Actions per agent: ``max_tasks`` plus the env's ``EXTRA_ACTIONS`` (AEC: none; Parallel:
             one, the last action, "wait").
+        lifelong: Whether the scenario is lifelong (tasks keep arriving until ``SimConfig.horizon``).
+        num_slots: Task slots that can hold a task: the scenario's ``num_tasks`` (batch: slot ``k`` is task
+            ``k``) or ``max_visible`` (lifelong: slot ``k`` is the ``k``-th oldest visible unassigned task).
         mask_in_infos: Whether ``infos[agent]`` carries ``"action_mask"`` (``obs_format="box"`` only).
     """
 
@@ -110,15 +119,28 @@ class WarehouseBase:
         if reward not in REWARD_TYPES:
             raise ValueError(f"reward must be one of {REWARD_TYPES}, got {reward!r}")
         config = self.scenario.config
+        self.lifelong = config.lifelong
         self.num_tasks = config.num_tasks
+        if self.lifelong:
+            if config.max_visible is None:
+                raise ValueError(f"lifelong scenario {self.scenario.id!r} has max_visible=None: the multi-agent envs "
+                                 "need a fixed number of task slots (set SimConfig.max_visible)")
+            if reward == "makespan":
+                raise ValueError(f"reward='makespan' does not apply to lifelong scenario {self.scenario.id!r} (it "
+                                 f"ends at the horizon, {config.horizon}, whatever the dispatching); use 'flow_time'")
+        self.num_slots = config.max_visible if self.lifelong else self.num_tasks
+        what = "max_visible" if self.lifelong else "num_tasks"
         if max_tasks is None:
-            max_tasks = self.num_tasks
-        if not is_integral(max_tasks) or max_tasks < self.num_tasks:
+            max_tasks = self.num_slots
+        if not is_integral(max_tasks) or max_tasks < self.num_slots:
             raise ValueError(
-                f"max_tasks must be an integer >= the scenario's num_tasks ({self.num_tasks}), got {max_tasks!r}"
+                f"max_tasks must be an integer >= the scenario's {what} ({self.num_slots}), got {max_tasks!r}"
             )
         if reward_scale is None:
-            reward_scale = 0.01 / self.num_tasks if reward == "flow_time" else 0.01
+            if self.lifelong:
+                reward_scale = 1.0 / config.horizon
+            else:
+                reward_scale = 0.01 / self.num_tasks if reward == "flow_time" else 0.01
         if not _is_number(reward_scale) or not math.isfinite(reward_scale) or reward_scale <= 0:
             raise ValueError(f"reward_scale must be a positive finite number or None, got {reward_scale!r}")
         penalty = invalid_action_penalty
@@ -149,6 +171,7 @@ class WarehouseBase:
         self._rng: np.random.Generator | None = None
         self._canvas = self._viewer = None
         self._run: Replication | None = None  # what advances the replication (see ``sim``)
+        self._slot_tasks = np.zeros(0, np.int64)  # lifelong: the task in each slot at this turn or epoch
         self.replication_seed: int | None = None  # the seed of the current replication
         self._fallbacks = 0
 
@@ -265,16 +288,32 @@ class WarehouseBase:
         run = self._run = open_replication(sim)
         return run
 
+    def _refresh_slots(self) -> None:
+        """A new turn or epoch: a lifelong scenario's slots take the visible unassigned tasks now, oldest first
+        (none once the episode ended). They stay put until the next turn or epoch (what the agents saw)."""
+        if self.lifelong:
+            run = self._run
+            if run.done:
+                self._slot_tasks = np.zeros(0, np.int64)
+            else:
+                self._slot_tasks = run.simulation().unassigned()[: self.num_slots].astype(np.int64)
+
     def _task_mask(self) -> np.ndarray:
         """``(num_actions,) int8``: 1 for each slot holding an unassigned task (all 0 once the episode ended)."""
         mask = np.zeros(self.num_actions, np.int8)
         if not self._run.done:
-            mask[: self.num_tasks] = self._run.assigned < 0
+            if self.lifelong:
+                mask[: len(self._slot_tasks)] = 1
+            else:
+                mask[: self.num_tasks] = self._run.assigned < 0
         return mask
 
     def _pack(self, i: int, mask: np.ndarray) -> Any:
         """AMR ``i``'s observation now, packed as ``obs_format`` says."""
-        obs = self._encoder.encode(self._run, i)
+        if self.lifelong:
+            obs = self._encoder.encode(self._run, i, self._slot_tasks)
+        else:
+            obs = self._encoder.encode(self._run, i)
         if self.obs_format == "box":
             return obs
         return {"observations" if self.obs_format == "rllib" else "observation": obs, "action_mask": mask}
@@ -288,26 +327,51 @@ class WarehouseBase:
             return int(action.reshape(()))
         return None
 
+    def _slot_task(self, action) -> int | None:
+        """The task ``action`` names (assigned or not), or ``None`` if it names no task slot holding one."""
+        slot = self._slot(action)
+        if slot is None or slot < 0:
+            return None
+        if self.lifelong:
+            return int(self._slot_tasks[slot]) if slot < len(self._slot_tasks) else None
+        return slot if slot < self.num_tasks else None
+
     def _decode(self, action) -> tuple[int, bool]:
         """``(task, invalid)``: the slot's task if ``action`` names an unassigned task, else STD's choice."""
-        slot = self._slot(action)
-        if slot is not None and 0 <= slot < self.num_tasks and self._run.assigned[slot] < 0:
-            return slot, False
+        task = self._slot_task(action)
+        if task is not None and self._run.assigned[task] < 0:
+            return task, False
         return self._run.std_choice(), True
 
     def _cost_now(self) -> int:
-        """The cost accrued from t = 0 to now: flow time so far, or elapsed time."""
+        """The cost accrued from t = 0 to now: flow time so far, or elapsed time.
+
+        Lifelong: the flow time so far of every task revealed, ``sum(min(delivery, now) - arrival)``.
+        """
         sim = self._run
         t = sim.time
         if self.reward_type == "makespan":
             return t
+        if self.lifelong:
+            sim = sim.simulation()
+            k = sim.revealed
+            delivery = sim.delivery_time[:k]
+            return int(np.where(delivery >= 0, delivery, t).sum() - sim.release[:k].sum())
         done = sim.num_delivered  # delivery times are -1 until then: their sum is the delivered ones' minus the rest
         return int(sim.delivery_time.sum()) + (self.num_tasks - done) * (t + 1)
+
+    def _ended_truncated(self) -> bool:
+        """Whether the replication that just ended was truncated: the ``max_steps`` cap, or (lifelong) the
+        horizon with tasks still to deliver; not when every task it could reveal was delivered."""
+        run = self._run
+        if run.truncated:
+            return True
+        return self.lifelong and run.num_delivered < len(run.simulation().tasks)
 
     def _metrics_info(self, final: bool) -> dict[str, float]:
         """The flat ``metrics_<name>`` entries of ``infos``: the final measures, or -1.0 before the end."""
         if not final:
-            return _NO_METRICS
+            return _NO_LIFELONG_METRICS if self.lifelong else _NO_METRICS
         return {f"metrics_{name}": float(value) for name, value in self.final_metrics().items()}
 
     def _agent_info(self, i: int, t: int, metrics: dict[str, float], mask, **extra) -> dict[str, Any]:
@@ -320,4 +384,4 @@ class WarehouseBase:
         return info
 
 
-__all__ = ["METRICS", "OBS_FORMATS", "OBS_TYPES", "RENDER_MODES", "REWARD_TYPES", "WarehouseBase", "resolve_scenario"]
+__all__ = ["LIFELONG_METRICS", "METRICS", "OBS_FORMATS", "OBS_TYPES", "RENDER_MODES", "REWARD_TYPES", "WarehouseBase", "resolve_scenario"]

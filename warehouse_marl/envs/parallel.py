@@ -74,6 +74,14 @@ class WarehouseParallelEnv(WarehouseBase, pettingzoo.ParallelEnv):
     AMR is idle, so every agent acts. When the last task is dispatched the env runs the simulation to its end
     within that step: every agent is terminated (all tasks delivered) or truncated (the ``max_steps`` cap).
 
+    Lifelong scenarios: as in the "Lifelong Scenarios" section of
+    :class:`~warehouse_marl.envs.aec.WarehouseAecEnv`: ``Discrete(max_visible + 1)``, slot ``k`` the ``k``-th
+    oldest visible task at the start of the epoch, the same slots for every acting agent; truncation at the
+    horizon. AMRs that park (no visible task)
+    stay in the queue, so an epoch after an arrival can have more acting agents than tasks: once an earlier agent
+    takes the last visible task, the later ones are not dispatched (no penalty; their actions are ignored) and
+    ask again at the next arrival. A broken-down AMR never acts: its only valid action is "wait".
+
     ``infos[agent]`` holds numbers only, the same keys from the reset on: ``time``, ``acting`` (1 if the agent
     acts at this epoch), ``elapsed`` (time since its last decision), ``task`` (its last task, -1 before any),
     ``decisions``, ``invalid_action``, ``clash``, ``action_mask`` (with ``obs_format="box"`` only) and
@@ -123,6 +131,7 @@ class WarehouseParallelEnv(WarehouseBase, pettingzoo.ParallelEnv):
         self._clash = [0] * n
         self._cost = self._cost_now()
         self._acting = self._epoch()
+        self._refresh_slots()
         return self._observations(), self._infos(final=False)
 
     def step(self, actions: dict[str, Any]):
@@ -143,11 +152,11 @@ class WarehouseParallelEnv(WarehouseBase, pettingzoo.ParallelEnv):
         taken: set[int] = set()
         invalid_now = set()
         for i in self._acting:
-            if sim.requesting_amr != i:  # tasks ran out: the rest park (cannot happen before that)
+            if sim.requesting_amr != i or sim.time != t0:  # tasks ran out: the rest park (batch: only at the end)
                 break
             action = actions.get(self.possible_agents[i])
             task, invalid = self._decode(action)  # a task an earlier agent took is assigned by now
-            self._clash[i] = int(invalid and self._slot(action) in taken)
+            self._clash[i] = int(invalid and self._slot_task(action) in taken)
             taken.add(task)
             sim.dispatch(task)
             self._decision_time[i] = t0
@@ -164,17 +173,19 @@ class WarehouseParallelEnv(WarehouseBase, pettingzoo.ParallelEnv):
         rewards = {a: shared - (self.invalid_action_penalty if self._index[a] in invalid_now else 0.0) for a in agents}
         done = sim.done
         self._acting = [] if done else self._epoch()
+        self._refresh_slots()
         observations = self._observations()
         infos = self._infos(final=done)
-        terminations = {a: done and not sim.truncated for a in agents}
-        truncations = {a: done and sim.truncated for a in agents}
+        truncated = done and self._ended_truncated()
+        terminations = {a: done and not truncated for a in agents}
+        truncations = {a: truncated for a in agents}
         if done:
             self.agents = []
         return observations, rewards, terminations, truncations, infos
 
     def state(self) -> np.ndarray:
         """The global state for centralised critics: ``amr_0``'s features (every AMR's block and every task's)."""
-        return self._features.encode(self._run, 0)
+        return self._features.encode(self._run, 0, self._slot_tasks if self.lifelong else None)
 
     # ----------------------------------------------------------------- internals
     def _epoch(self) -> list[int]:
@@ -184,7 +195,7 @@ class WarehouseParallelEnv(WarehouseBase, pettingzoo.ParallelEnv):
     def _mask(self, i: int) -> np.ndarray:
         mask = np.zeros(self.num_actions, np.int8)
         if i in self._acting:
-            mask[: self.num_tasks] = self._run.assigned < 0
+            mask[:] = self._task_mask()
         elif not self._run.done:
             mask[self.wait_action] = 1
         return mask

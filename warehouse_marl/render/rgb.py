@@ -6,15 +6,19 @@ a status line written in a built-in 3x5 pixel font. :func:`render_simulation`
 draws a :class:`~warehouse_marl.core.Simulation` as it stands; the
 environments use the canvas for their own frames.
 
-Colours (RGB), also in :data:`AMR_COLOURS` and the README:
+Colours (RGB), also in :data:`AMR_COLOURS` and ``docs/environments.md``:
 obstacles dark grey, floor off-white, shelf locations pale green, dock
 locations pale red; a waiting task's pickup is a dark green dot and its
-drop-off a small dark orange square. AMRs are 3 x 3 ft squares, coloured by
-state: to pickup blue, loading cyan, carrying orange, unloading purple, parked
-grey; an AMR with a pallet on its forks (carrying or unloading) has a dark
-brown square in the middle, so a loaded AMR is told from an empty one at a glance; an AMR in a traffic hold is red whatever it is
-doing, with its pallet still shown if it carries one. Each AMR's remaining
-route is a trail in its colour.
+drop-off a small dark orange square (in a lifelong replication: every task
+revealed and not yet assigned, those a dispatcher sees and those waiting
+behind them). AMRs are 3 x 3 ft squares, coloured by state: to pickup blue,
+loading cyan, carrying orange, unloading purple, parked grey, broken down or
+delayed (:attr:`AmrState.BROKEN <warehouse_marl.core.AmrState.BROKEN>`)
+magenta. An AMR with a pallet on its forks (carrying or unloading) has a dark
+brown square in the middle, so a loaded AMR is told from an empty one at a
+glance; an AMR in a traffic hold is red whatever it is doing, with its pallet
+still shown if it carries one, unless it is broken down (magenta, no pallet
+shown). Each AMR's remaining route is a trail in its colour.
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ AMR_COLOURS = {
     AmrState.CARRYING: (235, 140, 20),
     AmrState.UNLOADING: (150, 70, 200),
     AmrState.PARKED: (120, 120, 120),
+    AmrState.BROKEN: (225, 0, 170),
 }
 HOLD_COLOUR = (220, 30, 30)
 PALLET_COLOUR = (90, 50, 10)
@@ -166,25 +171,35 @@ def render_simulation(sim, canvas: MapCanvas | None = None, scale: int = 4) -> n
 
     Returns:
         ``(H, W, 3) uint8``: the map, waiting tasks, routes, AMRs and a status
-        line ``T <time>  DELIVERED <n>/<tasks>  TRAFFIC <events>  HOLDING <n>``.
+        line ``T <time>  DELIVERED <n>/<tasks>  TRAFFIC <events>  HOLDING <n>``; for a lifelong replication
+        ``T <time>  DELIVERED <n>  WAITING <revealed unassigned tasks>  BROKEN <n>  HOLDING <n>`` (the tasks
+        still to arrive are not counted: nothing in a frame tells the future).
     """
     canvas = canvas or MapCanvas(sim.map, scale)
     image = canvas.blank()
     held = sim.held()
     states = [AmrState(s) for s in sim.state]
-    for i, state in enumerate(states):
-        colour = HOLD_COLOUR if held[i] else AMR_COLOURS[state]
+    colours = [amr_colour(state, held[i]) for i, state in enumerate(states)]
+    for i, colour in enumerate(colours):
         canvas.fill(image, sim.remaining_route(i), colour, alpha=0.45)
     waiting = sim.unassigned()
     canvas.fill(image, sim.tasks.dropoff_cells[waiting], DROPOFF_COLOUR, inset=max(0, canvas.scale // 4))
     canvas.fill(image, sim.tasks.pickup_cells[waiting], PICKUP_COLOUR, size=1, inset=0)
-    for i, state in enumerate(states):
-        colour = HOLD_COLOUR if held[i] else AMR_COLOURS[state]
+    for i, (state, colour) in enumerate(zip(states, colours)):
         canvas.amr(image, int(sim.cells[i]), colour, loaded=state in _LOADED)
-    status = (
-        f"T {sim.time}  DELIVERED {sim.num_delivered}/{len(sim.tasks)}  TRAFFIC {sim.traffic}"
-        f"  HOLDING {int(held.sum())}"
-    )
+    holding = int(sum(h and s != AmrState.BROKEN for h, s in zip(held, states)))
+    if sim.config.lifelong:
+        status = (f"T {sim.time}  DELIVERED {sim.num_delivered}  WAITING {len(waiting)}"
+                  f"  BROKEN {states.count(AmrState.BROKEN)}  HOLDING {holding}")
+    else:
+        status = (f"T {sim.time}  DELIVERED {sim.num_delivered}/{len(sim.tasks)}  TRAFFIC {sim.traffic}"
+                  f"  HOLDING {holding}")
     canvas.text(image, 0, status)
     return image
 
+
+def amr_colour(state: AmrState, held: bool) -> tuple[int, int, int]:
+    """The colour an AMR is drawn in: broken down first, then in a traffic hold, then its state's."""
+    if state == AmrState.BROKEN:
+        return AMR_COLOURS[AmrState.BROKEN]
+    return HOLD_COLOUR if held else AMR_COLOURS[state]

@@ -110,8 +110,13 @@ def render_replication(scenario, policy, seed: int, out: str | Path, scale: int 
 
     The replication runs once without frames first (milliseconds) to learn its
     length for the progress bar; ``policy.reset`` makes the second run identical.
+    The video starts at the replication's first dispatch request: t = 0 for a
+    batch, the first arrival for a lifelong replication (a lifelong one ends at
+    its horizon).
     """
-    makespan = scenario.run(policy, seed).makespan
-    total = len(range(0, makespan + 1, every)) + (makespan % every != 0)
-    frames = simulation_frames(scenario.simulation(seed), policy, scale, every)
+    end = scenario.run(policy, seed).makespan  # the last boundary (a lifelong replication's: its end)
+    sim = scenario.simulation(seed)
+    start = sim.time
+    total = len(range(-(-start // every) * every, end + 1, every)) + (end % every != 0)
+    frames = simulation_frames(sim, policy, scale, every)
     return write_video(frames, out, fps=fps, total=total, progress=progress)
