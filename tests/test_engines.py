@@ -34,7 +34,7 @@ numba = pytest.importorskip("numba", reason="the compiled engine needs numba")
 
 def python(code: str, **env) -> subprocess.CompletedProcess:
     """``code`` in a fresh interpreter, from a folder outside the checkout."""
-    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd="/",
+    return subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, cwd="/",
                           env={**__import__("os").environ, **env}, timeout=300)
 
 
@@ -69,7 +69,7 @@ def test_one_definition_of_the_state_codes_and_contact_modes():
     from warehouse_marl.core import std_kernel
 
     codes = (std_kernel._IDLE, std_kernel._TO_PICKUP, std_kernel._LOADING, std_kernel._CARRYING,
-             std_kernel._UNLOADING, std_kernel._PARKED)
+             std_kernel._UNLOADING, std_kernel._PARKED, std_kernel._BROKEN)
     assert codes == tuple(int(s) for s in AmrState) == tuple(range(len(AmrState)))
     assert std_kernel.MODES is CONTACT_MODES
     assert kernel_module._MODE_CODES == {mode: code for code, mode in enumerate(CONTACT_MODES)}
@@ -127,12 +127,12 @@ def test_a_bad_jit_switch_is_an_error_naming_it(value, monkeypatch):
     with pytest.raises(ValueError, match=r"WAREHOUSE_MARL_JIT must be 0 .* or 1 .*, got"):
         get_scenario("S1A2").run(make_policy("std"), seed=1)
     out = subprocess.run([sys.executable, "-m", "warehouse_marl", "evaluate", "--scenario", "S1A2", "--policy", "std",
-                          "--replications", "1", "--no-progress"], capture_output=True, text=True,
+                          "--replications", "1", "--no-progress"], check=False, capture_output=True, text=True,
                          env={**__import__("os").environ, "WAREHOUSE_MARL_JIT": value}, timeout=300)
     assert out.returncode == 2 and out.stdout == ""
     assert out.stderr.strip().splitlines() == [
-        f"warehouse-marl: error: WAREHOUSE_MARL_JIT must be 0 (the Python engine) or 1 (the compiled one), "
-        f"got {value.strip()!r}"]
+        (f"warehouse-marl: error: WAREHOUSE_MARL_JIT must be 0 (the Python engine) or 1 (the compiled one), "
+         f"got {value.strip()!r}")]
 
 
 def test_a_map_with_a_byte_order_mark_loads_as_without(tmp_path):
@@ -151,10 +151,10 @@ def test_a_map_with_a_byte_order_mark_loads_as_without(tmp_path):
 @pytest.mark.parametrize("code", [
     'import gymnasium, warehouse_marl; env = gymnasium.make("warehouse_marl/Dispatch-S2A3-v0"); env.reset(seed=0)',
     'import warehouse_marl, gymnasium; env = gymnasium.make("warehouse_marl/Dispatch-S2A3-v0"); env.reset(seed=0)',
-    'import pettingzoo, warehouse_marl; env = pettingzoo.make("aec", "warehouse_marl/Warehouse-S2A4-v0"); '
-    'env.reset(seed=0)',
-    'import warehouse_marl; import pettingzoo; env = pettingzoo.make("parallel", "warehouse_marl/Warehouse-S1A2-v0"); '
-    'env.reset(seed=0)',
+    ('import pettingzoo, warehouse_marl; env = pettingzoo.make("aec", "warehouse_marl/Warehouse-S2A4-v0"); '
+     'env.reset(seed=0)'),
+    ('import warehouse_marl; import pettingzoo; env = pettingzoo.make("parallel", "warehouse_marl/Warehouse-S1A2-v0"); '
+     'env.reset(seed=0)'),
 ])
 def test_the_two_line_client_of_each_registry(code):
     out = python(code + "; print(type(env.unwrapped).__name__)")

@@ -25,14 +25,15 @@ from warehouse_marl.core.forks import count_fork
 from warehouse_marl.core.kernel import JIT_VARIABLE, compiled_kernel, jit_enabled, kernel_state, simulation_at
 from warehouse_marl.core.request import DispatchRequest
 from warehouse_marl.core.sim import Simulation
-from warehouse_marl.core.types import AmrState, Decision, InvalidDecision, Metrics, TaskSet, frozen, validate_decision
+from warehouse_marl.core.types import Decision, InvalidDecision, Metrics, TaskSet, frozen, validate_decision
 
 
-def _unassigned_task(task, assigned: np.ndarray) -> int:
-    """``task`` as an int if it is an unassigned task id; else :class:`InvalidDecision`."""
+def _unassigned_task(task, assigned: np.ndarray, max_visible: int | None) -> int:
+    """``task`` as an int if it is a visible unassigned task id (``assigned``: the revealed tasks'); else
+    :class:`InvalidDecision`."""
     if isinstance(task, Decision):
         raise InvalidDecision(f"continuation: expected a task id (int), got {task!r}")
-    return validate_decision(task, assigned, None, "continuation")[0]
+    return validate_decision(task, assigned, None, "continuation", max_visible)[0]
 
 
 def _NOTHING_ISSUED() -> None:
@@ -125,6 +126,20 @@ class KernelRequest(DispatchRequest):
     parked_at = _row_field("PARKED", np.int64)
     amr_distance = _row_field("MOVED", np.int64)
     amr_hold_steps = _row_field("HELD", np.int64)
+    amr_idle_before = _row_field("IDLE_BEFORE", np.int64)
+    broken_until = _row_field("BROKEN_UNTIL", np.int64)
+    resume_states = _row_field("RESUME", np.int64)
+
+    @_field
+    def _revealed(self) -> int:
+        return int(self._source.p[self._source.kernel.P_REVEALED])
+
+    @_field
+    def all_tasks(self) -> TaskSet:
+        tasks, known = self._all, self._revealed
+        if known == len(tasks):
+            return tasks
+        return TaskSet(*(frozen(getattr(tasks, field.name)[:known]) for field in dataclasses.fields(TaskSet)))
 
     @_field
     def positions(self) -> np.ndarray:
@@ -145,7 +160,14 @@ class KernelRequest(DispatchRequest):
 
     @_field
     def _unassigned(self) -> np.ndarray:
-        return (self._source.assigned < 0).nonzero()[0]
+        """The visible unassigned task ids: the oldest ``max_visible`` revealed ones (none below the first open)."""
+        state = self._source
+        first = int(state.p[state.kernel.P_FIRST_OPEN])
+        ids = (state.assigned[first : self._revealed] < 0).nonzero()[0]
+        if first:
+            ids += first
+        limit = self.config.max_visible
+        return ids if limit is None else ids[:limit]
 
     @_field
     def tasks(self) -> TaskSet:
@@ -159,11 +181,19 @@ class KernelRequest(DispatchRequest):
 
     @_field
     def assigned(self) -> np.ndarray:
-        return frozen(self._source.assigned.astype(np.int32))
+        return frozen(self._source.assigned[: self._revealed].astype(np.int32))
 
     @_field
     def delivery_times(self) -> np.ndarray:
-        return frozen(self._source.delivery.copy())
+        return frozen(self._source.delivery[: self._revealed].copy())
+
+    @_field
+    def dispatch_times(self) -> np.ndarray:
+        return frozen(self._source.dispatch[: self._revealed].copy())
+
+    @_field
+    def release_times(self) -> np.ndarray:
+        return frozen(self._source.release[: self._revealed].copy())
 
     @_field
     def in_contact(self) -> np.ndarray:
@@ -229,13 +259,13 @@ class CompiledRun:
         self.route_table, self.seed = sim.route_table, sim.seed
         # What every request of this run shares (KernelRequest); _pickup_rows: each pickup's row of the table.
         self._request_fields = {"map": sim.map, "route_table": sim.route_table, "config": sim.config,
-                                "seed": sim.seed, "all_tasks": sim.tasks,
+                                "seed": sim.seed, "_all": sim.tasks,
                                 "_pickup_rows": sim.route_table.target_index[sim.tasks.pickup_cells]}
         self._issued = _NOTHING_ISSUED  # a weak reference to the last request handed out
         self._views()
         self._speed = int(state.p[kernel.P_SPEED])
         self._read_turn()
-        self._std_args = (state.a, state.assigned, sim.tasks.pickup_cells, sim.route_table.target_index,
+        self._std_args = (state.p, state.a, state.assigned, sim.tasks.pickup_cells, sim.route_table.target_index,
                           sim.route_table.target_dist)
 
     def _views(self) -> None:
@@ -243,10 +273,12 @@ class CompiledRun:
         state = self._state
         self.assigned = _read_only(state.assigned)
         self.delivery_time = _read_only(state.delivery)
+        self.dispatch_time = _read_only(state.dispatch)
+        self.release = _read_only(state.release)
         self.amr_rows = _read_only(state.a)
         self.route_cells = _read_only(state.routes)
 
-    _VIEWS = ("assigned", "delivery_time", "amr_rows", "route_cells")
+    _VIEWS = ("assigned", "delivery_time", "dispatch_time", "release", "amr_rows", "route_cells")
 
     def __getstate__(self) -> dict:
         """Pickle without the kernel module and the views (:meth:`__setstate__` brings both back)."""
@@ -269,8 +301,6 @@ class CompiledRun:
         numba, the engine on, and a dense route table over one connected floor holding every task location."""
         if compiled_kernel() is None:
             return "numba is not installed" if jit_enabled() else f"{JIT_VARIABLE}=0"
-        if sim.config.lifelong:
-            return "the compiled kernel runs batch replications only"
         table = sim.route_table
         if not table.dense:
             return "its route table is over the memory budget for a dense one"
@@ -293,8 +323,18 @@ class CompiledRun:
         return self._time
 
     @property
+    def revealed(self) -> int:
+        """How many tasks have been revealed (ids ``0 .. revealed - 1``; all of a batch's)."""
+        return int(self._p[self._k.P_REVEALED])
+
+    @property
+    def disruptions(self):
+        """The replication's breakdowns and delays (``Simulation.disruptions``)."""
+        return self._base.disruptions
+
+    @property
     def done(self) -> bool:
-        """The replication ended (every task delivered, or truncated)."""
+        """The replication ended (every task delivered, the horizon, or truncated)."""
         return bool(self._p[self._k.P_DONE])
 
     @property
@@ -360,10 +400,13 @@ class CompiledRun:
         amr = self.requesting_amr
         if amr is None:
             raise RuntimeError("no dispatch request is pending")
-        if type(decision) is int and 0 <= decision < len(self.assigned) and self.assigned[decision] < 0:
+        limit = self.config.max_visible
+        if (type(decision) is int and 0 <= decision < int(self._p[self._k.P_REVEALED])
+                and self.assigned[decision] < 0 and limit is None):
             task, waypoints = decision, None  # the common case, checked without building a message
         else:
-            task, waypoints = validate_decision(decision, self.assigned, self.map, f"t={self.time}, amr_{amr}")
+            task, waypoints = validate_decision(decision, self.assigned[: self.revealed], self.map,
+                                                f"t={self.time}, amr_{amr}", limit)
         cells = None
         if waypoints:
             table, here = self.route_table, int(self._state.a[self._k.CELL, amr])
@@ -387,14 +430,7 @@ class CompiledRun:
     def _assign_route(self, amr: int, task: int, cells: np.ndarray) -> None:
         """The kernel's ``_assign`` for a route given as cells (never empty: an empty one is the shortest route)."""
         state, k = self._state, self._k
-        p, queue = state.p, state.queue
-        length = int(p[k.P_QUEUE_LEN])
-        queue[: length - 1] = queue[1:length]
-        p[k.P_QUEUE_LEN] = length - 1
-        state.assigned[task] = amr
-        p[k.P_UNASSIGNED] -= 1
-        state.a[k.TASK, amr] = task
-        state.a[k.STATE, amr] = int(AmrState.TO_PICKUP)
+        k.take_task(task, self._time, state.a, state.p, state.queue, state.assigned, state.dispatch)
         state.set_route(amr, cells)
 
     # ----------------------------------------------------------------- the full simulation, on demand
@@ -445,8 +481,10 @@ class StdContinuations:
     def _take(self, sim: Simulation) -> None:
         kernel = compiled_kernel()
         self._state = kernel_state(sim, kernel)
+        self._state.forget_future()
         self._state.p[kernel.P_STATUS] = kernel.STATUS_REQUEST
-        self._assigned = sim.assigned.copy()
+        self._assigned = sim.assigned[: sim.revealed].copy()
+        self._max_visible = sim.config.max_visible
 
     @classmethod
     def of(cls, sim: Simulation) -> StdContinuations | None:
@@ -471,7 +509,7 @@ class StdContinuations:
             InvalidDecision: ``task`` is not an unassigned task id.
             ValueError: ``delays`` is not one non-negative integer per AMR.
         """
-        task = _unassigned_task(task, self._assigned)
+        task = _unassigned_task(task, self._assigned, self._max_visible)
         state = self._state.copy()
         if delays is not None:
             delays = np.asarray(delays)

@@ -13,7 +13,8 @@ import sys
 
 import numpy as np
 
-from warehouse_marl.core.config import CONTACT_MODES
+from warehouse_marl.core.config import CONTACT_MODES, SimConfig
+from warehouse_marl.core.measures import lifelong_measures
 from warehouse_marl.core.request import PENDING
 from warehouse_marl.core.routing import RouteTable
 from warehouse_marl.core.types import AmrState, Metrics, TaskSet, frozen, replication_metrics
@@ -71,15 +72,20 @@ class KernelState:
     :attr:`Simulation.events` holds them.
     """
 
-    __slots__ = ("_args", "a", "assigned", "close", "delivery", "events", "kernel", "p", "queue", "routes")
+    __slots__ = ("_args", "a", "assigned", "close", "config", "delivery", "dispatch", "events", "incidents",
+                 "kernel", "lost_steps", "p", "queue", "release", "routes")
 
-    def __init__(self, kernel, p, radius2, a, routes, queue, close, assigned, delivery, tasks: TaskSet,
-                 table: RouteTable):
+    _MUTABLE = ("p", "a", "routes", "queue", "close", "assigned", "delivery", "dispatch", "release")
+
+    def __init__(self, kernel, p, radius2, a, routes, queue, close, assigned, delivery, dispatch, release,
+                 incidents, tasks: TaskSet, table: RouteTable, config: SimConfig, lost_steps: int):
         self.kernel, self.p, self.a, self.routes = kernel, p, a, routes
         self.queue, self.close, self.assigned, self.delivery = queue, close, assigned, delivery
+        self.dispatch, self.release, self.incidents = dispatch, release, incidents
+        self.config, self.lost_steps = config, lost_steps
         self.events: list[tuple[int, int, int, str]] = []
-        self._args = (p, radius2, a, routes, queue, close, assigned, delivery, tasks.pickup_cells,
-                      tasks.dropoff_cells, table.target_index, table.packed_directions(), table.target_dist)
+        self._args = (radius2, tasks.pickup_cells, tasks.dropoff_cells, table.target_index,
+                      table.packed_directions(), table.target_dist)
 
     def __getstate__(self) -> dict:
         """Pickle without the kernel module (a module does not pickle); :meth:`__setstate__` imports it again."""
@@ -98,33 +104,52 @@ class KernelState:
         """How the last run ended: the kernel's ``STATUS_*``."""
         return int(self.p[self.kernel.P_STATUS])
 
+    @property
+    def revealed(self) -> int:
+        """How many tasks are revealed (ids ``0 .. revealed - 1``)."""
+        return int(self.p[self.kernel.P_REVEALED])
+
     def copy(self) -> KernelState:
-        """An independent copy: the mutable arrays copied, the read-only ones (tasks, route table) shared, no events."""
+        """An independent copy: the mutable arrays copied, the read-only ones (tasks, route table, incidents)
+        shared, no events."""
         twin = object.__new__(KernelState)
-        twin.kernel, twin.events = self.kernel, []
-        for name in ("p", "a", "routes", "queue", "close", "assigned", "delivery"):
+        twin.kernel, twin.events, twin._args = self.kernel, [], self._args
+        twin.incidents, twin.config, twin.lost_steps = self.incidents, self.config, self.lost_steps
+        for name in self._MUTABLE:
             setattr(twin, name, getattr(self, name).copy())
-        twin._args = (twin.p, self._args[1], twin.a, twin.routes, twin.queue, twin.close, twin.assigned,
-                      twin.delivery, *self._args[8:])
         return twin
 
     def metrics(self) -> Metrics:
         """The replication's metrics from the arrays (final once the kernel's run ended)."""
-        k, p, a = self.kernel, self.p, self.a
+        k, p, a, config = self.kernel, self.p, self.a, self.config
+        lifelong = None
+        if config.lifelong:
+            lifelong = lifelong_measures(config, self.release, self.dispatch, self.delivery,
+                                         int(p[k.P_REVEALED]), self.lost_steps)
         return replication_metrics(self.delivery, int(p[k.P_DELIVERED]), int(p[k.P_SUBSTEP] // p[k.P_SPEED]),
                                    a[k.MOVED].tolist(), a[k.HELD].tolist(), a[k.PARKED].tolist(), p[k.P_TRAFFIC],
-                                   p[k.P_CONTACTS], p[k.P_TRUNCATED])
+                                   p[k.P_CONTACTS], p[k.P_TRUNCATED], idle_before=a[k.IDLE_BEFORE].tolist(),
+                                   release=self.release if config.lifelong else None, lifelong=lifelong)
 
     def run(self, task: int, stop: bool = False) -> None:
         """Dispatch ``task`` to the pending request (-1: none), then run to the end, or to the next request
         (``stop``)."""
         k = self.kernel
         self.p[k.P_STOP] = stop
-        events, num = k.run(*self._args, task)
+        radius2, pickups, dropoffs, index, dirs, dist = self._args
+        events, num = k.run(self.p, radius2, self.a, self.routes, self.queue, self.close, self.assigned,
+                            self.delivery, self.dispatch, self.release, self.incidents, pickups, dropoffs, index,
+                            dirs, dist, task)
         if num:
             modes = k.MODES
             self.events.extend([(u, i, j, modes[c]) for u, i, j, c in events[:num].tolist()])
 
+    def forget_future(self) -> None:
+        """Know no task not yet revealed and no incident not yet started (what a fork knows)."""
+        k = self.kernel
+        self.p[k.P_TOTAL] = self.p[k.P_REVEALED]
+        self.p[k.P_NUM_INCIDENTS] = self.p[k.P_NEXT_INCIDENT] = 0
+        self.lost_steps = 0
 
     def set_route(self, amr: int, cells: np.ndarray) -> None:
         """Start ``amr`` on a route of flat ``cells`` (a policy's waypoints), growing the route array if needed."""
@@ -133,17 +158,23 @@ class KernelState:
             wider = np.zeros((self.routes.shape[0], length), np.int64)
             wider[:, : self.routes.shape[1]] = self.routes
             self.routes = wider
-            self._args = (*self._args[:3], wider, *self._args[4:])
         self.routes[amr, :length] = cells
         self.a[k.LENGTH, amr] = length
         self.a[k.IDX, amr] = 0
         self.a[k.NEW_ROUTE, amr] = 1
 
 
+def _incident_rows(disruptions) -> np.ndarray:
+    """A :class:`~warehouse_marl.core.streams.Disruptions` schedule as the kernel's ``(INCIDENT_ROWS, K)`` rows."""
+    return np.array([disruptions.start, disruptions.amr, disruptions.end, disruptions.breakdown],
+                    dtype=np.int64).reshape(4, len(disruptions))
+
+
 def kernel_state(sim, kernel) -> KernelState:
     """The state of ``sim`` (a :class:`~warehouse_marl.core.sim.Simulation`) as the compiled kernel's arrays.
 
-    Copies: running them changes nothing in ``sim``.
+    Copies: running them changes nothing in ``sim``. It knows what ``sim`` knows (a fork: no future arrival or
+    incident).
     """
     n, table, rules, config = sim._n, sim.route_table, sim.config.traffic, sim.config
     lengths = [len(r) for r in sim._rows]
@@ -153,20 +184,30 @@ def kernel_state(sim, kernel) -> KernelState:
         if lengths[i]:
             routes[i, : lengths[i]] = sim.route[i]
     a = np.array([sim._cells, sim.state, sim.task_of, sim.route_idx, sim.handling_until, sim.hold_until,
-                  sim.parked_at, sim._moved, sim._held_steps, lengths, [0] * n], dtype=np.int64)
+                  sim.parked_at, sim._moved, sim._held_steps, lengths, [0] * n, sim._idle_before, sim.broken_until,
+                  sim._resume], dtype=np.int64)
     queue = np.zeros(n, np.int64)
     queue[: len(sim._queue)] = sim._queue
     close = np.zeros((n, n), dtype=np.bool_)
     for i, j in sim._contact:
         close[i, j] = True
     codes = _MODE_CODES
+    disruptions = sim._disruptions
+    revealed = sim._revealed
+    assigned = sim.assigned.copy()
+    unassigned = np.flatnonzero(assigned[:revealed] < 0)
+    first_open = int(unassigned[0]) if len(unassigned) else revealed
     p = np.array([sim.substep, sim._boundary_done, sim._speed, config.load_steps, config.unload_steps,
                   config.max_steps, rules.hold_steps, rules.holders == "all", codes[rules.handling_contacts],
                   codes[rules.parked_contacts], rules.event_unit == "amr", sim._width, sim.traffic,
-                  sim.contacts, sim.num_delivered, sim._num_unassigned, len(sim._queue), 0, 0, 0, 0],
-                 dtype=np.int64)
-    return KernelState(kernel, p, float(sim._radius2), a, routes, queue, close, sim.assigned.copy(),
-                       sim.delivery_time.copy(), sim.tasks, table)
+                  sim.contacts, sim.num_delivered, sim._num_unassigned, len(sim._queue), 0, 0, 0, 0,
+                  revealed, sim._total, sim._pool, -1 if config.horizon is None else config.horizon,
+                  -1 if config.max_visible is None else config.max_visible, first_open, sim._next_incident,
+                  len(disruptions), config.on_breakdown == "release"], dtype=np.int64)
+    lost = disruptions.lost_steps(config.warmup, config.horizon) if config.lifelong and len(disruptions) else 0
+    return KernelState(kernel, p, float(sim._radius2), a, routes, queue, close, assigned,
+                       sim.delivery_time.copy(), sim.dispatch_time.copy(), sim.release.copy(),
+                       _incident_rows(disruptions), sim.tasks, table, config, lost)
 
 
 def load_kernel_state(sim, state: KernelState) -> None:
@@ -176,8 +217,9 @@ def load_kernel_state(sim, state: KernelState) -> None:
     """
     k, a, p, routes, n = state.kernel, state.a, state.p, state.routes, sim._n
     (sim._cells, states, sim.task_of, sim.route_idx, sim.handling_until, sim.hold_until, sim.parked_at,
-     sim._moved, sim._held_steps, lengths, new_route) = a.tolist()
+     sim._moved, sim._held_steps, lengths, new_route, sim._idle_before, sim.broken_until, resume) = a.tolist()
     sim.state = [_STATES[s] for s in states]
+    sim._resume = [_STATES[s] for s in resume]
     width = sim._width
     for i in range(n):
         if new_route[i]:
@@ -186,13 +228,14 @@ def load_kernel_state(sim, state: KernelState) -> None:
             sim.route[i], sim._rows[i], sim._cols[i] = cells, rows.tolist(), cols.tolist()
             sim._route_rc[i] = None
     sim.assigned, sim.delivery_time = state.assigned.copy(), state.delivery.copy()
+    sim.dispatch_time, sim.release = state.dispatch.copy(), state.release.copy()
     rows_i, cols_j = np.nonzero(state.close)
     sim._contact = set(zip(rows_i.tolist(), cols_j.tolist()))
     sim.events.extend(state.events)
     (sim.substep, sim._boundary_done, sim.traffic, sim.contacts, sim.num_delivered, sim._num_unassigned,
-     queue_len, truncated, done) = (int(p[s]) for s in (k.P_SUBSTEP, k.P_BOUNDARY_DONE, k.P_TRAFFIC,
-                                                         k.P_CONTACTS, k.P_DELIVERED, k.P_UNASSIGNED,
-                                                         k.P_QUEUE_LEN, k.P_TRUNCATED, k.P_DONE))
+     queue_len, truncated, done, sim._revealed, sim._next_incident) = (int(p[s]) for s in (
+        k.P_SUBSTEP, k.P_BOUNDARY_DONE, k.P_TRAFFIC, k.P_CONTACTS, k.P_DELIVERED, k.P_UNASSIGNED, k.P_QUEUE_LEN,
+        k.P_TRUNCATED, k.P_DONE, k.P_REVEALED, k.P_NEXT_INCIDENT))
     sim.truncated, sim.done = bool(truncated), bool(done)
     sim._queue = state.queue[:queue_len].tolist()
     sim._request = PENDING if p[k.P_STATUS] == k.STATUS_REQUEST else None

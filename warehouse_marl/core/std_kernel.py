@@ -9,10 +9,12 @@ simulator then runs on its Python engine, with the same results.
 dispatch request (``P_STOP``: the envs' compiled replication, :class:`warehouse_marl.core.compiled.CompiledRun`),
 after dispatching a given task to the pending request, as one compiled loop over motion sub-steps. The rules are
 those of :mod:`warehouse_marl.core.sim` (and of ``tests/reference/sim.py``, the plain reference): boundaries
-(arrivals, handling completions, STD dispatches in queue order, parking), then, sub-step by sub-step, every
+(incidents ending and starting, arrivals at goals, handling completions, tasks revealed, then the end, parking or
+STD dispatches in queue order among the visible tasks), then, sub-step by sub-step, every
 travelling AMR that is not held and has route left moves one cell and the pairs ``i < j`` with a mover are
 checked for new contacts, in pair order, each applied at once by its mode (hold, count, ignore). Spans in which
-nothing can happen are jumped over: while no AMR can move, to the next boundary at which something changes;
+nothing can happen are jumped over: while no AMR can move, to the next boundary at which something changes (an
+arrival, an incident's start or end, a handling's or a hold's end, the horizon);
 while no pair with a mover can come within the radius (:func:`_safe_span`), the AMRs move that many cells at
 once. Routes follow the route table's next hops packed as 2-bit moves (``RouteTable.packed_directions``): the
 kernel runs only on a dense table.
@@ -32,21 +34,30 @@ from warehouse_marl.core.config import CONTACT_MODES
 from warehouse_marl.core.types import AmrState
 
 # Rows of the per-AMR state array (int64, (AMR_ROWS, n)).
-CELL, STATE, TASK, IDX, HANDLE, HOLD, PARKED, MOVED, HELD, LENGTH, NEW_ROUTE = range(11)
-AMR_ROWS = 11
-# Slots of the scalar array (int64): inputs, and outputs written back.
+(CELL, STATE, TASK, IDX, HANDLE, HOLD, PARKED, MOVED, HELD, LENGTH, NEW_ROUTE, IDLE_BEFORE, BROKEN_UNTIL,
+ RESUME) = range(14)
+AMR_ROWS = 14
+# Slots of the scalar array (int64): inputs, and outputs written back. The lifelong ones: P_REVEALED tasks known
+# (ids below it), of P_TOTAL the replication can reveal; P_POOL: a delivery reveals the next task; P_HORIZON (-1:
+# a batch) and P_MAX_VISIBLE (-1: all); P_FIRST_OPEN: no task below it is unassigned (STD's scan starts there);
+# P_NEXT_INCIDENT of P_NUM_INCIDENTS in the incident schedule; P_RELEASE: on_breakdown="release".
 (P_SUBSTEP, P_BOUNDARY_DONE, P_SPEED, P_LOAD, P_UNLOAD, P_MAX_STEPS, P_HOLD_STEPS, P_HOLDERS_ALL, P_HANDLING_MODE,
  P_PARKED_MODE, P_UNIT_AMR, P_WIDTH, P_TRAFFIC, P_CONTACTS, P_DELIVERED, P_UNASSIGNED, P_QUEUE_LEN, P_DONE,
- P_TRUNCATED, P_STATUS, P_STOP) = range(21)
-NUM_PARAMS = 21
+ P_TRUNCATED, P_STATUS, P_STOP, P_REVEALED, P_TOTAL, P_POOL, P_HORIZON, P_MAX_VISIBLE, P_FIRST_OPEN,
+ P_NEXT_INCIDENT, P_NUM_INCIDENTS, P_RELEASE) = range(30)
+NUM_PARAMS = 30
+# Rows of the incident schedule (int64, (INCIDENT_ROWS, K)), sorted by start then AMR (``streams.Disruptions``).
+I_START, I_AMR, I_END, I_BREAKDOWN = range(4)
+INCIDENT_ROWS = 4
 MODES = CONTACT_MODES  # contact mode codes: their index
 STATUS_DONE = 0  # the replication ended (delivered or truncated)
 STATUS_FALLBACK = 1  # a goal outside the dense table, or unreachable: the caller runs the Python path instead
 STATUS_REQUEST = 2  # stopped at a dispatch request (``P_STOP``): ``queue[0]`` asks, at boundary ``P_SUBSTEP / speed``
 
 # AmrState values, as module constants (numba compiles globals in as constants)
-_IDLE, _TO_PICKUP, _LOADING, _CARRYING, _UNLOADING, _PARKED = (int(s) for s in (
-    AmrState.IDLE, AmrState.TO_PICKUP, AmrState.LOADING, AmrState.CARRYING, AmrState.UNLOADING, AmrState.PARKED))
+_IDLE, _TO_PICKUP, _LOADING, _CARRYING, _UNLOADING, _PARKED, _BROKEN = (int(s) for s in (
+    AmrState.IDLE, AmrState.TO_PICKUP, AmrState.LOADING, AmrState.CARRYING, AmrState.UNLOADING, AmrState.PARKED,
+    AmrState.BROKEN))
 
 
 COMPILE_NOTICE = ("warehouse_marl: compiling the simulator's kernel with numba (once after an install or an upgrade, "
@@ -98,8 +109,11 @@ def _route_to(amr, goal, a, p, routes, target_index, target_dirs, target_dist):
 
 
 @numba.njit(cache=True)
-def _handle(amr, t, start, a, p, queue, delivery, dropoff_cells, routes, target_index, target_dirs, target_dist):
-    """Start (``start``) or finish handling at boundary ``t``, chaining zero-length handling; False: fall back."""
+def _handle(amr, t, start, a, p, queue, delivery, release, dropoff_cells, routes, target_index, target_dirs,
+            target_dist):
+    """Start (``start``) or finish handling at boundary ``t``, chaining zero-length handling; False: fall back.
+
+    A delivery in a pool replication reveals the pool's next task, released now."""
     while True:
         if start:
             if a[STATE, amr] == _TO_PICKUP:
@@ -125,6 +139,10 @@ def _handle(amr, t, start, a, p, queue, delivery, dropoff_cells, routes, target_
             a[STATE, amr] = _IDLE
             queue[p[P_QUEUE_LEN]] = amr
             p[P_QUEUE_LEN] += 1
+            if p[P_POOL] == 1 and p[P_REVEALED] < p[P_TOTAL]:
+                release[p[P_REVEALED]] = t
+                p[P_REVEALED] += 1
+                p[P_UNASSIGNED] += 1
             return True
 
 
@@ -133,7 +151,7 @@ def _mode(a, i, j, p):
     si, sj = a[STATE, i], a[STATE, j]
     if si == _LOADING or si == _UNLOADING or sj == _LOADING or sj == _UNLOADING:
         return p[P_HANDLING_MODE]
-    if si == _PARKED or sj == _PARKED:
+    if si == _PARKED or sj == _PARKED or si == _BROKEN or sj == _BROKEN:
         return p[P_PARKED_MODE]
     return 0
 
@@ -207,14 +225,28 @@ def _jump(a, routes, steps):
 
 
 @numba.njit(cache=True)
-def std_choice(amr, a, assigned, pickup_cells, target_index, target_dist):
-    """STD's task for ``amr``: the unassigned task whose pickup is the fewest steps away, ties to the lowest id.
+def first_open(p, assigned):
+    """The lowest unassigned task id among the revealed (``P_REVEALED`` if none), kept in ``P_FIRST_OPEN``."""
+    k = p[P_FIRST_OPEN]
+    revealed = p[P_REVEALED]
+    while k < revealed and assigned[k] >= 0:
+        k += 1
+    p[P_FIRST_OPEN] = k
+    return k
 
-    -1 if a pickup is not in the dense table or the nearest is unreachable (the caller falls back).
+
+@numba.njit(cache=True)
+def std_choice(amr, p, a, assigned, pickup_cells, target_index, target_dist):
+    """STD's task for ``amr``: the visible task whose pickup is the fewest steps away, ties to the lowest id.
+
+    The visible tasks are the oldest ``P_MAX_VISIBLE`` revealed unassigned ones (all, if -1); the scan starts at
+    the first unassigned one and stops after the last visible one. -1 if a pickup is not in the dense table or
+    the nearest is unreachable (the caller falls back).
     """
     best, best_dist = -1, 0
     here = a[CELL, amr]
-    for k in range(assigned.shape[0]):
+    left = p[P_MAX_VISIBLE]
+    for k in range(first_open(p, assigned), p[P_REVEALED]):
         if assigned[k] < 0:
             row = target_index[pickup_cells[k]]
             if row < 0:
@@ -222,45 +254,109 @@ def std_choice(amr, a, assigned, pickup_cells, target_index, target_dist):
             d = target_dist[row, here]
             if best < 0 or d < best_dist:
                 best, best_dist = k, d
+            left -= 1
+            if left == 0:
+                break
     return best if best_dist >= 0 else -1
 
 
 @numba.njit(cache=True)
-def _assign(task, t, a, p, routes, queue, assigned, delivery, pickup_cells, dropoff_cells, target_index, target_dirs,
-            target_dist):
-    """Dispatch ``task`` to the first queued AMR at boundary ``t`` (``Simulation._dispatch``); False: fall back."""
+def take_task(task, t, a, p, queue, assigned, dispatch):
+    """The bookkeeping of a dispatch of ``task`` to the first queued AMR at boundary ``t``, before its route: the
+    AMR leaves the queue (a parked one's idle spell ends), the task is assigned now; returns the AMR."""
     amr = queue[0]
     for q in range(1, p[P_QUEUE_LEN]):
         queue[q - 1] = queue[q]
     p[P_QUEUE_LEN] -= 1
     assigned[task] = amr
+    dispatch[task] = t
     p[P_UNASSIGNED] -= 1
+    if a[PARKED, amr] >= 0:
+        a[IDLE_BEFORE, amr] += t - a[PARKED, amr]
+        a[PARKED, amr] = -1
     a[TASK, amr] = task
     a[STATE, amr] = _TO_PICKUP
+    return amr
+
+
+@numba.njit(cache=True)
+def _assign(task, t, a, p, routes, queue, assigned, delivery, dispatch, release, pickup_cells, dropoff_cells,
+            target_index, target_dirs, target_dist):
+    """Dispatch ``task`` to the first queued AMR at boundary ``t`` (``Simulation._dispatch``); False: fall back."""
+    amr = take_task(task, t, a, p, queue, assigned, dispatch)
     if not _route_to(amr, pickup_cells[task], a, p, routes, target_index, target_dirs, target_dist):
         return False
     if a[LENGTH, amr] == 0:
-        return _handle(amr, t, True, a, p, queue, delivery, dropoff_cells, routes, target_index, target_dirs,
-                       target_dist)
+        return _handle(amr, t, True, a, p, queue, delivery, release, dropoff_cells, routes, target_index,
+                       target_dirs, target_dist)
     return True
 
 
 @numba.njit(cache=True)
-def run_std(p, radius2, a, routes, queue, close, assigned, delivery, pickup_cells, dropoff_cells, target_index,
-            target_dirs, target_dist):
-    """:func:`run` with no task to dispatch first: STD's replication to its end, or to the next request (``P_STOP``)."""
-    return run(p, radius2, a, routes, queue, close, assigned, delivery, pickup_cells, dropoff_cells, target_index,
-               target_dirs, target_dist, -1)
+def _incidents(t, a, p, queue, assigned, dispatch, incidents):
+    """At boundary ``t`` (``Simulation._incidents``): stopped AMRs whose incident ends go back to what they did (an
+    idle one queues again); the incidents starting now stop their AMRs where they are. A stopped idle or parked
+    AMR leaves the queue; a handling one finishes that much later; one on its way to a pickup under
+    on_breakdown="release" hands its task back."""
+    n = a.shape[1]
+    for i in range(n):
+        if a[STATE, i] == _BROKEN and a[BROKEN_UNTIL, i] <= t:
+            a[STATE, i] = a[RESUME, i]
+            if a[STATE, i] == _IDLE:
+                queue[p[P_QUEUE_LEN]] = i
+                p[P_QUEUE_LEN] += 1
+    while p[P_NEXT_INCIDENT] < p[P_NUM_INCIDENTS] and incidents[I_START, p[P_NEXT_INCIDENT]] <= t:
+        k = p[P_NEXT_INCIDENT]
+        p[P_NEXT_INCIDENT] += 1
+        i = incidents[I_AMR, k]
+        end = incidents[I_END, k]
+        resume = a[STATE, i]
+        if resume == _IDLE or resume == _PARKED:
+            length = p[P_QUEUE_LEN]
+            q = 0
+            while queue[q] != i:
+                q += 1
+            for r in range(q + 1, length):
+                queue[r - 1] = queue[r]
+            p[P_QUEUE_LEN] = length - 1
+            if a[PARKED, i] >= 0:
+                a[IDLE_BEFORE, i] += t - a[PARKED, i]
+                a[PARKED, i] = -1
+            resume = _IDLE
+        elif resume == _LOADING or resume == _UNLOADING:
+            a[HANDLE, i] += end - t
+        elif resume == _TO_PICKUP and incidents[I_BREAKDOWN, k] == 1 and p[P_RELEASE] == 1:
+            task = a[TASK, i]
+            assigned[task] = -1
+            dispatch[task] = -1
+            p[P_UNASSIGNED] += 1
+            p[P_FIRST_OPEN] = min(p[P_FIRST_OPEN], task)
+            a[TASK, i] = -1
+            a[LENGTH, i] = 0
+            a[IDX, i] = 0
+            a[NEW_ROUTE, i] = 1
+            resume = _IDLE
+        a[STATE, i] = _BROKEN
+        a[RESUME, i] = resume
+        a[BROKEN_UNTIL, i] = end
 
 
 @numba.njit(cache=True)
-def run(p, radius2, a, routes, queue, close, assigned, delivery, pickup_cells, dropoff_cells, target_index,
-        target_dirs, target_dist, task):
+def run_std(p, radius2, a, routes, queue, close, assigned, delivery, dispatch, release, incidents, pickup_cells,
+            dropoff_cells, target_index, target_dirs, target_dist):
+    """:func:`run` with no task to dispatch first: STD's replication to its end, or to the next request (``P_STOP``)."""
+    return run(p, radius2, a, routes, queue, close, assigned, delivery, dispatch, release, incidents, pickup_cells,
+               dropoff_cells, target_index, target_dirs, target_dist, -1)
+
+
+@numba.njit(cache=True)
+def run(p, radius2, a, routes, queue, close, assigned, delivery, dispatch, release, incidents, pickup_cells,
+        dropoff_cells, target_index, target_dirs, target_dist, task):
     """Dispatch ``task`` (if ``>= 0``) to the pending request, then run on, in place; returns ``(events, num_events)``.
 
     Runs to the replication's end, every request answered by STD; or, with ``p[P_STOP] == 1``, to the next
     request (or the end), which it leaves pending (``P_STATUS`` is then ``STATUS_REQUEST``, and ``queue[0]``
-    the requesting AMR). ``task`` must be an unassigned task (the caller checks).
+    the requesting AMR). ``task`` must be a visible unassigned task (the caller checks).
 
     Args:
         p: ``(NUM_PARAMS,) int64`` scalars (the ``P_*`` slots); the state ones are updated, and ``P_STATUS`` says
@@ -269,9 +365,13 @@ def run(p, radius2, a, routes, queue, close, assigned, delivery, pickup_cells, d
         radius2: The contact radius squared (float).
         a: ``(AMR_ROWS, n) int64`` per-AMR state (the row constants).
         routes: ``(n, capacity) int64`` each AMR's route cells (the ``LENGTH`` first), walked from ``IDX``.
-        queue: ``(n,) int64`` the AMRs asking, in order (``P_QUEUE_LEN`` of them).
+        queue: ``(n,) int64`` the AMRs asking, in order (``P_QUEUE_LEN`` of them; parked ones stay in it).
         close: ``(n, n) bool`` pairs ``i < j`` closer than the radius now.
-        assigned, delivery: per task, the AMR it went to (-1: none) and its delivery time (-1: none).
+        assigned, delivery, dispatch: per task, the AMR it went to (-1: none), its delivery and dispatch time
+            (-1: none).
+        release: per task, the boundary at which it is revealed (-1: by a delivery, in a pool; written then).
+        incidents: ``(INCIDENT_ROWS, K) int64`` the breakdowns and delays (the ``I_*`` rows), the first
+            ``P_NUM_INCIDENTS`` of them in force.
         pickup_cells, dropoff_cells: per task, flat cells.
         target_index, target_dist: the dense route table's (``RouteTable``) arrays; target_dirs: its
             ``packed_directions()``.
@@ -282,39 +382,45 @@ def run(p, radius2, a, routes, queue, close, assigned, delivery, pickup_cells, d
         ``(sub-step, i, j, mode code)`` in order.
     """
     n = a.shape[1]
-    m = assigned.shape[0]
     speed = p[P_SPEED]
     width = p[P_WIDTH]
     max_steps = p[P_MAX_STEPS]
+    end_step = max_steps if p[P_HORIZON] < 0 else p[P_HORIZON]  # the last boundary (the cap, or the horizon)
     events = np.empty((64, 4), np.int64)
     num_events = 0
     moved = np.zeros(n, np.bool_)
     steps = np.zeros(n, np.int64)
     u = p[P_SUBSTEP]
-    if task >= 0:
-        if not _assign(task, u // speed, a, p, routes, queue, assigned, delivery, pickup_cells, dropoff_cells,
-                       target_index, target_dirs, target_dist):
-            p[P_STATUS] = STATUS_FALLBACK
-            return events, num_events
+    if task >= 0 and not _assign(task, u // speed, a, p, routes, queue, assigned, delivery, dispatch, release,
+                                 pickup_cells, dropoff_cells, target_index, target_dirs, target_dist):
+        p[P_STATUS] = STATUS_FALLBACK
+        return events, num_events
     while True:
         t = u // speed
         if u - t * speed == 0:
             if p[P_BOUNDARY_DONE] < t:
                 p[P_BOUNDARY_DONE] = t
+                if p[P_NEXT_INCIDENT] < p[P_NUM_INCIDENTS]:
+                    _incidents(t, a, p, queue, assigned, dispatch, incidents)
+                else:
+                    for i in range(n):
+                        if a[STATE, i] == _BROKEN:
+                            _incidents(t, a, p, queue, assigned, dispatch, incidents)
+                            break
                 for i in range(n):
                     s = a[STATE, i]
-                    if (s == _TO_PICKUP or s == _CARRYING) and a[IDX, i] == a[LENGTH, i]:
-                        if not _handle(i, t, True, a, p, queue, delivery, dropoff_cells, routes, target_index,
-                                       target_dirs, target_dist):
-                            p[P_STATUS] = STATUS_FALLBACK
-                            return events, num_events
+                    if ((s == _TO_PICKUP or s == _CARRYING) and a[IDX, i] == a[LENGTH, i]
+                            and not _handle(i, t, True, a, p, queue, delivery, release, dropoff_cells, routes,
+                                            target_index, target_dirs, target_dist)):
+                        p[P_STATUS] = STATUS_FALLBACK
+                        return events, num_events
                 for i in range(n):
                     s = a[STATE, i]
-                    if (s == _LOADING or s == _UNLOADING) and a[HANDLE, i] == t:
-                        if not _handle(i, t, False, a, p, queue, delivery, dropoff_cells, routes, target_index,
-                                       target_dirs, target_dist):
-                            p[P_STATUS] = STATUS_FALLBACK
-                            return events, num_events
+                    if ((s == _LOADING or s == _UNLOADING) and a[HANDLE, i] == t
+                            and not _handle(i, t, False, a, p, queue, delivery, release, dropoff_cells, routes,
+                                            target_index, target_dirs, target_dist)):
+                        p[P_STATUS] = STATUS_FALLBACK
+                        return events, num_events
                 if t == 0:
                     q = 0
                     for i in range(n):
@@ -322,13 +428,23 @@ def run(p, radius2, a, routes, queue, close, assigned, delivery, pickup_cells, d
                             queue[q] = i
                             q += 1
                     p[P_QUEUE_LEN] = q
+                k = p[P_REVEALED]  # arrivals now (a pool's come with its deliveries)
+                while k < p[P_TOTAL] and 0 <= release[k] <= t:
+                    k += 1
+                p[P_UNASSIGNED] += k - p[P_REVEALED]
+                p[P_REVEALED] = k
             while True:  # serve: the end, parking, or an STD dispatch for the first queued AMR
-                if p[P_DELIVERED] == m:
+                if p[P_DELIVERED] == p[P_TOTAL] and p[P_REVEALED] == p[P_TOTAL]:
                     p[P_DONE] = 1
                     p[P_SUBSTEP] = u
                     p[P_STATUS] = STATUS_DONE
                     return events, num_events
-                if t >= p[P_MAX_STEPS]:
+                if p[P_HORIZON] >= 0 and t >= p[P_HORIZON]:
+                    p[P_DONE] = 1
+                    p[P_SUBSTEP] = u
+                    p[P_STATUS] = STATUS_DONE
+                    return events, num_events
+                if t >= max_steps:
                     p[P_DONE] = 1
                     p[P_TRUNCATED] = 1
                     p[P_SUBSTEP] = u
@@ -336,31 +452,36 @@ def run(p, radius2, a, routes, queue, close, assigned, delivery, pickup_cells, d
                     return events, num_events
                 if p[P_QUEUE_LEN] == 0:
                     break
-                amr = queue[0]
-                if p[P_UNASSIGNED] == 0:
-                    for q in range(1, p[P_QUEUE_LEN]):
-                        queue[q - 1] = queue[q]
-                    p[P_QUEUE_LEN] -= 1
-                    a[STATE, amr] = _PARKED
-                    a[PARKED, amr] = t
-                    continue
+                if p[P_UNASSIGNED] == 0:  # every queued AMR parks (and stays queued: it asks again on an arrival)
+                    for q in range(p[P_QUEUE_LEN]):
+                        amr = queue[q]
+                        if a[STATE, amr] == _IDLE:
+                            a[STATE, amr] = _PARKED
+                            a[PARKED, amr] = t
+                    break
                 if p[P_STOP] == 1:
                     p[P_SUBSTEP] = u
                     p[P_STATUS] = STATUS_REQUEST
                     return events, num_events
-                best = std_choice(amr, a, assigned, pickup_cells, target_index, target_dist)
-                if best < 0 or not _assign(best, t, a, p, routes, queue, assigned, delivery, pickup_cells,
-                                           dropoff_cells, target_index, target_dirs, target_dist):
+                best = std_choice(queue[0], p, a, assigned, pickup_cells, target_index, target_dist)
+                if best < 0 or not _assign(best, t, a, p, routes, queue, assigned, delivery, dispatch, release,
+                                           pickup_cells, dropoff_cells, target_index, target_dirs, target_dist):
                     p[P_STATUS] = STATUS_FALLBACK
                     return events, num_events
         # Motion from sub-step u of step t. Nobody can move: a jump to the next boundary at which something
-        # changes (an arrival, the end of a handling or a hold, the cap); nothing happens before it. Else a jump
-        # over as many sub-steps as no pair with a mover can come within the radius in (:func:`_safe_span`), up
-        # to that boundary (the boundaries skipped have nothing to do; nothing changes but the cells). Otherwise
-        # one sub-step, its contacts checked.
+        # changes (an arrival, an incident's start or end, the end of a handling or a hold, the horizon or the
+        # cap); nothing happens before it. Else a jump over as many sub-steps as no pair with a mover can come
+        # within the radius in (:func:`_safe_span`), up to that boundary (the boundaries skipped have nothing to
+        # do; nothing changes but the cells). Otherwise one sub-step, its contacts checked.
         any_moved = False
-        horizon = max_steps
-        reach = max_steps  # the first boundary at which something changes, arrivals of movers included
+        horizon = end_step  # Simulation._next_change: the end, the next arrival, the next incident's start
+        k = p[P_REVEALED]
+        if k < p[P_TOTAL] and 0 <= release[k] < horizon:
+            horizon = release[k]
+        k = p[P_NEXT_INCIDENT]
+        if k < p[P_NUM_INCIDENTS] and incidents[I_START, k] < horizon:
+            horizon = incidents[I_START, k]
+        reach = horizon  # the first boundary at which something changes, arrivals of movers included
         for i in range(n):
             s = a[STATE, i]
             moved[i] = False
@@ -377,6 +498,8 @@ def run(p, radius2, a, routes, queue, close, assigned, delivery, pickup_cells, d
                     continue
             elif s == _LOADING or s == _UNLOADING:
                 change = a[HANDLE, i]
+            elif s == _BROKEN:
+                change = a[BROKEN_UNTIL, i]
             else:
                 continue
             horizon = min(horizon, change)
