@@ -188,36 +188,49 @@ def backend_session(backend):
         yield ray
 
 
-def resolve_scenarios(spec: str) -> list[str]:
+def resolve_scenarios(spec: str, *, lifelong: bool = True) -> list[str]:
     """Scenario ids from a ``--scenario`` value.
 
     Args:
-        spec: Comma-separated names (``S2A4``: its latest version) or ids
-            (``S2A4-v0``), case-insensitive, or ``all``.
+        spec: Comma-separated names (``S2A4``, ``S2A4-P85``: the latest version) or ids (``S2A4-v0``,
+            ``S2A4-P85-v0``), case-insensitive; ``all`` for the paper's scenarios, ``lifelong`` for the lifelong
+            track's.
+        lifelong: Whether the lifelong track's scenarios are accepted (``False`` for the subcommands that work
+            on the paper's batch of tasks: ``bounds``, ``train``, ``train-dispatcher``, ``render``).
 
     Returns:
-        Registered ids, in the given order without repeats; for ``all``, the
-        latest version of every registered scenario name, sorted by id.
+        Registered ids, in the given order without repeats; for ``all`` (``lifelong``), the latest version of
+        every registered scenario name of the paper's (the lifelong) track, sorted by id.
 
     Raises:
-        UsageError: An empty or unknown name; the message lists the valid ones.
+        UsageError: An empty or unknown name (the message lists the valid ones), or a lifelong scenario where
+            ``lifelong`` is false.
     """
     from warehouse_marl.core.scenarios import get_scenario, scenario_ids  # numpy: loaded only when a command runs
 
-    ids = scenario_ids()
+    tracks = {"all": scenario_ids("paper"), "lifelong": scenario_ids("lifelong")}
+    if not lifelong:
+        chosen = resolve_scenarios(spec)
+        refused = [sid for sid in chosen if get_scenario(sid).track == "lifelong"]
+        if refused:
+            raise UsageError(f"{refused[0]} is a lifelong scenario; this subcommand takes the paper's: "
+                             f"{', '.join(tracks['all'])}")
+        return chosen
+    ids = tracks["all"] + tracks["lifelong"]
     latest = {}
     for sid in ids:
         scenario = get_scenario(sid)
         latest[scenario.name.lower()] = get_scenario(scenario.name).id
     by_id = {sid.lower(): sid for sid in ids}
-    valid = ", ".join(sorted({get_scenario(i).name for i in ids}) + ["all"])
+    valid = ", ".join(sorted({get_scenario(i).name for i in tracks["all"]}) + ["all"]
+                      + sorted({get_scenario(i).name for i in tracks["lifelong"]}) + ["lifelong"])
     chosen: list[str] = []
     for token in spec.split(","):
         key = token.strip().lower()
         if not key:
             raise UsageError(f"empty scenario name in --scenario {spec!r}; valid: {valid}")
-        if key == "all":
-            found = sorted(set(latest.values()))
+        if key in tracks:
+            found = sorted({latest[get_scenario(sid).name.lower()] for sid in tracks[key]})
         elif key in by_id:
             found = [by_id[key]]
         elif key in latest:

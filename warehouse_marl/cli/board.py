@@ -20,6 +20,7 @@ from warehouse_marl.cli._common import (
     add_workers,
     backend_from_args,
     backend_session,
+    resolve_scenarios,
 )
 
 
@@ -77,6 +78,15 @@ def _add_submit_parser(sub) -> None:
     add_workers(su, "worker processes for the policy (and for STD), with --backend process; the entry's numbers are "
                 "identical for any K")
     add_backend_arguments(su, "the policy's and STD's replications")
+    su.add_argument(
+        "--scenario",
+        default=None,
+        metavar="NAME[,NAME...]",
+        help="score on these scenarios instead of the leaderboard's S1A2, S2A3, S2A4: with --check any "
+        "scenarios (names as evaluate takes them, 'lifelong' for the lifelong track's); without it, lifelong "
+        "scenarios only, whose entry is written to DIR/lifelong/entries/NAME.json with the lifelong measures "
+        "(not ranked: the leaderboard ranks the paper's track)",
+    )
     su.add_argument("--overwrite", action="store_true", help="replace an existing entry of the same name")
     su.add_argument(
         "--check",
@@ -192,13 +202,29 @@ def _cmd_submit(args: argparse.Namespace) -> int:
     try:
         if args.name is not None:
             submission.validate_name(args.name)
+        scenarios = None
+        if args.scenario is not None:
+            from warehouse_marl.core.scenarios import get_scenario
+
+            scenarios = [get_scenario(sid) for sid in resolve_scenarios(args.scenario)]
         if args.check:
             blocks = submission.check(args.policy_file, args.weights, args.workers, limits, not args.no_progress,
-                                      memory_limit=args.memory_limit, backend=backend)
+                                      scenarios=scenarios, memory_limit=args.memory_limit, backend=backend)
             sys.stdout.write(submission.format_check(blocks))
             return EXIT_OK
         if args.name is None:
             raise UsageError("--name NAME is required (or pass --check for a quick validation that writes nothing)")
+        if scenarios is not None:
+            paper = [s.id for s in scenarios if s.track != "lifelong"]
+            if paper:
+                raise UsageError(f"--scenario {paper[0]}: the leaderboard scores every entry on S1A2, S2A3 and S2A4; "
+                                 "leave --scenario out, or pass --check, or name lifelong scenarios only")
+            entry, written = submission.submit_lifelong(
+                args.policy_file, args.name, scenarios, args.weights, args.leaderboard_dir, args.workers,
+                args.overwrite, limits, not args.no_progress, memory_limit=args.memory_limit, backend=backend,
+            )
+            _print_lifelong_entry(entry, written)
+            return EXIT_OK
         result = submission.submit(
             args.policy_file, args.name, args.weights, args.leaderboard_dir, args.workers, args.overwrite, limits,
             not args.no_progress, memory_limit=args.memory_limit, backend=backend,
@@ -229,6 +255,16 @@ def _cmd_submit(args: argparse.Namespace) -> int:
     )
     print("Wrote " + ", ".join(str(p) for p in result.written) + ".")
     return EXIT_OK
+
+
+def _print_lifelong_entry(entry: dict, written: Path) -> None:
+    """What ``submit --scenario`` on lifelong scenarios prints: each scenario's primary measure, the policy's mean
+    against STD's, and the file written."""
+    for sid, block in entry["scenarios"].items():
+        primary = block["primary"]
+        print(f"Scored {entry['name']!r} on {sid} ({entry['replications']} {entry['seed_set']} replications): "
+              f"{primary} {block['metrics'][primary]['mean']:.2f} (STD {block['vs_std'][primary]['std_mean']:.2f}).")
+    print(f"Wrote {written} (the lifelong track is not ranked on the leaderboard yet).")
 
 
 def _cmd_leaderboard(args: argparse.Namespace) -> int:

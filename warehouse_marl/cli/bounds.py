@@ -61,7 +61,7 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
     from warehouse_marl.evaluation.bounds import bounds_path, compute_bounds, write_bounds
 
     backend = backend_from_args(args)
-    scenarios = [get_scenario(sid) for sid in resolve_scenarios(args.scenario)]
+    scenarios = [get_scenario(sid) for sid in resolve_scenarios(args.scenario, lifelong=False)]
     try:
         seeds = {s.id: seeds_for(s.id, args.seed_set, args.replications) for s in scenarios}
         for scenario in scenarios:

@@ -83,7 +83,7 @@ def _cmd_train_dispatcher(args: argparse.Namespace) -> int:
     from warehouse_marl.rl.distill import train_dispatcher
     from warehouse_marl.rl.distill_config import DistillConfig
 
-    scenarios = resolve_scenarios(args.scenario)
+    scenarios = resolve_scenarios(args.scenario, lifelong=False)
     samples = args.teacher_samples if args.teacher_samples is not None else (8 if args.teacher_jitter else 1)
     try:
         config = DistillConfig(scenarios=tuple(scenarios), rounds=args.rounds, seeds_per_round=args.seeds_per_round,

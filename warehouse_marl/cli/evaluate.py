@@ -43,7 +43,10 @@ def add_parsers(sub) -> None:
         metavar="NAME[,NAME...]",
         help=(
             "scenario(s) to evaluate: S1A2, S2A3, S2A4 (latest version) or a versioned id such as S2A4-v0, "
-            "case-insensitive, comma-separated; 'all' for every registered scenario (default: all)"
+            "case-insensitive, comma-separated; 'all' for the paper's scenarios (default: all); the lifelong "
+            "track's by name (S2A4-P85, ...; 'warehouse-marl scenarios --track lifelong' lists them) or "
+            "'lifelong' for all of them: their tables are the lifelong measures (throughput, flow time, wait, "
+            "backlog, utilisation, lost steps)"
         ),
     )
     ev.add_argument(
@@ -81,8 +84,15 @@ def add_parsers(sub) -> None:
     sc = sub.add_parser(
         "scenarios",
         help="list the registered scenarios",
-        description="List the registered scenarios: id, map file, AMRs, tasks, map sha256 prefix, description.",
+        description=(
+            "List the registered benchmark scenarios: id, track (the paper's batch of tasks, or lifelong), map "
+            "file, AMRs, tasks, how tasks arrive, horizon, the primary measure (what a scenario is ranked by), "
+            "map sha256 prefix, seed sets, description."
+        ),
     )
+    sc.add_argument("--track", choices=("paper", "lifelong"), default=None,
+                    help="list only this track's scenarios (default: both)")
+    add_json(sc, "print the scenarios as JSON on stdout (a list of objects, the config in full) instead of a table")
     sc.set_defaults(handler=_cmd_scenarios)
 
 
@@ -127,19 +137,31 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _stream_text(config) -> str:
+    """How a config's tasks arrive, in a few words: ``batch``, ``poisson 0.04876/step``, ``pool 12``, ``trace``."""
+    stream = config.stream
+    if stream.kind == "poisson":
+        return f"poisson {stream.rate:g}/step" if stream.rate is not None else "poisson (piecewise rate)"
+    if stream.kind == "pool":
+        return f"pool {stream.pool_size}"
+    return stream.kind
+
+
 def _cmd_scenarios(args: argparse.Namespace) -> int:
+    # Imported when the subcommand runs, not with the parser: keeps `warehouse-marl --help` fast.
+    import dataclasses
     import hashlib
 
     from warehouse_marl.core.scenarios import get_scenario, scenario_ids
-
-    # Imported when the subcommand runs, not with the parser: keeps `warehouse-marl --help` fast.
     from warehouse_marl.core.seeds import OFFICIAL_SEEDS, scenario_name
     from warehouse_marl.evaluation.text_table import text_table
 
-    header = ["id", "map", "AMRs", "tasks", "map sha256", "seeds", "description"]
-    rows = []
-    for sid in scenario_ids():
+    header = ["id", "track", "map", "AMRs", "tasks", "stream", "horizon", "primary", "map sha256", "seeds",
+              "description"]
+    rows, records = [], []
+    for sid in scenario_ids(args.track) if args.track else scenario_ids("paper") + scenario_ids("lifelong"):
         scenario = get_scenario(sid)
+        config = scenario.config
         path = scenario.resolved_map_path()
         if path.is_file():
             sha = hashlib.sha256(path.read_bytes()).hexdigest()[:12]
@@ -148,7 +170,18 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
         else:
             sha = "(map missing)"
         seeds = "published" if scenario_name(sid) in OFFICIAL_SEEDS else "derived"
-        rows.append([sid, scenario.map_path, str(scenario.config.num_amrs), str(scenario.config.num_tasks), sha, seeds,
-                     scenario.description])
-    print("\n".join(text_table(header, rows, align="l" * len(header))))
+        tasks = str(config.num_tasks) if not config.lifelong else "-"
+        horizon = "-" if config.horizon is None else f"{config.horizon} (warm-up {config.warmup})"
+        rows.append([sid, scenario.track, scenario.map_path, str(config.num_amrs), tasks, _stream_text(config),
+                     horizon, scenario.primary, sha, seeds, scenario.description])
+        records.append({
+            "id": sid, "track": scenario.track, "primary": scenario.primary, "map": scenario.map_path,
+            "map_sha256": scenario.map_sha256, "config_sha256": scenario.config_sha256, "seeds": seeds,
+            "description": scenario.description, "config": dataclasses.asdict(config),
+        })
+    if args.json:
+        json.dump(records, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        print("\n".join(text_table(header, rows, align="l" * len(header))))
     return EXIT_OK

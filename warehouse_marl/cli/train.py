@@ -98,7 +98,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     # torch: imported when the subcommand runs, not with the parser (startup time; torch is an optional extra).
     from warehouse_marl.rl.train import TrainConfig, train
 
-    (scenario,) = resolve_scenarios(args.scenario)[:1] or [None]
+    (scenario,) = resolve_scenarios(args.scenario, lifelong=False)[:1] or [None]
     changes = {"scenario": scenario, "timesteps": args.timesteps, "eval_every": args.eval_every,
                "eval_seeds": args.eval_seeds, "checkpoint_every": args.checkpoint_every, "seed": args.seed,
                "threads": args.threads}

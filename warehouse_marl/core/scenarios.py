@@ -3,6 +3,13 @@
 ``S1A2-v0``, ``S2A3-v0`` and ``S2A4-v0`` are the paper's three (``scenario_ids()``; each marked
 ``paper=True``, :func:`paper_scenario_ids`: the leaderboard's scenarios and the dispatching-agent Gymnasium ids
 are derived from that mark).
+The lifelong scenarios (``lifelong_scenario_ids()``, track ``"lifelong"``: tasks keep arriving until a horizon
+of 5,000 steps, measured after a warm-up of 500; docs/scenarios.md) are benchmark scenarios too, on their own
+track: ``S2A4-P70-v0``, ``S2A4-P85-v0``, ``S2A4-P95-v0`` (S2, 4 AMRs, Poisson arrivals at which STD keeps the fleet
+about 70 / 85 / 95 % busy), ``S1A3-P85-v0``, ``S2A8-P85B-v0`` (breakdowns and delays), ``S2A8-K12-v0`` (a pool
+of 12 tasks), ``W500A50-P85-v0``, ``W500A50-P85B-v0``, ``W500A50-K75-v0``. Whatever means "the benchmark's
+scenarios" without naming a track (``scenario_ids()``, ``--scenario all``, the env ids, the leaderboard) means
+the paper's track.
 ``W500A50-v0`` is an example scenario, not from the paper, for scaling studies
 (``example_scenario_ids()``): a 500 x 500 ft map and 50 AMRs; ``get_scenario``
 finds it too, but the benchmark's seed sets, leaderboard and env tests are the
@@ -20,8 +27,9 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from warehouse_marl.core.config import LIFELONG_DEFAULTS, SimConfig, TrafficRules
+from warehouse_marl.core.config import LIFELONG_DEFAULTS, Disruption, SimConfig, TaskStream, TrafficRules
 from warehouse_marl.core.grid import MapError, WarehouseMap, load_map, map_sha256
+from warehouse_marl.core.measures import primary_measure
 from warehouse_marl.core.replication import run_policy
 from warehouse_marl.core.sim import Simulation
 from warehouse_marl.core.types import Metrics
@@ -90,6 +98,9 @@ class Scenario:
         description: One line for listings.
         paper: One of the paper's scenarios (section 4): on the leaderboard, with published seed sets and a
             dispatching-agent Gymnasium id.
+
+    ``track`` (``"paper"`` or ``"lifelong"``) and ``primary`` (the measure a scenario is ranked by) follow from
+    the config.
     """
 
     id: str
@@ -103,6 +114,19 @@ class Scenario:
         name, sep, version = self.id.rpartition("-v")
         if not sep or not name or not version.isdigit():
             raise ValueError(f"Scenario.id must look like 'NAME-vN', got {self.id!r}")
+        if not isinstance(self.config, SimConfig):
+            raise TypeError(f"Scenario.config must be a SimConfig, got {type(self.config).__name__}")
+
+    @property
+    def track(self) -> str:
+        """``"lifelong"`` for a lifelong config (a horizon), else ``"paper"`` (the paper's batch of tasks)."""
+        return "lifelong" if self.config.lifelong else "paper"
+
+    @property
+    def primary(self) -> str:
+        """The measure the scenario is ranked by (:func:`~warehouse_marl.core.measures.primary_measure`):
+        ``"makespan"`` (batch), ``"flow_mean"`` (Poisson or trace arrivals) or ``"throughput"`` (a pool)."""
+        return primary_measure(self.config)
 
     @property
     def name(self) -> str:
@@ -120,11 +144,14 @@ class Scenario:
         return config_sha256(self.config)
 
     def load_map(self) -> WarehouseMap:
-        """The scenario's map (cached per process), checked against ``map_sha256``."""
+        """The scenario's map (cached per process), checked against ``map_sha256`` and against the config
+        (:func:`check_config_fits_map`)."""
         key = (self.map_path, self.map_sha256, os.getcwd())  # a relative map path depends on the folder
         wmap = _MAPS.get(key)
         if wmap is None:
-            wmap = _MAPS[key] = _load_cached(str(self.resolved_map_path()), self.map_sha256)
+            wmap = _load_cached(str(self.resolved_map_path()), self.map_sha256)
+            check_config_fits_map(self.config, wmap, self.id)
+            _MAPS[key] = wmap
         return wmap
 
     def simulation(self, seed: int) -> Simulation:
@@ -135,6 +162,23 @@ class Scenario:
         """Run one replication under ``policy``; a pure function of (scenario, seed, policy)."""
         return run_policy(self.simulation(seed), policy)
 
+
+def check_config_fits_map(config: SimConfig, wmap: WarehouseMap, scenario_id: str = "") -> None:
+    """Refuse a config the map cannot hold, before any replication starts.
+
+    Raises:
+        ValueError: A task pool larger than the map's shelf locations (a pool's tasks are distinct work
+            at once; the message names both numbers and the map).
+    """
+    stream = config.stream
+    shelves = len(wmap.shelf_cells)
+    if stream.kind == "pool" and stream.pool_size > shelves:
+        where = f"{scenario_id}: " if scenario_id else ""
+        raise ValueError(f"{where}pool_size {stream.pool_size} exceeds the {shelves} shelf locations of {wmap.name}")
+
+
+TRACKS = ("paper", "lifelong")
+"""The benchmark's tracks: the paper's batch scenarios, and the lifelong ones (:attr:`Scenario.track`)."""
 
 _SCENARIOS: dict[str, Scenario] = {}
 _EXAMPLES: dict[str, Scenario] = {}  # not from the paper: found by get_scenario, not listed by scenario_ids
@@ -149,9 +193,24 @@ def register_scenario(scenario: Scenario, *, example: bool = False) -> Scenario:
     return scenario
 
 
-def scenario_ids() -> list[str]:
-    """Registered benchmark scenario ids (the paper's), sorted."""
-    return sorted(_SCENARIOS)
+def scenario_ids(track: str | None = "paper") -> list[str]:
+    """Registered benchmark scenario ids of a track, sorted.
+
+    Args:
+        track: ``"paper"`` (the default: what "the benchmark's scenarios" means), ``"lifelong"``, or ``None``
+            for both tracks.
+
+    Raises:
+        ValueError: Unknown track.
+    """
+    if track is not None and track not in TRACKS:
+        raise ValueError(f"unknown track {track!r}; valid: {', '.join(TRACKS)}")
+    return sorted(sid for sid, s in _SCENARIOS.items() if track is None or s.track == track)
+
+
+def lifelong_scenario_ids() -> list[str]:
+    """Registered lifelong benchmark scenario ids (track ``"lifelong"``), sorted."""
+    return scenario_ids("lifelong")
 
 
 def paper_scenario_ids() -> list[str]:
@@ -176,7 +235,8 @@ def get_scenario(name: str) -> Scenario:
         return by_id[name.lower()]
     versions = [s for s in every.values() if s.name.lower() == name.lower()]
     if not versions:
-        raise KeyError(f"unknown scenario {name!r}; registered: {', '.join(scenario_ids() + example_scenario_ids())}")
+        registered = scenario_ids() + lifelong_scenario_ids() + example_scenario_ids()
+        raise KeyError(f"unknown scenario {name!r}; registered: {', '.join(registered)}")
     return max(versions, key=lambda s: int(s.id.rpartition("-v")[2]))
 
 
@@ -187,19 +247,31 @@ def custom_scenario(map_path: str | Path, num_amrs: int, scenario_id: str | None
         map_path: The map file (format: ``maps/README.md``); validated now.
         num_amrs: Fleet size.
         scenario_id: Defaults to ``"<map name>A<num_amrs>-v0"``.
-        **config: Other :class:`SimConfig` fields (``traffic`` defaults to the v0 rules).
+        **config: Other :class:`SimConfig` fields (``traffic`` defaults to the v0 rules), lifelong ones
+            included (``stream``, ``horizon``, ``warmup``, ...).
+
+    Raises:
+        MapError: The map file is missing or malformed.
+        ValueError: A bad config field, or a config the map cannot hold (:func:`check_config_fits_map`); one
+            line naming the field and value.
     """
     path = Path(map_path).resolve()
     sha = map_sha256(path.read_bytes()) if path.is_file() else None
     wmap = _load_cached(str(path), sha)
     config.setdefault("traffic", V0_TRAFFIC)
-    return Scenario(
+    try:
+        sim_config = SimConfig(num_amrs=num_amrs, **config)
+    except TypeError as exc:  # an unknown keyword: say which, in one line
+        raise ValueError(f"custom_scenario: {exc}".replace("SimConfig.__init__() ", "SimConfig ")) from None
+    scenario = Scenario(
         id=scenario_id or f"{wmap.name}A{num_amrs}-v0",
         map_path=str(path),
         map_sha256=wmap.sha256,
-        config=SimConfig(num_amrs=num_amrs, **config),
+        config=sim_config,
         description=f"custom: {path.name} with {num_amrs} AMRs",
     )
+    check_config_fits_map(sim_config, wmap, scenario.id)
+    return scenario
 
 
 S1_SHA256 = "a67ecf5135cb043c3c1b7f3d20dff1732e4ff2b2f8e209640410a6585a8d1241"
@@ -220,7 +292,65 @@ W500A50 = register_scenario(
     example=True,
 )
 
+# The lifelong track. Every scenario: a horizon of 5,000 steps, the first 500 left out of the measures, the v0
+# traffic rules, and a dispatcher that sees the oldest 32 unassigned tasks (100 on W500).
+LIFELONG_HORIZON = 5000
+LIFELONG_WARMUP = 500
+LIFELONG_BREAKDOWNS = Disruption(0.001, 15, 50)
+LIFELONG_DELAYS = Disruption(0.002, 1, 10)
+
+# Poisson rates (tasks per step) at which STD's mean utilisation on the dev seeds is about the target in the
+# scenario's name (P70: 0.70, P85: 0.85, P95: 0.95), found once by bisection: benchmarks/calibrate_lifelong.py.
+# W500A50-P85B is provisional: its bisection had not finished; 0.134 is the proportional guess from one step
+# (rate 0.125 -> utilisation 0.7926 on 2 dev seeds).
+LIFELONG_RATES = {
+    "S2A4-P70": 0.0385,
+    "S2A4-P85": 0.04876,
+    "S2A4-P95": 0.05665,
+    "S1A3-P85": 0.03586,
+    "S2A8-P85B": 0.0744,
+    "W500A50-P85": 0.1225,
+    "W500A50-P85B": 0.134,
+}
+
+
+def lifelong_config(num_amrs: int, stream: TaskStream, *, max_visible: int = 32, disrupted: bool = False) -> SimConfig:
+    """A lifelong scenario's config: the track's horizon, warm-up and rules, with ``stream``; ``disrupted``:
+    with the track's breakdowns and delays, and a broken-down AMR's unpicked task released."""
+    extra = {"breakdowns": LIFELONG_BREAKDOWNS, "delays": LIFELONG_DELAYS, "on_breakdown": "release"}
+    extra = extra if disrupted else {}
+    return SimConfig(num_amrs=num_amrs, traffic=V0_TRAFFIC, stream=stream, horizon=LIFELONG_HORIZON,
+                     warmup=LIFELONG_WARMUP, max_visible=max_visible, **extra)
+
+
+def _poisson(name: str) -> TaskStream:
+    return TaskStream("poisson", rate=LIFELONG_RATES[name])
+
+
+_DISRUPTED = "breakdowns (0.001 per AMR-step, 15-50 steps) and delays (0.002, 1-10 steps), unpicked tasks released"
+for _sid, _map, _sha, _config, _text in (
+    ("S2A4-P70-v0", "S2.txt", S2_SHA256, lifelong_config(4, _poisson("S2A4-P70")), "S2, 4 AMRs, Poisson, STD ~70% busy"),
+    ("S2A4-P85-v0", "S2.txt", S2_SHA256, lifelong_config(4, _poisson("S2A4-P85")), "S2, 4 AMRs, Poisson, STD ~85% busy"),
+    ("S2A4-P95-v0", "S2.txt", S2_SHA256, lifelong_config(4, _poisson("S2A4-P95")), "S2, 4 AMRs, Poisson, STD ~95% busy"),
+    ("S1A3-P85-v0", "S1.txt", S1_SHA256, lifelong_config(3, _poisson("S1A3-P85")), "S1, 3 AMRs, Poisson, STD ~85% busy"),
+    ("S2A8-P85B-v0", "S2.txt", S2_SHA256, lifelong_config(8, _poisson("S2A8-P85B"), disrupted=True),
+     f"S2, 8 AMRs, Poisson, STD ~85% busy; {_DISRUPTED}"),
+    ("S2A8-K12-v0", "S2.txt", S2_SHA256, lifelong_config(8, TaskStream("pool", pool_size=12)),
+     "S2, 8 AMRs, a pool of 12 tasks (each delivery reveals the next)"),
+    ("W500A50-P85-v0", "W500.txt", W500_SHA256, lifelong_config(50, _poisson("W500A50-P85"), max_visible=100),
+     "W500, 50 AMRs, Poisson, STD ~85% busy"),
+    ("W500A50-P85B-v0", "W500.txt", W500_SHA256,
+     lifelong_config(50, _poisson("W500A50-P85B"), max_visible=100, disrupted=True),
+     f"W500, 50 AMRs, Poisson, STD ~85% busy; {_DISRUPTED}"),
+    ("W500A50-K75-v0", "W500.txt", W500_SHA256,
+     lifelong_config(50, TaskStream("pool", pool_size=75), max_visible=100),
+     "W500, 50 AMRs, a pool of 75 tasks (each delivery reveals the next)"),
+):
+    register_scenario(Scenario(_sid, _map, _sha, _config, _text))
+
 __all__ = [
-    "S1_SHA256", "S2_SHA256", "V0_TRAFFIC", "W500_SHA256", "Scenario", "config_sha256", "custom_scenario",
-    "example_scenario_ids", "get_scenario", "maps_dir", "paper_scenario_ids", "register_scenario", "scenario_ids",
+    "LIFELONG_RATES", "S1_SHA256", "S2_SHA256", "TRACKS", "V0_TRAFFIC", "W500_SHA256", "Scenario",
+    "check_config_fits_map", "config_sha256", "custom_scenario", "example_scenario_ids", "get_scenario",
+    "lifelong_config", "lifelong_scenario_ids", "maps_dir", "paper_scenario_ids", "register_scenario",
+    "scenario_ids",
 ]

@@ -56,7 +56,9 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from warehouse_marl.core import InvalidDecision, Replication, open_replication
+from warehouse_marl.core.config import LIFELONG_DEFAULTS
 from warehouse_marl.core.scenarios import Scenario
+from warehouse_marl.core.sim import Simulation
 from warehouse_marl.evaluation.limits import (
     PHASE_DECIDE,
     PHASE_IDLE,
@@ -85,7 +87,8 @@ class SandboxResult:
         per_replication: Per scenario (in the given order), the replications in
             seed order: ``{"seed", "traffic", "distance", "makespan", "mft",
             "forks", "decisions"}``, as :func:`warehouse_marl.evaluation.run_replication`
-            gives them (``forks``: simulator forks made inside the policy's calls).
+            gives them (``forks``: simulator forks made inside the policy's calls); a lifelong
+            scenario's rows have its lifelong measures too (``Metrics.summary``).
         truncated: Per scenario, how many replications hit ``max_steps``.
         wall_time_s: Wall-clock seconds of the whole run (workers' start included).
         policy_sha256: The sha256 of the policy file's bytes as read before the run (the bytes that ran).
@@ -117,8 +120,10 @@ def _warm_engine(scenarios: Sequence[Scenario]) -> None:
     """Load (or, after an install, compile) the compiled engine before any worker's clock runs: a first compile
     takes seconds, which must not count against a policy's time limits. One run of the kernel compiles it for
     every replication (the types of its arguments are the same on every map)."""
-    if scenarios:
-        scenarios[0].simulation(0).run_std()
+    if scenarios:  # a lifelong scenario warms with a batch on its map: the same kernel, not a 5,000-step run
+        scenario = scenarios[0]
+        config = scenario.config.replace(**LIFELONG_DEFAULTS) if scenario.config.lifelong else scenario.config
+        Simulation(scenario.load_map(), config, 0).run_std()
 
 
 @dataclass

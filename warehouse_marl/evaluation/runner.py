@@ -38,6 +38,16 @@ from warehouse_marl.policies import registry as _registry
 MEASURES = ("traffic", "distance", "makespan", "mft")
 """The paper's four performance measures, in the order of its Tables 2-5."""
 
+LIFELONG_MEASURES = ("throughput", "flow_mean", "flow_p95", "wait_mean", "backlog", "utilisation", "lost_steps")
+"""The lifelong measures summarised for a lifelong scenario, after :data:`MEASURES`
+(:mod:`warehouse_marl.core.measures` defines them)."""
+
+
+def measures_of(scenario: Scenario) -> tuple[str, ...]:
+    """The measures summarised for a scenario: :data:`MEASURES`, and for a lifelong one
+    :data:`LIFELONG_MEASURES` after them."""
+    return MEASURES + LIFELONG_MEASURES if scenario.track == "lifelong" else MEASURES
+
 # Chunks per worker: enough to balance the load, few enough to keep IPC small.
 _CHUNKS_PER_WORKER = 4
 
@@ -177,6 +187,9 @@ def evaluate(
                                                        "decisions": ..}, ..]}}}
 
         ``per_replication`` is in seed-set order; std is the sample std (``ddof=1``).
+        A lifelong scenario's entry also has ``"track": "lifelong"`` and ``"primary"`` (the measure it is
+        ranked by), and its policies summarise :data:`LIFELONG_MEASURES` too (:func:`measures_of`; every
+        replication's row has them, with ``arrivals`` and ``deliveries``).
         ``lookahead`` is the policy's forks of the simulator per decision over
         all replications (0.0 for a rule or a learned policy), from the
         per-replication ``forks`` and ``decisions``.
@@ -266,10 +279,12 @@ def evaluate(
     truncated = 0
     for k, scenario in enumerate(scenarios):
         entry = {"scenario": scenario.id, "seed_set": seed_set, "replications": replications, "policies": {}}
+        if scenario.track == "lifelong":  # the paper's entries keep their keys
+            entry.update(track=scenario.track, primary=scenario.primary)
         for name in policies:
             reps = [summary for summary, _ in rows[k, name]]
             truncated += sum(flag for _, flag in rows[k, name])
-            stats = {m: summarize([r[m] for r in reps]) for m in MEASURES}
+            stats = {m: summarize([r[m] for r in reps]) for m in measures_of(scenario)}
             decisions = sum(r["decisions"] for r in reps)
             stats["lookahead"] = forks_per_decision(sum(r["forks"] for r in reps), decisions)
             if reps and "fallbacks" in reps[0]:
@@ -344,6 +359,6 @@ def _progress_bar(total: int, enabled: bool):
 
 
 __all__ = [
-    "MEASURES", "CountedPolicy", "attach_lower_bounds", "evaluate", "forks_per_decision", "gap_closed",
-    "lower_bound", "run_replication",
+    "LIFELONG_MEASURES", "MEASURES", "CountedPolicy", "attach_lower_bounds", "evaluate", "forks_per_decision", "gap_closed",
+    "lower_bound", "measures_of", "run_replication",
 ]

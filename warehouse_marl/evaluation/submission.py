@@ -45,7 +45,7 @@ from warehouse_marl.evaluation.harness import SandboxResult, run_policy_file
 from warehouse_marl.evaluation.limits import Limits
 from warehouse_marl.evaluation.policy_file import check_policy_path
 from warehouse_marl.evaluation.rejection import SubmissionRejected
-from warehouse_marl.evaluation.runner import MEASURES, evaluate, forks_per_decision
+from warehouse_marl.evaluation.runner import MEASURES, evaluate, forks_per_decision, measures_of
 from warehouse_marl.evaluation.stats import json_safe, mean, paired_difference, summarize
 from warehouse_marl.evaluation.text_table import text_table
 from warehouse_marl.evaluation.worker import DEFAULT_MEMORY_LIMIT
@@ -176,16 +176,23 @@ def simulator_block(scenarios: Sequence[Scenario]) -> dict:
 
 
 def scenario_block(scenario: Scenario, rows: Sequence[dict], std_rows: Sequence[dict], truncated: int) -> dict:
-    """An entry's ``scenarios[ID]`` object from the policy's and STD's replications on the same seeds."""
+    """An entry's ``scenarios[ID]`` object from the policy's and STD's replications on the same seeds.
+
+    A lifelong scenario's block also has ``track`` and ``primary``, and its ``metrics`` and ``vs_std`` cover the
+    lifelong measures too (:func:`~warehouse_marl.evaluation.runner.measures_of`); a paper scenario's block is
+    as it always was.
+    """
     if [r["seed"] for r in rows] != [r["seed"] for r in std_rows]:
         raise ValueError(f"{scenario.id}: the policy's and STD's replications are not on the same seeds")
     metrics, diffs = {}, {}
-    for m in MEASURES:
+    for m in measures_of(scenario):
         values = [r[m] for r in rows]
         base = [r[m] for r in std_rows]
         metrics[m] = summarize(values)
         diffs[m] = {"std_mean": mean(base), **paired_difference(base, values, lb.CONFIDENCE).as_dict()}
+    track = {"track": scenario.track, "primary": scenario.primary} if scenario.track == "lifelong" else {}
     return json_safe({
+        **track,
         "map_sha256": scenario.map_sha256 or scenario.load_map().sha256,
         "truncated": int(truncated),
         "lookahead": lookahead_block(sum(r["forks"] for r in rows), sum(r["decisions"] for r in rows)),
@@ -397,6 +404,61 @@ def submit(
     return SubmitResult(entry, target, written, position, len(entries), ranked[position - 1]["score"])
 
 
+LIFELONG_FOLDER = "lifelong"
+"""Where :func:`submit_lifelong` writes its entries, inside the leaderboard folder: ``lifelong/entries/NAME.json``
+(the lifelong track has no ranking, README table or chart yet)."""
+
+
+def submit_lifelong(
+    policy_file: str | Path,
+    name: str,
+    scenarios: Sequence[Scenario],
+    weights: str | Path | None = None,
+    directory: str | Path = "leaderboard",
+    workers: int = 1,
+    overwrite: bool = False,
+    limits: Limits = Limits(),
+    progress: bool = True,
+    replications: int = OFFICIAL_REPLICATIONS,
+    memory_limit: int | None = DEFAULT_MEMORY_LIMIT,
+    backend: str | _backends.RayBackend | None = None,
+) -> tuple[dict, Path]:
+    """Score a policy file on lifelong scenarios (official seeds, paired with STD, the same sandbox as
+    :func:`submit`) and write its entry to ``DIRECTORY/lifelong/entries/NAME.json``.
+
+    The entry has the paper track's layout, each scenario's block with the lifelong measures
+    (:func:`scenario_block`); it is not ranked and the leaderboard's README and chart are not touched.
+
+    Returns:
+        ``(entry, the file written)``.
+
+    Raises:
+        SubmissionError: Bad arguments, a scenario not of the lifelong track, or the name taken without
+            ``overwrite``.
+        SubmissionRejected: The policy failed; nothing was written.
+    """
+    validate_name(name)
+    _check_paths(policy_file, weights)
+    scenarios = list(scenarios)
+    paper = [s.id for s in scenarios if s.track != "lifelong"]
+    if not scenarios or paper:
+        raise SubmissionError(f"submit_lifelong takes lifelong scenarios only, got {', '.join(paper) or 'none'}")
+    if workers < 1:
+        raise SubmissionError(f"--workers must be >= 1, got {workers}")
+    folder = check_leaderboard_dir(Path(directory) / LIFELONG_FOLDER)
+    target = lb.entry_path(folder, name)
+    if target.exists() and not overwrite:
+        raise SubmissionError(f"entry {name!r} already exists ({target}); pass --overwrite to replace it")
+    result, std_rows = score_policy(policy_file, weights, scenarios, "official", replications, workers, limits,
+                                    progress, label=f"scoring {name}", memory_limit=memory_limit, backend=backend)
+    path, weights_path = _check_paths(policy_file, weights)
+    used = workers if _backends.resolve_backend(backend) is None else (result.workers or 1)
+    entry = build_entry(name, path, weights_path, scenarios, "official", replications, result, std_rows, used,
+                        limits)
+    lb.entries_dir(folder).mkdir(parents=True, exist_ok=True)
+    return entry, write_entry(entry, target)
+
+
 def check(
     policy_file: str | Path,
     weights: str | Path | None = None,
@@ -572,21 +634,35 @@ def baseline_files(directory: str | Path, entry: dict) -> tuple[Path, Path | Non
 
 
 def format_check(blocks: Sequence[dict]) -> str:
-    """A short text report of :func:`check`: per scenario, the policy's and STD's means, and its look-ahead."""
+    """A short text report of :func:`check`: per scenario, the policy's and STD's means, and its look-ahead.
+
+    The paper's scenarios share one table of the paper's four measures; lifelong scenarios get a second one, of
+    traffic and the lifelong measures (the primary one marked ``*``)."""
+    from warehouse_marl.evaluation.runner import LIFELONG_MEASURES
+
     n = len(blocks[0]["per_replication"]) if blocks else 0
     lines = [f"Check passed: {n} dev replications per scenario ran without error; nothing was written.", ""]
-    header = ["Scenario"]
-    for m in MEASURES:
-        header += [m, "STD"]
-    header.append("look-ahead")
-    rows = []
-    for b in blocks:
-        cells = [b["scenario"]]
-        for m in MEASURES:
-            cells += [_fmt(b["metrics"][m]["mean"]), _fmt(b["vs_std"][m]["std_mean"])]
-        cells.append(lb.format_lookahead(b["lookahead"]))
-        rows.append(cells)
-    lines += text_table(header, rows)
+    paper = [b for b in blocks if b.get("track", "paper") != "lifelong"]
+    lifelong = [b for b in blocks if b.get("track", "paper") == "lifelong"]
+    groups = [(g, m) for g, m in ((paper, MEASURES), (lifelong, ("traffic", *LIFELONG_MEASURES))) if g]
+    for i, (group, measures) in enumerate(groups):
+        if i:
+            lines.append("")
+        header = ["Scenario"]
+        for m in measures:
+            header += [m + (" *" if any(b.get("primary") == m for b in group) else ""), "STD"]
+        header.append("look-ahead")
+        rows = []
+        for b in group:
+            cells = [b["scenario"]]
+            for m in measures:
+                digits = 3 if m == "utilisation" else 2
+                cells += [_fmt(b["metrics"][m]["mean"], digits), _fmt(b["vs_std"][m]["std_mean"], digits)]
+            cells.append(lb.format_lookahead(b["lookahead"]))
+            rows.append(cells)
+        lines += text_table(header, rows)
+        if group is lifelong:
+            lines.append("* a scenario's primary measure (what it is ranked by).")
     truncated = sum(b["truncated"] for b in blocks)
     if truncated:
         lines.append(f"warning: {truncated} replication(s) hit max_steps before delivering every task")
@@ -596,14 +672,36 @@ def format_check(blocks: Sequence[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _fmt(value) -> str:
-    return "n/a" if value is None else f"{value:.2f}"
+def _fmt(value, digits: int = 2) -> str:
+    return "n/a" if value is None else f"{value:.{digits}f}"
 
 
 __all__ = [
-    "BASELINE", "CHECK_REPLICATIONS", "Difference", "LEADERBOARD_SCENARIOS", "OFFICIAL_REPLICATIONS",
-    "RescoreResult", "SubmissionError", "SubmissionRejected", "SubmitResult", "baseline_files", "build_entry", "check", "check_leaderboard_dir", "format_check",
-    "iter_entry_json", "leaderboard_scenarios", "lookahead_block", "rescore", "scenario_block", "score_policy",
-    "simulator_block", "std_mean_differences", "submit",
-    "validate_name", "write_entry",
+    "BASELINE",
+    "CHECK_REPLICATIONS",
+    "LEADERBOARD_SCENARIOS",
+    "LIFELONG_FOLDER",
+    "OFFICIAL_REPLICATIONS",
+    "Difference",
+    "RescoreResult",
+    "SubmissionError",
+    "SubmissionRejected",
+    "SubmitResult",
+    "baseline_files",
+    "build_entry",
+    "check",
+    "check_leaderboard_dir",
+    "format_check",
+    "iter_entry_json",
+    "leaderboard_scenarios",
+    "lookahead_block",
+    "rescore",
+    "scenario_block",
+    "score_policy",
+    "simulator_block",
+    "std_mean_differences",
+    "submit",
+    "submit_lifelong",
+    "validate_name",
+    "write_entry",
 ]
