@@ -297,7 +297,7 @@ class Simulation(ContactDetection):
         table is dense (the paper's maps); otherwise, or if a goal is outside the dense table or unreachable,
         the pure-Python loop. Both give identical metrics, events and final state (tested).
         """
-        if not self.done and self.route_table.dense and not self.config.lifelong:
+        if not self.done and self.route_table.dense:
             kernel = _kernel.compiled_kernel()
             if kernel is not None and self._run_std_compiled(kernel):
                 return self.metrics()
