@@ -27,7 +27,7 @@ def reference_features(env, i):
         j = (i + k) % n
         row, col = divmod(int(sim.cells[j]), width)
         state = sim.state[j]
-        onehot = [1.0 if state == s else 0.0 for s in AmrState]
+        onehot = [1.0 if state == s else 0.0 for s in AmrState if s != AmrState.BROKEN]  # batch: never broken
         held = 1.0 if sim.hold_until[j] > t else 0.0
         route_left = min((len(sim.route[j]) - sim.route_idx[j]) / dist_scale, 1.0)
         handling = max(cfg.load_steps, cfg.unload_steps)

@@ -26,18 +26,20 @@ LIFELONG_GLOBAL_FEATURES = ("time", "visible_fraction", "backlog_fraction")
 """The global features of a lifelong scenario: time; visible unassigned tasks / ``max_visible``; the unassigned
 tasks waiting behind them / ``max_visible``, at most 1."""
 
+_AFTER_STATES = ("held", "route_left", "handling_left", "hold_left", "target_row", "target_col")
+
 AMR_FEATURES = (
     "row", "col",
-    *(f"state_{s.name.lower()}" for s in AmrState),
-    "held", "route_left", "handling_left", "hold_left", "target_row", "target_col",
+    *(f"state_{s.name.lower()}" for s in AmrState if s != AmrState.BROKEN),
+    *_AFTER_STATES,
 )
-"""Features of one AMR; one block per AMR follows the global features, the observing AMR first (batch scenarios;
-``state_broken`` is always 0 there)."""
+"""Features of one AMR; one block per AMR follows the global features, the observing AMR first (batch scenarios,
+where no AMR is ever ``BROKEN``)."""
 
-LIFELONG_AMR_FEATURES = (*AMR_FEATURES, "stopped_left")
-"""The AMR features of a lifelong scenario: the batch ones, then ``stopped_left``, the steps until a stopped
-(``BROKEN``) AMR's breakdown or delay ends, divided by the longest incident the scenario draws (0 for an AMR
-that is not stopped)."""
+LIFELONG_AMR_FEATURES = ("row", "col", *(f"state_{s.name.lower()}" for s in AmrState), *_AFTER_STATES, "stopped_left")
+"""The AMR features of a lifelong scenario: the batch ones with ``state_broken`` after the other states, then
+``stopped_left``, the steps until a stopped (``BROKEN``) AMR's breakdown or delay ends, divided by the longest
+incident the scenario draws (0 for an AMR that is not stopped)."""
 
 TASK_FEATURES = (
     "valid", "retrieval", "pickup_row", "pickup_col", "dropoff_row", "dropoff_col",
