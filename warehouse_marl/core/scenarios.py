@@ -301,8 +301,8 @@ LIFELONG_DELAYS = Disruption(0.002, 1, 10)
 
 # Poisson rates (tasks per step) at which STD's mean utilisation on the dev seeds is about the target in the
 # scenario's name (P70: 0.70, P85: 0.85, P95: 0.95), found once by bisection: benchmarks/calibrate_lifelong.py.
-# W500A50-P85B is provisional: its bisection had not finished; 0.134 is the proportional guess from one step
-# (rate 0.125 -> utilisation 0.7926 on 2 dev seeds).
+# W500A50-P85B is provisional: its bisection was stopped with the bracket 0.1347 -> 0.8447, 0.1411 -> 0.8709
+# (2 dev seeds); 0.136 is the linear interpolation to 0.85, not the script's output.
 LIFELONG_RATES = {
     "S2A4-P70": 0.0385,
     "S2A4-P85": 0.04876,
@@ -310,7 +310,7 @@ LIFELONG_RATES = {
     "S1A3-P85": 0.03586,
     "S2A8-P85B": 0.0744,
     "W500A50-P85": 0.1225,
-    "W500A50-P85B": 0.134,
+    "W500A50-P85B": 0.136,
 }
 
 
