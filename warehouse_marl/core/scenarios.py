@@ -301,8 +301,8 @@ LIFELONG_DELAYS = Disruption(0.002, 1, 10)
 
 # Poisson rates (tasks per step) at which STD's mean utilisation on the dev seeds is about the target in the
 # scenario's name (P70: 0.70, P85: 0.85, P95: 0.95), found once by bisection: benchmarks/calibrate_lifelong.py.
-# W500A50-P85B is provisional: its bisection was stopped with the bracket 0.1347 -> 0.8447, 0.1411 -> 0.8709
-# (2 dev seeds); 0.136 is the linear interpolation to 0.85, not the script's output.
+# W500A50-P85B: the bisection's bracket 0.1347 -> 0.8447, 0.1411 -> 0.8709 interpolated to 0.136, which the
+# script then measured at 0.8505 (``--only W500A50-P85B --start 0.136``, 2 dev seeds).
 LIFELONG_RATES = {
     "S2A4-P70": 0.0385,
     "S2A4-P85": 0.04876,
