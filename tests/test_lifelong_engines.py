@@ -15,17 +15,19 @@ import warnings
 import numpy as np
 import pytest
 
-from tests.helpers import TINY_ROWS, KernelSpy, grid
+from tests.helpers import REPO_ROOT, TINY_ROWS, KernelSpy, grid, map_text
 from tests.test_compiled import assert_same_request
 from tests.test_jit import end_state
 from tests.test_reference import RandomWaypoints
 from warehouse_marl.core import kernel as kernel_module
+from warehouse_marl.core import routing
 from warehouse_marl.core.compiled import CompiledRun, StdContinuations
 from warehouse_marl.core.config import Disruption, SimConfig, TaskStream
+from warehouse_marl.core.grid import WarehouseMap, parse_map
 from warehouse_marl.core.replication import open_replication, run_policy
 from warehouse_marl.core.scenarios import V0_TRAFFIC, get_scenario
 from warehouse_marl.core.sim import Simulation
-from warehouse_marl.core.types import InvalidDecision
+from warehouse_marl.core.types import InvalidDecision, TaskSet
 from warehouse_marl.policies import ShortestTravelDistance
 
 numba = pytest.importorskip("numba", reason="the compiled engine needs numba")
@@ -240,3 +242,70 @@ def test_scenario_runs_take_the_compiled_engine_for_lifelong_configs(monkeypatch
     monkeypatch.setenv("WAREHOUSE_MARL_JIT", "0")
     theirs = run_policy(Simulation(S2, config, 7), ShortestTravelDistance())
     assert same_metrics(ours, theirs)
+
+
+class FinishingSpy(KernelSpy):
+    """A :class:`KernelSpy` that also records how each kernel run ended (``STATUS_*``)."""
+
+    def __init__(self, kernel) -> None:
+        super().__init__(kernel)
+        self.statuses: list[int] = []
+
+    def run(self, *args):
+        out = super().run(*args)
+        self.statuses.append(int(args[0][self.kernel.P_STATUS]))
+        return out
+
+
+def _renamed(text: str, name: str) -> WarehouseMap:
+    """A map file's text under another name (a new sha256: its own route table in the process-wide cache)."""
+    lines = text.splitlines()
+    return parse_map("\n".join([f"name: {name}", *lines[1:]]) + "\n")
+
+
+@pytest.mark.parametrize("which", ["S2", "tiny"])
+def test_without_a_dense_route_table_run_std_searches_routes_alike(which, trace, monkeypatch):
+    """A route table over its memory budget (as W500's is): the kernel's own searches give the Python engine's
+    routes and STD choices, event for event, batch and lifelong, and it ran to the end (no fallback)."""
+    text = (REPO_ROOT / "maps" / "S2.txt").read_text() if which == "S2" else map_text(*TINY_ROWS)
+    wmap = _renamed(text, f"{which} without a dense table")
+    monkeypatch.setenv("WAREHOUSE_MARL_ROUTE_MEMORY",
+                       str(routing.MIN_CACHED_FIELDS * wmap.num_cells * routing.FIELD_BYTES_PER_CELL))
+    assert not routing.route_table(wmap).dense
+    spy = FinishingSpy(kernel_module.compiled_kernel())
+    monkeypatch.setattr(kernel_module, "_kernel", spy)
+    amrs = 8 if which == "S2" else 3
+    configs = [SimConfig(num_amrs=amrs, num_tasks=30, traffic=V0_TRAFFIC)]
+    for stream, incidents, visible in CASES:
+        if STREAMS[stream][0] is (S2 if which == "S2" else TINY) and visible == 3 and incidents != "none":
+            configs.append(case(stream, incidents, visible, trace)[1].replace(num_amrs=amrs))
+    for config in configs:
+        for seed in (1, 2):
+            ours = run_std_on(lambda config=config, seed=seed: Simulation(wmap, config, seed), True, monkeypatch)
+            theirs = run_std_on(lambda config=config, seed=seed: Simulation(wmap, config, seed), False, monkeypatch)
+            assert ours == theirs
+    assert len(configs) >= 3 and spy.statuses == [spy.kernel.STATUS_DONE] * (2 * len(configs))
+
+
+def test_without_a_dense_table_a_pickup_off_the_floor_area_falls_back(monkeypatch):
+    """A custom task in a pocket no AMR reaches: the kernel's search finds no route and the Python engine runs
+    instead, raising its own error."""
+    rows = ["###########", "#S..S..S#.#", "#.......#.#", "#.##..##..#", "#.......###", "#D......D##",
+            "###########"]  # the floor right of the wall is a pocket
+    wmap = parse_map(map_text(*rows, name="pocket without a dense table"))
+    monkeypatch.setenv("WAREHOUSE_MARL_ROUTE_MEMORY",
+                       str(routing.MIN_CACHED_FIELDS * wmap.num_cells * routing.FIELD_BYTES_PER_CELL))
+    assert not routing.route_table(wmap).dense
+    pocket = 1 * wmap.shape[1] + 9  # (1, 9), in the pocket
+    config = SimConfig(num_amrs=2, num_tasks=3, traffic=V0_TRAFFIC)
+    base = Simulation(wmap, config, 1).tasks
+    tasks = TaskSet(base.ids, base.kinds, base.pickup_cells.copy(), base.dropoff_cells, base.pickups,
+                    base.dropoffs)
+    tasks.pickup_cells[2] = pocket
+    outcomes = []
+    for jit in ("1", "0"):
+        monkeypatch.setenv("WAREHOUSE_MARL_JIT", jit)
+        with pytest.raises(ValueError) as raised:
+            Simulation(wmap, config, 1, tasks=tasks).run_std()
+        outcomes.append(str(raised.value))
+    assert outcomes[0] == outcomes[1] and "has no route" in outcomes[0]

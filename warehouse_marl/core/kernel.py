@@ -84,8 +84,7 @@ class KernelState:
         self.dispatch, self.release, self.incidents = dispatch, release, incidents
         self.config, self.lost_steps = config, lost_steps
         self.events: list[tuple[int, int, int, str]] = []
-        self._args = (radius2, tasks.pickup_cells, tasks.dropoff_cells, table.target_index,
-                      table.packed_directions(), table.target_dist)
+        self._args = (radius2, tasks.pickup_cells, tasks.dropoff_cells, *_route_arrays(table))
 
     def __getstate__(self) -> dict:
         """Pickle without the kernel module (a module does not pickle); :meth:`__setstate__` imports it again."""
@@ -136,10 +135,10 @@ class KernelState:
         (``stop``)."""
         k = self.kernel
         self.p[k.P_STOP] = stop
-        radius2, pickups, dropoffs, index, dirs, dist = self._args
+        radius2, pickups, dropoffs, index, dirs, dist, neighbours, scratch = self._args
         events, num = k.run(self.p, radius2, self.a, self.routes, self.queue, self.close, self.assigned,
                             self.delivery, self.dispatch, self.release, self.incidents, pickups, dropoffs, index,
-                            dirs, dist, task)
+                            dirs, dist, neighbours, scratch, task)
         if num:
             modes = k.MODES
             self.events.extend([(u, i, j, modes[c]) for u, i, j, c in events[:num].tolist()])
@@ -164,6 +163,40 @@ class KernelState:
         self.a[k.NEW_ROUTE, amr] = 1
 
 
+_NO_DIRS = np.zeros((0, 1), np.uint8)
+_NO_DIST = np.zeros((0, 1), np.int32)
+_NO_SCRATCH = np.zeros((3, 1), np.int32)
+_SPANS: dict[str, int] = {}  # map sha256: a bound on its route lengths (maps without a dense table)
+
+
+def _route_arrays(table: RouteTable) -> tuple:
+    """The kernel's route arguments: ``(target_index, target_dirs, target_dist, neighbours, scratch)``; a dense
+    table's own arrays, or, without one, empty ones and a scratch array for the kernel's searches."""
+    wmap = table.map
+    if table.dense:
+        return table.target_index, table.packed_directions(), table.target_dist, wmap.neighbours, _NO_SCRATCH
+    return table.target_index, _NO_DIRS, _NO_DIST, wmap.neighbours, np.zeros((3, wmap.num_cells + 1), np.int32)
+
+
+def _route_capacity(table: RouteTable, kernel) -> int:
+    """Cells a route may need: the dense table's longest route, or, without one, twice the farthest any floor cell
+    is from one shelf or dock location (a bound on routes within its area; a longer one makes the kernel fall back)."""
+    if table.dense:
+        return table.max_target_distance
+    wmap = table.map
+    span = _SPANS.get(wmap.sha256)
+    if span is None:
+        goals = np.concatenate([wmap.shelf_cells, wmap.dock_cells])
+        if not len(goals):
+            span = 0
+        else:
+            scratch = np.zeros((3, wmap.num_cells + 1), np.int32)
+            reached = kernel.bfs(int(goals[0]), -1, wmap.neighbours, scratch)
+            span = 2 * int(scratch[kernel.S_DIST, scratch[kernel.S_ORDER, reached - 1]])
+        _SPANS[wmap.sha256] = span
+    return span
+
+
 def _incident_rows(disruptions) -> np.ndarray:
     """A :class:`~warehouse_marl.core.streams.Disruptions` schedule as the kernel's ``(INCIDENT_ROWS, K)`` rows."""
     return np.array([disruptions.start, disruptions.amr, disruptions.end, disruptions.breakdown],
@@ -178,7 +211,7 @@ def kernel_state(sim, kernel) -> KernelState:
     """
     n, table, rules, config = sim._n, sim.route_table, sim.config.traffic, sim.config
     lengths = [len(r) for r in sim._rows]
-    capacity = max(table.max_target_distance, *lengths, 1)
+    capacity = max(_route_capacity(table, kernel), *lengths, 1)
     routes = np.empty((n, capacity), np.int64)
     for i in range(n):
         if lengths[i]:
@@ -203,7 +236,7 @@ def kernel_state(sim, kernel) -> KernelState:
                   sim.contacts, sim.num_delivered, sim._num_unassigned, len(sim._queue), 0, 0, 0, 0,
                   revealed, sim._total, sim._pool, -1 if config.horizon is None else config.horizon,
                   -1 if config.max_visible is None else config.max_visible, first_open, sim._next_incident,
-                  len(disruptions), config.on_breakdown == "release"], dtype=np.int64)
+                  len(disruptions), config.on_breakdown == "release", table.dense], dtype=np.int64)
     lost = disruptions.lost_steps(config.warmup, config.horizon) if config.lifelong and len(disruptions) else 0
     return KernelState(kernel, p, float(sim._radius2), a, routes, queue, close, assigned,
                        sim.delivery_time.copy(), sim.dispatch_time.copy(), sim.release.copy(),

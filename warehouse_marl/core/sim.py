@@ -293,11 +293,12 @@ class Simulation(ContactDetection):
         per decision: the fast path of look-ahead dispatchers whose base policy is STD.
 
         Which path runs: the compiled kernel (:mod:`warehouse_marl.core.std_kernel`, numba) where numba is
-        installed, the compiled engine is on (:func:`jit_enabled`: not ``WAREHOUSE_MARL_JIT=0``) and the route
-        table is dense (the paper's maps); otherwise, or if a goal is outside the dense table or unreachable,
-        the pure-Python loop. Both give identical metrics, events and final state (tested).
+        installed and the compiled engine is on (:func:`jit_enabled`: not ``WAREHOUSE_MARL_JIT=0``), on a dense
+        route table (the paper's maps) or, without one, with its own route searches (W500); otherwise, or if a
+        goal is outside the dense table or unreachable, the pure-Python loop. Both give identical metrics,
+        events and final state (tested).
         """
-        if not self.done and self.route_table.dense:
+        if not self.done:
             kernel = _kernel.compiled_kernel()
             if kernel is not None and self._run_std_compiled(kernel):
                 return self.metrics()

@@ -16,8 +16,11 @@ checked for new contacts, in pair order, each applied at once by its mode (hold,
 nothing can happen are jumped over: while no AMR can move, to the next boundary at which something changes (an
 arrival, an incident's start or end, a handling's or a hold's end, the horizon);
 while no pair with a mover can come within the radius (:func:`_safe_span`), the AMRs move that many cells at
-once. Routes follow the route table's next hops packed as 2-bit moves (``RouteTable.packed_directions``): the
-kernel runs only on a dense table.
+once. Routes follow the route table's next hops packed as 2-bit moves (``RouteTable.packed_directions``); on a
+map whose route table is not dense (over its memory budget: W500) they come from breadth-first searches in the
+kernel, walked by the same next-hop rule, and STD's distances from one search from the AMR's cell
+(:meth:`Simulation.run_std <warehouse_marl.core.sim.Simulation.run_std>` only: the envs' compiled replication
+reads the dense table).
 
 Functions are compiled with ``cache=True`` (the machine code is kept next to this file, in ``__pycache__``, and
 reused by later processes).
@@ -44,8 +47,14 @@ AMR_ROWS = 14
 (P_SUBSTEP, P_BOUNDARY_DONE, P_SPEED, P_LOAD, P_UNLOAD, P_MAX_STEPS, P_HOLD_STEPS, P_HOLDERS_ALL, P_HANDLING_MODE,
  P_PARKED_MODE, P_UNIT_AMR, P_WIDTH, P_TRAFFIC, P_CONTACTS, P_DELIVERED, P_UNASSIGNED, P_QUEUE_LEN, P_DONE,
  P_TRUNCATED, P_STATUS, P_STOP, P_REVEALED, P_TOTAL, P_POOL, P_HORIZON, P_MAX_VISIBLE, P_FIRST_OPEN,
- P_NEXT_INCIDENT, P_NUM_INCIDENTS, P_RELEASE) = range(30)
-NUM_PARAMS = 30
+ P_NEXT_INCIDENT, P_NUM_INCIDENTS, P_RELEASE, P_DENSE) = range(31)
+NUM_PARAMS = 31
+# Rows of the scratch array of a map without a dense route table (int32, (SCRATCH_ROWS, num_cells + 1)): a
+# breadth-first search's distances, the stamp of the search that labelled each cell (the last search's stamp in
+# the extra column of this row), and its queue. Searches label afresh without clearing: a cell is labelled if its
+# stamp is the last search's, so kernel states may share one scratch array (not at the same time).
+S_DIST, S_SEEN, S_ORDER = range(3)
+SCRATCH_ROWS = 3
 # Rows of the incident schedule (int64, (INCIDENT_ROWS, K)), sorted by start then AMR (``streams.Disruptions``).
 I_START, I_AMR, I_END, I_BREAKDOWN = range(4)
 INCIDENT_ROWS = 4
@@ -77,11 +86,72 @@ def cache_is_warm() -> bool | None:
 
 
 @numba.njit(cache=True)
-def _route_to(amr, goal, a, p, routes, target_index, target_dirs, target_dist):
+def bfs(source, stop, neighbours, scratch):
+    """Breadth-first search over the floor from ``source``, labelling each cell reached with its distance (rows of
+    ``scratch``, with a new stamp); it stops once ``stop`` is labelled (-1: never). Returns the cells labelled.
+
+    Cells are labelled in order of distance, so when it stops at ``stop`` every cell nearer than it is labelled.
+    """
+    dist, seen, order = scratch[S_DIST], scratch[S_SEEN], scratch[S_ORDER]
+    stamp = seen[-1] + 1
+    seen[-1] = stamp
+    seen[source] = stamp
+    dist[source] = 0
+    order[0] = source
+    head, tail = 0, 1
+    if source == stop:
+        return tail
+    while head < tail:
+        cell = order[head]
+        head += 1
+        d = dist[cell] + 1
+        for k in range(4):
+            nb = neighbours[cell, k]
+            if nb >= 0 and seen[nb] != stamp:
+                seen[nb] = stamp
+                dist[nb] = d
+                order[tail] = nb
+                tail += 1
+                if nb == stop:
+                    return tail
+    return tail
+
+
+@numba.njit(cache=True)
+def _route_searched(amr, goal, a, p, routes, neighbours, scratch):
+    """:func:`_route_to` on a map without a dense table: a search from ``goal`` to the AMR's cell, then the walk
+    back along the first neighbour (``WarehouseMap.neighbours`` order: N S W E) one step nearer, as
+    ``RouteTable.route`` does; False if unreachable or longer than ``routes`` holds."""
+    src = a[CELL, amr]
+    bfs(goal, src, neighbours, scratch)
+    dist, seen = scratch[S_DIST], scratch[S_SEEN]
+    stamp = seen[-1]
+    if seen[src] != stamp or dist[src] > routes.shape[1]:
+        return False
+    cell = src
+    for k in range(dist[src]):
+        want = dist[cell] - 1
+        for m in range(4):
+            nb = neighbours[cell, m]
+            if nb >= 0 and seen[nb] == stamp and dist[nb] == want:
+                break
+        cell = nb
+        routes[amr, k] = cell
+    a[LENGTH, amr] = dist[src]
+    a[IDX, amr] = 0
+    a[NEW_ROUTE, amr] = 1
+    return True
+
+
+@numba.njit(cache=True)
+def _route_to(amr, goal, a, p, routes, target_index, target_dirs, target_dist, neighbours, scratch):
     """Start the shortest route of ``amr`` to ``goal`` in ``routes[amr]``; False if it is not in the table or unreachable.
 
-    The route follows the table's packed moves (``RouteTable.packed_directions``: 2 bits a cell, N S W E).
+    The route follows the table's packed moves (``RouteTable.packed_directions``: 2 bits a cell, N S W E); on a
+    map without a dense table, a search (:func:`_route_searched`).
     """
+    if p[P_DENSE] == 0:
+        return _route_searched(amr, goal, a, p, routes, neighbours, scratch)
     row = target_index[goal]
     if row < 0:
         return False
@@ -110,7 +180,7 @@ def _route_to(amr, goal, a, p, routes, target_index, target_dirs, target_dist):
 
 @numba.njit(cache=True)
 def _handle(amr, t, start, a, p, queue, delivery, release, dropoff_cells, routes, target_index, target_dirs,
-            target_dist):
+            target_dist, neighbours, scratch):
     """Start (``start``) or finish handling at boundary ``t``, chaining zero-length handling; False: fall back.
 
     A delivery in a pool replication reveals the pool's next task, released now."""
@@ -128,7 +198,8 @@ def _handle(amr, t, start, a, p, queue, delivery, release, dropoff_cells, routes
         task = a[TASK, amr]
         if a[STATE, amr] == _LOADING:
             a[STATE, amr] = _CARRYING
-            if not _route_to(amr, dropoff_cells[task], a, p, routes, target_index, target_dirs, target_dist):
+            if not _route_to(amr, dropoff_cells[task], a, p, routes, target_index, target_dirs, target_dist,
+                             neighbours, scratch):
                 return False
             if a[LENGTH, amr] != 0:
                 return True
@@ -261,6 +332,28 @@ def std_choice(amr, p, a, assigned, pickup_cells, target_index, target_dist):
 
 
 @numba.njit(cache=True)
+def _std_searched(amr, p, a, assigned, pickup_cells, neighbours, scratch):
+    """:func:`std_choice` on a map without a dense table: one search from the AMR's cell (routes are undirected)."""
+    bfs(a[CELL, amr], -1, neighbours, scratch)
+    dist, seen = scratch[S_DIST], scratch[S_SEEN]
+    stamp = seen[-1]
+    best, best_dist = -1, 0
+    left = p[P_MAX_VISIBLE]
+    for k in range(first_open(p, assigned), p[P_REVEALED]):
+        if assigned[k] < 0:
+            cell = pickup_cells[k]
+            if seen[cell] != stamp:
+                return -1
+            d = dist[cell]
+            if best < 0 or d < best_dist:
+                best, best_dist = k, d
+            left -= 1
+            if left == 0:
+                break
+    return best
+
+
+@numba.njit(cache=True)
 def take_task(task, t, a, p, queue, assigned, dispatch):
     """The bookkeeping of a dispatch of ``task`` to the first queued AMR at boundary ``t``, before its route: the
     AMR leaves the queue (a parked one's idle spell ends), the task is assigned now; returns the AMR."""
@@ -281,14 +374,15 @@ def take_task(task, t, a, p, queue, assigned, dispatch):
 
 @numba.njit(cache=True)
 def _assign(task, t, a, p, routes, queue, assigned, delivery, dispatch, release, pickup_cells, dropoff_cells,
-            target_index, target_dirs, target_dist):
+            target_index, target_dirs, target_dist, neighbours, scratch):
     """Dispatch ``task`` to the first queued AMR at boundary ``t`` (``Simulation._dispatch``); False: fall back."""
     amr = take_task(task, t, a, p, queue, assigned, dispatch)
-    if not _route_to(amr, pickup_cells[task], a, p, routes, target_index, target_dirs, target_dist):
+    if not _route_to(amr, pickup_cells[task], a, p, routes, target_index, target_dirs, target_dist, neighbours,
+                     scratch):
         return False
     if a[LENGTH, amr] == 0:
         return _handle(amr, t, True, a, p, queue, delivery, release, dropoff_cells, routes, target_index,
-                       target_dirs, target_dist)
+                       target_dirs, target_dist, neighbours, scratch)
     return True
 
 
@@ -343,15 +437,15 @@ def _incidents(t, a, p, queue, assigned, dispatch, incidents):
 
 @numba.njit(cache=True)
 def run_std(p, radius2, a, routes, queue, close, assigned, delivery, dispatch, release, incidents, pickup_cells,
-            dropoff_cells, target_index, target_dirs, target_dist):
+            dropoff_cells, target_index, target_dirs, target_dist, neighbours, scratch):
     """:func:`run` with no task to dispatch first: STD's replication to its end, or to the next request (``P_STOP``)."""
     return run(p, radius2, a, routes, queue, close, assigned, delivery, dispatch, release, incidents, pickup_cells,
-               dropoff_cells, target_index, target_dirs, target_dist, -1)
+               dropoff_cells, target_index, target_dirs, target_dist, neighbours, scratch, -1)
 
 
 @numba.njit(cache=True)
 def run(p, radius2, a, routes, queue, close, assigned, delivery, dispatch, release, incidents, pickup_cells,
-        dropoff_cells, target_index, target_dirs, target_dist, task):
+        dropoff_cells, target_index, target_dirs, target_dist, neighbours, scratch, task):
     """Dispatch ``task`` (if ``>= 0``) to the pending request, then run on, in place; returns ``(events, num_events)``.
 
     Runs to the replication's end, every request answered by STD; or, with ``p[P_STOP] == 1``, to the next
@@ -374,7 +468,9 @@ def run(p, radius2, a, routes, queue, close, assigned, delivery, dispatch, relea
             ``P_NUM_INCIDENTS`` of them in force.
         pickup_cells, dropoff_cells: per task, flat cells.
         target_index, target_dist: the dense route table's (``RouteTable``) arrays; target_dirs: its
-            ``packed_directions()``.
+            ``packed_directions()`` (``P_DENSE``; else empty, unread).
+        neighbours: ``WarehouseMap.neighbours``; scratch: ``(SCRATCH_ROWS, num_cells) int32`` (without a dense
+            table routes and STD's distances come from searches, :func:`bfs`; else unread).
         task: The task for the pending request's AMR, or -1: none (at the start, or STD's own run).
 
     Returns:
@@ -392,7 +488,8 @@ def run(p, radius2, a, routes, queue, close, assigned, delivery, dispatch, relea
     steps = np.zeros(n, np.int64)
     u = p[P_SUBSTEP]
     if task >= 0 and not _assign(task, u // speed, a, p, routes, queue, assigned, delivery, dispatch, release,
-                                 pickup_cells, dropoff_cells, target_index, target_dirs, target_dist):
+                                 pickup_cells, dropoff_cells, target_index, target_dirs, target_dist, neighbours,
+                                 scratch):
         p[P_STATUS] = STATUS_FALLBACK
         return events, num_events
     while True:
@@ -411,14 +508,14 @@ def run(p, radius2, a, routes, queue, close, assigned, delivery, dispatch, relea
                     s = a[STATE, i]
                     if ((s == _TO_PICKUP or s == _CARRYING) and a[IDX, i] == a[LENGTH, i]
                             and not _handle(i, t, True, a, p, queue, delivery, release, dropoff_cells, routes,
-                                            target_index, target_dirs, target_dist)):
+                                            target_index, target_dirs, target_dist, neighbours, scratch)):
                         p[P_STATUS] = STATUS_FALLBACK
                         return events, num_events
                 for i in range(n):
                     s = a[STATE, i]
                     if ((s == _LOADING or s == _UNLOADING) and a[HANDLE, i] == t
                             and not _handle(i, t, False, a, p, queue, delivery, release, dropoff_cells, routes,
-                                            target_index, target_dirs, target_dist)):
+                                            target_index, target_dirs, target_dist, neighbours, scratch)):
                         p[P_STATUS] = STATUS_FALLBACK
                         return events, num_events
                 if t == 0:
@@ -463,9 +560,13 @@ def run(p, radius2, a, routes, queue, close, assigned, delivery, dispatch, relea
                     p[P_SUBSTEP] = u
                     p[P_STATUS] = STATUS_REQUEST
                     return events, num_events
-                best = std_choice(queue[0], p, a, assigned, pickup_cells, target_index, target_dist)
+                if p[P_DENSE] == 1:
+                    best = std_choice(queue[0], p, a, assigned, pickup_cells, target_index, target_dist)
+                else:
+                    best = _std_searched(queue[0], p, a, assigned, pickup_cells, neighbours, scratch)
                 if best < 0 or not _assign(best, t, a, p, routes, queue, assigned, delivery, dispatch, release,
-                                           pickup_cells, dropoff_cells, target_index, target_dirs, target_dist):
+                                           pickup_cells, dropoff_cells, target_index, target_dirs, target_dist,
+                                           neighbours, scratch):
                     p[P_STATUS] = STATUS_FALLBACK
                     return events, num_events
         # Motion from sub-step u of step t. Nobody can move: a jump to the next boundary at which something
