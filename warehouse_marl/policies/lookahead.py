@@ -20,6 +20,17 @@ the request's time): a rollout that cannot pick a candidate for what happens in
 its one exact future (``benchmarks/rollout_sensitivity.py``), and a smoother
 teacher for a learned dispatcher (``warehouse-marl train-dispatcher``).
 
+Lifelong replications (``request.config.lifelong``). A fork knows only the tasks revealed so far and no
+future arrival or incident (:meth:`Simulation.fork`), so a continuation ends once those tasks are delivered
+(or at the horizon). Both objectives then score a candidate by the *total flow time of the revealed tasks*:
+the sum over the fork's tasks of delivery minus release, a task still open at the horizon counted at the
+horizon (censored as :mod:`~warehouse_marl.core.measures` censors it); ties go to the continuation that
+ends first, then as above. It fits every lifelong primary measure: the mean flow time (Poisson arrivals
+and traces) directly, and the pool's throughput, since emptying the revealed work sooner frees the AMRs
+(and, in the pool, reveals the replacements) sooner. The candidates are the ``lifelong_candidates``
+nearest visible pickups (STD's choice first) unless ``candidates`` is given. A batch request is scored
+exactly as before.
+
 It uses information a deployed rule or learned dispatcher does not have (the
 simulator as a model of the future, the other AMRs' exact timers), so the
 leaderboard marks it as a look-ahead entry (forks per decision).
@@ -39,10 +50,29 @@ from warehouse_marl.policies.registry import make_policy
 OBJECTIVES = ("makespan", "flow")
 
 
+DEFAULT_LIFELONG_CANDIDATES = 8
+"""Candidates tried per lifelong decision by default: the nearest visible pickups (on 10 training seeds of an
+S2A4-P85-like config as good as 16 and better than 2 or 4: ``python benchmarks/lifelong_rollout.py --tune``)."""
+
+
 def _cost(metrics: Metrics, objective: str, cap: int) -> tuple[int, int]:
     """The objective and its tie-breaker; an undelivered task counts as delivered at ``cap``."""
     flow = int(np.where(metrics.delivery_times >= 0, metrics.delivery_times, cap).sum())
     return (metrics.makespan, flow) if objective == "makespan" else (flow, metrics.makespan)
+
+
+def lifelong_cost(metrics: Metrics, release: np.ndarray, horizon: int) -> tuple[int, int]:
+    """A lifelong continuation's value: the total flow time of the fork's tasks (those revealed at the request),
+    an undelivered one counted as delivered at ``horizon``, then the boundary at which the continuation ended.
+
+    Args:
+        metrics: The finished fork's metrics.
+        release: ``(R,)`` the release time of each revealed task (``request.release_times``).
+        horizon: The replication's horizon.
+    """
+    delivery = metrics.delivery_times[: len(release)]
+    flow = int((np.where(delivery >= 0, delivery, horizon) - release).sum())
+    return flow, int(metrics.makespan)
 
 
 class Rollout:
@@ -54,7 +84,8 @@ class Rollout:
             stateful base is ``reset`` at the start of every continuation.
         objective: ``"makespan"`` or ``"flow"`` (module docstring).
         candidates: Try only the ``candidates`` nearest pickups (grid steps
-            from the requesting AMR) plus the base policy's choice; ``None``: every unassigned task.
+            from the requesting AMR) plus the base policy's choice; ``None``: every unassigned task (in a
+            lifelong request: ``lifelong_candidates``).
         budget_s: Per-decision CPU budget in seconds (process time): candidates are
             tried nearest first after the base's choice, and the search stops once
             the budget is spent. ``None``: no budget. A decision cut short by the budget
@@ -66,6 +97,9 @@ class Rollout:
             ``seed`` and the request (replication seed, time, AMR), so the policy stays deterministic.
         samples: Continuations per candidate with ``jitter > 0`` (1 without).
         seed: Seed of the jitter draws.
+        lifelong_candidates: With ``candidates=None``, the candidates of a lifelong request: the
+            ``lifelong_candidates`` nearest visible pickups plus the base's choice (``None``: every visible task).
+            Batch requests ignore it.
 
     Attributes:
         decisions: Requests answered this replication.
@@ -75,8 +109,8 @@ class Rollout:
         continuation_steps: Time steps simulated in the continuations, this replication.
 
     Raises:
-        ValueError: An unknown objective, ``candidates < 1``, a non-positive budget, a negative ``jitter``,
-            ``samples < 1``, ``samples > 1`` without jitter, or jitter with a base other than STD.
+        ValueError: An unknown objective, ``candidates < 1`` or ``lifelong_candidates < 1``, a non-positive
+            budget, a negative ``jitter``, ``samples < 1``, ``samples > 1`` without jitter, or jitter with a base other than STD.
         KeyError: An unknown base policy name (the message lists the known ones).
     """
 
@@ -90,12 +124,13 @@ class Rollout:
         jitter: int = 0,
         samples: int = 1,
         seed: int = 0,
+        lifelong_candidates: int | None = DEFAULT_LIFELONG_CANDIDATES,
     ):
         if objective not in OBJECTIVES:
             raise ValueError(f"rollout objective must be one of {OBJECTIVES}, got {objective!r}")
-        if candidates is not None and (isinstance(candidates, bool) or not isinstance(candidates, int)
-                                       or candidates < 1):
-            raise ValueError(f"rollout candidates must be an integer >= 1 or None, got {candidates!r}")
+        for label, value in (("candidates", candidates), ("lifelong_candidates", lifelong_candidates)):
+            if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+                raise ValueError(f"rollout {label} must be an integer >= 1 or None, got {value!r}")
         if budget_s is not None and not (isinstance(budget_s, (int, float)) and budget_s > 0):
             raise ValueError(f"rollout budget_s must be a number > 0 or None, got {budget_s!r}")
         if isinstance(base, str):
@@ -115,6 +150,7 @@ class Rollout:
         self.jitter, self.samples, self.seed = jitter, samples, seed
         self.objective = objective
         self.candidates = candidates
+        self.lifelong_candidates = lifelong_candidates
         self.budget_s = budget_s
         self.name = name or ("rollout" if objective == "makespan" else "rollout-flow")
         self.decisions = self.forks = self.budget_stops = self.continuation_steps = 0
@@ -132,8 +168,11 @@ class Rollout:
         else:
             choice = self.base(request)
             first = int(getattr(choice, "task", choice))
-        if self.candidates is not None:
-            order = order[: self.candidates]
+        limit = self.candidates
+        if limit is None and request.config is not None and request.config.lifelong:
+            limit = self.lifelong_candidates
+        if limit is not None:
+            order = order[:limit]
         return [first] + [t for t in order if t != first]
 
     def _values(self, request: DispatchRequest, root: Simulation):
@@ -141,7 +180,15 @@ class Rollout:
         dispatching ``task``; each continuation counts as a fork. Compiled (:class:`StdContinuations`) where the
         base is STD and the kernel runs."""
         fast = StdContinuations.of(root) if self.base is None else None
-        cap, t = request.config.max_steps, root.time
+        config, t = request.config, root.time
+        if config.lifelong:
+            release, horizon = np.asarray(request.release_times, np.int64), config.horizon
+
+            def cost(metrics: Metrics):
+                return lifelong_cost(metrics, release, horizon)
+        else:
+            def cost(metrics: Metrics):
+                return _cost(metrics, self.objective, config.max_steps)
 
         def finish(task: int, delays=None) -> Metrics:
             self.forks += 1
@@ -157,13 +204,12 @@ class Rollout:
             return metrics
 
         if not self.jitter:
-            return lambda task: _cost(finish(task), self.objective, cap)
+            return lambda task: cost(finish(task))
         rng = np.random.default_rng([self.seed, int(request.seed), int(request.time), int(request.amr)])
         num_amrs = len(request.cells)
 
         def mean(task: int) -> tuple[float, float]:
-            costs = [_cost(finish(task, rng.integers(0, self.jitter + 1, num_amrs)), self.objective, cap)
-                     for _ in range(self.samples)]
+            costs = [cost(finish(task, rng.integers(0, self.jitter + 1, num_amrs))) for _ in range(self.samples)]
             return tuple(float(v) for v in np.mean(costs, axis=0))
 
         return mean

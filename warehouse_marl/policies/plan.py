@@ -22,6 +22,8 @@ greedy list-scheduling plan), which is used and counted in
 tasks than the exact solver takes (``MAX_SOLVE_TASKS``, 22). Should the solver
 ever raise ``TimeoutError`` (it does not today), the request is answered by
 STD and counted in :attr:`PlanDispatch.fallbacks` (``fallback_rate`` in results).
+
+A lifelong replication has no whole mission to plan (tasks keep arriving): the policy refuses its requests.
 """
 
 from __future__ import annotations
@@ -42,6 +44,9 @@ class PlanDispatch:
     Args:
         time_limit_s: Solver time limit per solve, seconds (> 0).
         name: The policy's name in results.
+
+    Raises:
+        ValueError: At a request of a lifelong replication (module docstring).
 
     Attributes:
         decisions: Requests answered, this replication.
@@ -68,6 +73,9 @@ class PlanDispatch:
         self._target = -1  # the makespan the lists reach, on the mission they were planned for
 
     def __call__(self, request: DispatchRequest) -> int:
+        if request.config is not None and request.config.lifelong:
+            raise ValueError("plan dispatches batch replications only (it plans the whole mission); "
+                             "this request is from a lifelong one")
         self.decisions += 1
         mission, amrs, task_ids = mission_at(request)
         plan, target = self._remaining(amrs, task_ids), self._target

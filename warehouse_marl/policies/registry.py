@@ -21,12 +21,15 @@ _ROLLOUT = "warehouse_marl.policies.lookahead:Rollout"
 _REGISTRY: dict[str, tuple[str | Callable[..., Policy], dict[str, Any]]] = {
     "std": (f"{_RULES}:ShortestTravelDistance", {}),
     "random": (f"{_RULES}:RandomDispatch", {}),
+    "fcfs": (f"{_RULES}:FirstComeFirstServed", {}),  # the oldest visible task
+    "std-age": (f"{_RULES}:AgeCappedSTD", {}),  # ours: STD, but a task older than an age cap goes first
     "paper-dqn": (_PAPER_DQN, {"shield": False}),
     "paper-dqn-shield": (_PAPER_DQN, {"shield": True}),  # ours: the same model behind a one-step conflict shield
     "planner": (_PLANNER, {"near_penalty": 0.0, "name": "planner"}),
     # ours: the shipped DQN's traffic penalty, 0.15 a step within 4 ft (3 moves)
     "planner-traffic": (_PLANNER, {"near_penalty": TRAINING_NEAR_PENALTY, "name": "planner-traffic"}),
-    "rollout": (_ROLLOUT, {}),  # ours: look-ahead through the simulator, base STD, makespan objective
+    # ours: look-ahead through the simulator, base STD, makespan objective (lifelong: the revealed tasks' flow time)
+    "rollout": (_ROLLOUT, {}),
     "rollout-flow": (_ROLLOUT, {"objective": "flow"}),  # ours: the same, sum-of-delivery-times objective
     "plan": ("warehouse_marl.policies.plan:PlanDispatch", {}),  # ours: the optimal traffic-free plan, re-solved
     # ours: the rollout distilled into a candidate scorer (DAgger); no look-ahead at decision time
