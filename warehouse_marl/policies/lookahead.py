@@ -110,7 +110,8 @@ class Rollout:
 
     Raises:
         ValueError: An unknown objective, ``candidates < 1`` or ``lifelong_candidates < 1``, a non-positive
-            budget, a negative ``jitter``, ``samples < 1``, ``samples > 1`` without jitter, or jitter with a base other than STD.
+            budget, a negative ``jitter``, ``samples < 1``, ``samples > 1`` without jitter, or jitter with a base
+            other than STD.
         KeyError: An unknown base policy name (the message lists the known ones).
     """
 
