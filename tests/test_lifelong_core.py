@@ -110,6 +110,7 @@ def test_a_trace_replays_its_orders_at_their_arrival_times(tmp_path):
         request = sim.request
         assert all(arrivals[i] <= request.time for i in request.tasks.ids)
         assert len(request.all_tasks) == int((arrivals <= request.time).sum())
+        assert str(path) not in repr(request.config) and request.config.stream.trace_sha256 is None  # no peeking
         seen.update(request.tasks.ids.tolist())
         sim.dispatch(sim.std_choice())
     metrics = sim.metrics()

@@ -292,6 +292,17 @@ class SimConfig:
         """A copy with ``changes`` (validated)."""
         return dataclasses.replace(self, **changes)
 
+    def for_dispatcher(self) -> SimConfig:
+        """The config as a dispatcher sees it in a request: a trace stream's file and sha256 left out (the file
+        holds the future orders); every other field as it is (``self`` itself when nothing is left out)."""
+        if self.stream.kind != "trace":
+            return self
+        return self.replace(stream=TaskStream("trace", trace=HIDDEN_TRACE))
+
+
+HIDDEN_TRACE = "(not shown to dispatchers: the order log holds future arrivals)"
+"""A dispatcher's view of a trace stream's file (:meth:`SimConfig.for_dispatcher`)."""
+
 
 @dataclass(frozen=True)
 class DispatchRules:

@@ -665,7 +665,7 @@ class Simulation(ContactDetection):
             tasks=tasks,
             map=self.map,
             route_table=self.route_table,
-            config=self.config,
+            config=self.config.for_dispatcher(),
             seed=self.seed,
             hold_until=timers[0],
             handling_until=timers[1],
