@@ -227,7 +227,8 @@ class CompiledRun:
     Attributes:
         tasks, map, config, route_table, seed: Those of ``sim``.
         assigned: ``(num_tasks,)`` the AMR each task went to, -1 if unassigned (live, read-only).
-        delivery_time: ``(num_tasks,)`` each task's delivery time, -1 before (live, read-only).
+        delivery_time: ``(num_tasks,)`` each task's delivery time, -1 before (live, read-only); ``dispatch_time``
+            and ``release`` likewise.
         amr_rows: ``(AMR_ROWS, num_amrs) int64`` the kernel's per-AMR state (live, read-only; rows
             ``std_kernel.CELL``, ``STATE``, ...).
         route_cells: ``(num_amrs, capacity) int64`` each AMR's route, the first ``LENGTH`` cells (live, read-only).
@@ -258,9 +259,12 @@ class CompiledRun:
         self.tasks, self.map, self.config = sim.tasks, sim.map, sim.config
         self.route_table, self.seed = sim.route_table, sim.seed
         # What every request of this run shares (KernelRequest); _pickup_rows: each pickup's row of the table.
-        self._request_fields = {"map": sim.map, "route_table": sim.route_table, "config": sim.config,
+        self._request_fields = {"map": sim.map, "route_table": sim.route_table, "config": sim.config.for_dispatcher(),
                                 "seed": sim.seed, "_all": sim.tasks,
                                 "_pickup_rows": sim.route_table.target_index[sim.tasks.pickup_cells]}
+        if not sim.config.lifelong:  # every task is known from the start: no per-request slices
+            self._request_fields.update(all_tasks=sim.tasks, _revealed=len(sim.tasks))
+        self._any_visible = sim.config.max_visible is None
         self._issued = _NOTHING_ISSUED  # a weak reference to the last request handed out
         self._views()
         self._speed = int(state.p[kernel.P_SPEED])
@@ -273,12 +277,20 @@ class CompiledRun:
         state = self._state
         self.assigned = _read_only(state.assigned)
         self.delivery_time = _read_only(state.delivery)
-        self.dispatch_time = _read_only(state.dispatch)
-        self.release = _read_only(state.release)
         self.amr_rows = _read_only(state.a)
         self.route_cells = _read_only(state.routes)
 
-    _VIEWS = ("assigned", "delivery_time", "dispatch_time", "release", "amr_rows", "route_cells")
+    _VIEWS = ("assigned", "delivery_time", "amr_rows", "route_cells")
+
+    @property
+    def dispatch_time(self) -> np.ndarray:
+        """``(num_tasks,)`` each task's dispatch time, -1 before (live, read-only)."""
+        return _read_only(self._state.dispatch)
+
+    @property
+    def release(self) -> np.ndarray:
+        """``(num_tasks,)`` each task's arrival, -1 while not known (a pool's; live, read-only)."""
+        return _read_only(self._state.release)
 
     def __getstate__(self) -> dict:
         """Pickle without the kernel module and the views (:meth:`__setstate__` brings both back)."""
@@ -400,13 +412,12 @@ class CompiledRun:
         amr = self.requesting_amr
         if amr is None:
             raise RuntimeError("no dispatch request is pending")
-        limit = self.config.max_visible
-        if (type(decision) is int and 0 <= decision < int(self._p[self._k.P_REVEALED])
-                and self.assigned[decision] < 0 and limit is None):
+        if (type(decision) is int and self._any_visible and 0 <= decision < self._p[self._k.P_REVEALED]
+                and self.assigned[decision] < 0):
             task, waypoints = decision, None  # the common case, checked without building a message
         else:
             task, waypoints = validate_decision(decision, self.assigned[: self.revealed], self.map,
-                                                f"t={self.time}, amr_{amr}", limit)
+                                                f"t={self.time}, amr_{amr}", self.config.max_visible)
         cells = None
         if waypoints:
             table, here = self.route_table, int(self._state.a[self._k.CELL, amr])

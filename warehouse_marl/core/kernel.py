@@ -17,7 +17,7 @@ from warehouse_marl.core.config import CONTACT_MODES, SimConfig
 from warehouse_marl.core.measures import lifelong_measures
 from warehouse_marl.core.request import PENDING
 from warehouse_marl.core.routing import RouteTable
-from warehouse_marl.core.types import AmrState, Metrics, TaskSet, frozen, replication_metrics
+from warehouse_marl.core.types import AmrState, Metrics, frozen, replication_metrics
 
 JIT_VARIABLE = "WAREHOUSE_MARL_JIT"
 """The environment variable that switches the compiled engine: ``1`` (the default) or ``0`` (the Python one)."""
@@ -72,19 +72,39 @@ class KernelState:
     :attr:`Simulation.events` holds them.
     """
 
-    __slots__ = ("_args", "a", "assigned", "close", "config", "delivery", "dispatch", "events", "incidents",
-                 "kernel", "lost_steps", "p", "queue", "release", "routes")
+    __slots__ = ("_args", "_constants", "a", "assigned", "close", "config", "events", "incidents", "kernel",
+                 "lost_steps", "p", "per_task", "queue", "routes")
 
-    _MUTABLE = ("p", "a", "routes", "queue", "close", "assigned", "delivery", "dispatch", "release")
+    _MUTABLE = ("p", "a", "routes", "queue", "close", "assigned", "per_task")
 
-    def __init__(self, kernel, p, radius2, a, routes, queue, close, assigned, delivery, dispatch, release,
-                 incidents, tasks: TaskSet, table: RouteTable, config: SimConfig, lost_steps: int):
+    def __init__(self, kernel, p, radius2, a, routes, queue, close, assigned, per_task, incidents, table: RouteTable,
+                 config: SimConfig, lost_steps: int):
         self.kernel, self.p, self.a, self.routes = kernel, p, a, routes
-        self.queue, self.close, self.assigned, self.delivery = queue, close, assigned, delivery
-        self.dispatch, self.release, self.incidents = dispatch, release, incidents
-        self.config, self.lost_steps = config, lost_steps
+        self.queue, self.close, self.assigned, self.per_task = queue, close, assigned, per_task
+        self.incidents, self.config, self.lost_steps = incidents, config, lost_steps
         self.events: list[tuple[int, int, int, str]] = []
-        self._args = (radius2, tasks.pickup_cells, tasks.dropoff_cells, *_route_arrays(table))
+        self._constants = _route_arrays(table)
+        self._bind(radius2)
+
+    def _bind(self, radius2: float) -> None:
+        """The kernel's arguments, kept as one tuple (built once: a run is called per decision)."""
+        self._args = (self.p, radius2, self.a, self.routes, self.queue, self.close, self.assigned, self.per_task,
+                      self.incidents, *self._constants)
+
+    @property
+    def delivery(self) -> np.ndarray:
+        """Per task, its delivery time (-1: not yet): a row of ``per_task``."""
+        return self.per_task[self.kernel.T_DELIVERY]
+
+    @property
+    def dispatch(self) -> np.ndarray:
+        """Per task, its dispatch time (-1: not yet): a row of ``per_task``."""
+        return self.per_task[self.kernel.T_DISPATCH]
+
+    @property
+    def release(self) -> np.ndarray:
+        """Per task, the boundary at which it is revealed (-1: not yet known, a pool's): a row of ``per_task``."""
+        return self.per_task[self.kernel.T_RELEASE]
 
     def __getstate__(self) -> dict:
         """Pickle without the kernel module (a module does not pickle); :meth:`__setstate__` imports it again."""
@@ -112,10 +132,11 @@ class KernelState:
         """An independent copy: the mutable arrays copied, the read-only ones (tasks, route table, incidents)
         shared, no events."""
         twin = object.__new__(KernelState)
-        twin.kernel, twin.events, twin._args = self.kernel, [], self._args
+        twin.kernel, twin.events, twin._constants = self.kernel, [], self._constants
         twin.incidents, twin.config, twin.lost_steps = self.incidents, self.config, self.lost_steps
         for name in self._MUTABLE:
             setattr(twin, name, getattr(self, name).copy())
+        twin._bind(self._args[1])
         return twin
 
     def metrics(self) -> Metrics:
@@ -127,7 +148,8 @@ class KernelState:
                                          int(p[k.P_REVEALED]), self.lost_steps)
         return replication_metrics(self.delivery, int(p[k.P_DELIVERED]), int(p[k.P_SUBSTEP] // p[k.P_SPEED]),
                                    a[k.MOVED].tolist(), a[k.HELD].tolist(), a[k.PARKED].tolist(), p[k.P_TRAFFIC],
-                                   p[k.P_CONTACTS], p[k.P_TRUNCATED], idle_before=a[k.IDLE_BEFORE].tolist(),
+                                   p[k.P_CONTACTS], p[k.P_TRUNCATED],
+                                   idle_before=a[k.IDLE_BEFORE] if a[k.IDLE_BEFORE].any() else None,
                                    release=self.release if config.lifelong else None, lifelong=lifelong)
 
     def run(self, task: int, stop: bool = False) -> None:
@@ -135,10 +157,7 @@ class KernelState:
         (``stop``)."""
         k = self.kernel
         self.p[k.P_STOP] = stop
-        radius2, pickups, dropoffs, index, dirs, dist, neighbours, scratch = self._args
-        events, num = k.run(self.p, radius2, self.a, self.routes, self.queue, self.close, self.assigned,
-                            self.delivery, self.dispatch, self.release, self.incidents, pickups, dropoffs, index,
-                            dirs, dist, neighbours, scratch, task)
+        events, num = k.run(*self._args, task)
         if num:
             modes = k.MODES
             self.events.extend([(u, i, j, modes[c]) for u, i, j, c in events[:num].tolist()])
@@ -148,6 +167,8 @@ class KernelState:
         k = self.kernel
         self.p[k.P_TOTAL] = self.p[k.P_REVEALED]
         self.p[k.P_NUM_INCIDENTS] = self.p[k.P_NEXT_INCIDENT] = 0
+        self.incidents = _NO_INCIDENTS
+        self._bind(self._args[1])
         self.lost_steps = 0
 
     def set_route(self, amr: int, cells: np.ndarray) -> None:
@@ -157,6 +178,7 @@ class KernelState:
             wider = np.zeros((self.routes.shape[0], length), np.int64)
             wider[:, : self.routes.shape[1]] = self.routes
             self.routes = wider
+            self._bind(self._args[1])
         self.routes[amr, :length] = cells
         self.a[k.LENGTH, amr] = length
         self.a[k.IDX, amr] = 0
@@ -197,8 +219,13 @@ def _route_capacity(table: RouteTable, kernel) -> int:
     return span
 
 
+_NO_INCIDENTS = np.zeros((4, 0), np.int64)
+
+
 def _incident_rows(disruptions) -> np.ndarray:
     """A :class:`~warehouse_marl.core.streams.Disruptions` schedule as the kernel's ``(INCIDENT_ROWS, K)`` rows."""
+    if not len(disruptions):
+        return _NO_INCIDENTS
     return np.array([disruptions.start, disruptions.amr, disruptions.end, disruptions.breakdown],
                     dtype=np.int64).reshape(4, len(disruptions))
 
@@ -227,20 +254,20 @@ def kernel_state(sim, kernel) -> KernelState:
     codes = _MODE_CODES
     disruptions = sim._disruptions
     revealed = sim._revealed
-    assigned = sim.assigned.copy()
-    unassigned = np.flatnonzero(assigned[:revealed] < 0)
-    first_open = int(unassigned[0]) if len(unassigned) else revealed
     p = np.array([sim.substep, sim._boundary_done, sim._speed, config.load_steps, config.unload_steps,
                   config.max_steps, rules.hold_steps, rules.holders == "all", codes[rules.handling_contacts],
                   codes[rules.parked_contacts], rules.event_unit == "amr", sim._width, sim.traffic,
                   sim.contacts, sim.num_delivered, sim._num_unassigned, len(sim._queue), 0, 0, 0, 0,
                   revealed, sim._total, sim._pool, -1 if config.horizon is None else config.horizon,
-                  -1 if config.max_visible is None else config.max_visible, first_open, sim._next_incident,
-                  len(disruptions), config.on_breakdown == "release", table.dense], dtype=np.int64)
+                  -1 if config.max_visible is None else config.max_visible, 0, sim._next_incident,
+                  len(disruptions), config.on_breakdown == "release", table.dense,
+                  sim.state.count(AmrState.BROKEN)], dtype=np.int64)
     lost = disruptions.lost_steps(config.warmup, config.horizon) if config.lifelong and len(disruptions) else 0
-    return KernelState(kernel, p, float(sim._radius2), a, routes, queue, close, assigned,
-                       sim.delivery_time.copy(), sim.dispatch_time.copy(), sim.release.copy(),
-                       _incident_rows(disruptions), sim.tasks, table, config, lost)
+    # The T_* rows, in their order.
+    per_task = np.array([sim.tasks.pickup_cells, sim.tasks.dropoff_cells, sim.delivery_time, sim.dispatch_time,
+                         sim.release], dtype=np.int64).reshape(kernel.TASK_ROWS, len(sim.tasks))
+    return KernelState(kernel, p, float(sim._radius2), a, routes, queue, close, sim.assigned.copy(), per_task,
+                       _incident_rows(disruptions), table, config, lost)
 
 
 def load_kernel_state(sim, state: KernelState) -> None:

@@ -43,18 +43,22 @@ AMR_ROWS = 14
 # Slots of the scalar array (int64): inputs, and outputs written back. The lifelong ones: P_REVEALED tasks known
 # (ids below it), of P_TOTAL the replication can reveal; P_POOL: a delivery reveals the next task; P_HORIZON (-1:
 # a batch) and P_MAX_VISIBLE (-1: all); P_FIRST_OPEN: no task below it is unassigned (STD's scan starts there);
-# P_NEXT_INCIDENT of P_NUM_INCIDENTS in the incident schedule; P_RELEASE: on_breakdown="release".
+# P_NEXT_INCIDENT of P_NUM_INCIDENTS in the incident schedule; P_RELEASE: on_breakdown="release"; P_BROKEN: AMRs
+# stopped now; P_DENSE: the route table is dense (else the kernel searches routes: :func:`bfs`).
 (P_SUBSTEP, P_BOUNDARY_DONE, P_SPEED, P_LOAD, P_UNLOAD, P_MAX_STEPS, P_HOLD_STEPS, P_HOLDERS_ALL, P_HANDLING_MODE,
  P_PARKED_MODE, P_UNIT_AMR, P_WIDTH, P_TRAFFIC, P_CONTACTS, P_DELIVERED, P_UNASSIGNED, P_QUEUE_LEN, P_DONE,
  P_TRUNCATED, P_STATUS, P_STOP, P_REVEALED, P_TOTAL, P_POOL, P_HORIZON, P_MAX_VISIBLE, P_FIRST_OPEN,
- P_NEXT_INCIDENT, P_NUM_INCIDENTS, P_RELEASE, P_DENSE) = range(31)
-NUM_PARAMS = 31
+ P_NEXT_INCIDENT, P_NUM_INCIDENTS, P_RELEASE, P_DENSE, P_BROKEN) = range(32)
+NUM_PARAMS = 32
 # Rows of the scratch array of a map without a dense route table (int32, (SCRATCH_ROWS, num_cells + 1)): a
 # breadth-first search's distances, the stamp of the search that labelled each cell (the last search's stamp in
 # the extra column of this row), and its queue. Searches label afresh without clearing: a cell is labelled if its
 # stamp is the last search's, so kernel states may share one scratch array (not at the same time).
 S_DIST, S_SEEN, S_ORDER = range(3)
 SCRATCH_ROWS = 3
+# Rows of the per-task array (int64, (TASK_ROWS, M)).
+T_PICKUP, T_DROPOFF, T_DELIVERY, T_DISPATCH, T_RELEASE = range(5)
+TASK_ROWS = 5
 # Rows of the incident schedule (int64, (INCIDENT_ROWS, K)), sorted by start then AMR (``streams.Disruptions``).
 I_START, I_AMR, I_END, I_BREAKDOWN = range(4)
 INCIDENT_ROWS = 4
@@ -396,6 +400,7 @@ def _incidents(t, a, p, queue, assigned, dispatch, incidents):
     for i in range(n):
         if a[STATE, i] == _BROKEN and a[BROKEN_UNTIL, i] <= t:
             a[STATE, i] = a[RESUME, i]
+            p[P_BROKEN] -= 1
             if a[STATE, i] == _IDLE:
                 queue[p[P_QUEUE_LEN]] = i
                 p[P_QUEUE_LEN] += 1
@@ -431,21 +436,22 @@ def _incidents(t, a, p, queue, assigned, dispatch, incidents):
             a[NEW_ROUTE, i] = 1
             resume = _IDLE
         a[STATE, i] = _BROKEN
+        p[P_BROKEN] += 1
         a[RESUME, i] = resume
         a[BROKEN_UNTIL, i] = end
 
 
 @numba.njit(cache=True)
-def run_std(p, radius2, a, routes, queue, close, assigned, delivery, dispatch, release, incidents, pickup_cells,
-            dropoff_cells, target_index, target_dirs, target_dist, neighbours, scratch):
+def run_std(p, radius2, a, routes, queue, close, assigned, per_task, incidents, target_index, target_dirs, target_dist,
+            neighbours, scratch):
     """:func:`run` with no task to dispatch first: STD's replication to its end, or to the next request (``P_STOP``)."""
-    return run(p, radius2, a, routes, queue, close, assigned, delivery, dispatch, release, incidents, pickup_cells,
-               dropoff_cells, target_index, target_dirs, target_dist, neighbours, scratch, -1)
+    return run(p, radius2, a, routes, queue, close, assigned, per_task, incidents, target_index, target_dirs,
+               target_dist, neighbours, scratch, -1)
 
 
 @numba.njit(cache=True)
-def run(p, radius2, a, routes, queue, close, assigned, delivery, dispatch, release, incidents, pickup_cells,
-        dropoff_cells, target_index, target_dirs, target_dist, neighbours, scratch, task):
+def run(p, radius2, a, routes, queue, close, assigned, per_task, incidents, target_index, target_dirs, target_dist,
+        neighbours, scratch, task):
     """Dispatch ``task`` (if ``>= 0``) to the pending request, then run on, in place; returns ``(events, num_events)``.
 
     Runs to the replication's end, every request answered by STD; or, with ``p[P_STOP] == 1``, to the next
@@ -461,12 +467,12 @@ def run(p, radius2, a, routes, queue, close, assigned, delivery, dispatch, relea
         routes: ``(n, capacity) int64`` each AMR's route cells (the ``LENGTH`` first), walked from ``IDX``.
         queue: ``(n,) int64`` the AMRs asking, in order (``P_QUEUE_LEN`` of them; parked ones stay in it).
         close: ``(n, n) bool`` pairs ``i < j`` closer than the radius now.
-        assigned, delivery, dispatch: per task, the AMR it went to (-1: none), its delivery and dispatch time
-            (-1: none).
-        release: per task, the boundary at which it is revealed (-1: by a delivery, in a pool; written then).
+        assigned: per task, the AMR it went to (-1: none).
+        per_task: ``(TASK_ROWS, M) int64`` per task (the ``T_*`` rows): its pickup and drop-off cell, its delivery
+            and dispatch time (-1: none), and the boundary at which it is revealed (-1: by a delivery, in a pool;
+            written then).
         incidents: ``(INCIDENT_ROWS, K) int64`` the breakdowns and delays (the ``I_*`` rows), the first
             ``P_NUM_INCIDENTS`` of them in force.
-        pickup_cells, dropoff_cells: per task, flat cells.
         target_index, target_dist: the dense route table's (``RouteTable``) arrays; target_dirs: its
             ``packed_directions()`` (``P_DENSE``; else empty, unread).
         neighbours: ``WarehouseMap.neighbours``; scratch: ``(SCRATCH_ROWS, num_cells) int32`` (without a dense
@@ -477,6 +483,8 @@ def run(p, radius2, a, routes, queue, close, assigned, delivery, dispatch, relea
         ``events``, an ``(E, 4) int64`` array whose first ``num_events`` rows are the new counted contacts
         ``(sub-step, i, j, mode code)`` in order.
     """
+    pickup_cells, dropoff_cells = per_task[T_PICKUP], per_task[T_DROPOFF]
+    delivery, dispatch, release = per_task[T_DELIVERY], per_task[T_DISPATCH], per_task[T_RELEASE]
     n = a.shape[1]
     speed = p[P_SPEED]
     width = p[P_WIDTH]
@@ -497,13 +505,8 @@ def run(p, radius2, a, routes, queue, close, assigned, delivery, dispatch, relea
         if u - t * speed == 0:
             if p[P_BOUNDARY_DONE] < t:
                 p[P_BOUNDARY_DONE] = t
-                if p[P_NEXT_INCIDENT] < p[P_NUM_INCIDENTS]:
+                if p[P_NEXT_INCIDENT] < p[P_NUM_INCIDENTS] or p[P_BROKEN] > 0:
                     _incidents(t, a, p, queue, assigned, dispatch, incidents)
-                else:
-                    for i in range(n):
-                        if a[STATE, i] == _BROKEN:
-                            _incidents(t, a, p, queue, assigned, dispatch, incidents)
-                            break
                 for i in range(n):
                     s = a[STATE, i]
                     if ((s == _TO_PICKUP or s == _CARRYING) and a[IDX, i] == a[LENGTH, i]
