@@ -442,6 +442,20 @@ def _incidents(t, a, p, queue, assigned, dispatch, incidents):
 
 
 @numba.njit(cache=True)
+def _next_change(p, release, incidents, end_step):
+    """The first boundary after now at which the stream or the incidents change something, or the end
+    (``Simulation._next_change``): the next arrival, the next incident's start, the horizon or the cap."""
+    change = end_step
+    k = p[P_REVEALED]
+    if k < p[P_TOTAL] and 0 <= release[k] < change:
+        change = release[k]
+    k = p[P_NEXT_INCIDENT]
+    if k < p[P_NUM_INCIDENTS] and incidents[I_START, k] < change:
+        change = incidents[I_START, k]
+    return change
+
+
+@numba.njit(cache=True)
 def run_std(p, radius2, a, routes, queue, close, assigned, per_task, incidents, target_index, target_dirs, target_dist,
             neighbours, scratch):
     """:func:`run` with no task to dispatch first: STD's replication to its end, or to the next request (``P_STOP``)."""
@@ -495,6 +509,7 @@ def run(p, radius2, a, routes, queue, close, assigned, per_task, incidents, targ
     moved = np.zeros(n, np.bool_)
     steps = np.zeros(n, np.int64)
     u = p[P_SUBSTEP]
+    next_change = _next_change(p, release, incidents, end_step)  # reveals and incidents change at boundaries only
     if task >= 0 and not _assign(task, u // speed, a, p, routes, queue, assigned, delivery, dispatch, release,
                                  pickup_cells, dropoff_cells, target_index, target_dirs, target_dist, neighbours,
                                  scratch):
@@ -572,19 +587,14 @@ def run(p, radius2, a, routes, queue, close, assigned, per_task, incidents, targ
                                            neighbours, scratch):
                     p[P_STATUS] = STATUS_FALLBACK
                     return events, num_events
+            next_change = _next_change(p, release, incidents, end_step)
         # Motion from sub-step u of step t. Nobody can move: a jump to the next boundary at which something
         # changes (an arrival, an incident's start or end, the end of a handling or a hold, the horizon or the
         # cap); nothing happens before it. Else a jump over as many sub-steps as no pair with a mover can come
         # within the radius in (:func:`_safe_span`), up to that boundary (the boundaries skipped have nothing to
         # do; nothing changes but the cells). Otherwise one sub-step, its contacts checked.
         any_moved = False
-        horizon = end_step  # Simulation._next_change: the end, the next arrival, the next incident's start
-        k = p[P_REVEALED]
-        if k < p[P_TOTAL] and 0 <= release[k] < horizon:
-            horizon = release[k]
-        k = p[P_NEXT_INCIDENT]
-        if k < p[P_NUM_INCIDENTS] and incidents[I_START, k] < horizon:
-            horizon = incidents[I_START, k]
+        horizon = next_change
         reach = horizon  # the first boundary at which something changes, arrivals of movers included
         for i in range(n):
             s = a[STATE, i]
