@@ -92,7 +92,8 @@ def test_idle_amrs_are_free_now_where_they_stand():
             np.testing.assert_array_equal(free.cells[~idle], request.all_tasks.dropoff_cells[tasks])
             assert (free.steps[~idle] > 0).all()
             seen.update(int(s) for s in request.states)
-    assert seen == set(AmrState) - {AmrState.PARKED}  # an AMR parks when no task is left: no request follows
+    # An AMR parks when no task is left (no request follows), and a batch has no breakdowns.
+    assert seen == set(AmrState) - {AmrState.PARKED, AmrState.BROKEN}
 
 
 def test_the_boundary_is_the_simulations_delivery_when_no_new_hold_comes_first():
