@@ -142,6 +142,19 @@ def test_render_command(tmp_path, capsys):
         assert message in capsys.readouterr().err
 
 
+def test_render_command_on_a_lifelong_scenario(tmp_path, capsys):
+    from PIL import Image
+
+    from warehouse_marl.cli import main
+
+    out = tmp_path / "lifelong.gif"
+    assert main(["render", "--scenario", "S2A8-P85B", "--seed", "0", "--out", str(out), "--scale", "1", "--every",
+                 "1000", "--no-progress"]) == 0
+    assert "frames of S2A8-P85B-v0 under 'std', seed 0" in capsys.readouterr().out
+    with Image.open(out) as gif:
+        assert gif.n_frames >= 4  # one frame every 1,000 steps of the 5,000-step horizon
+
+
 def test_aec_env_frames_and_human_mode(monkeypatch):
     import warehouse_marl
 

@@ -43,7 +43,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from warehouse_marl.policies import make_policy
     from warehouse_marl.render.video import VIDEO_SUFFIXES, render_replication
 
-    scenarios = resolve_scenarios(args.scenario, lifelong=False)
+    scenarios = resolve_scenarios(args.scenario)
     if len(scenarios) != 1:
         raise UsageError(f"--scenario must name one scenario, got {args.scenario!r}")
     policies = resolve_policies(args.policy)
