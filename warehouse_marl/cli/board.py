@@ -219,7 +219,9 @@ def _cmd_submit(args: argparse.Namespace) -> int:
             if paper:
                 raise UsageError(f"--scenario {paper[0]}: the leaderboard scores every entry on S1A2, S2A3 and S2A4; "
                                  "leave --scenario out, or pass --check, or name lifelong scenarios only")
-            entry, written = submission.submit_lifelong(
+            from warehouse_marl.evaluation.lifelong_entries import submit_lifelong
+
+            entry, written = submit_lifelong(
                 args.policy_file, args.name, scenarios, args.weights, args.leaderboard_dir, args.workers,
                 args.overwrite, limits, not args.no_progress, memory_limit=args.memory_limit, backend=backend,
             )

@@ -2,15 +2,13 @@
 
 :func:`submit` is what ``warehouse-marl submit my_policy.py --name NAME`` does:
 
-1. check the arguments (the file, the weights, the name; an existing entry
-   needs ``overwrite``) and that the leaderboard's current entries are valid,
-   so a broken table is reported before minutes of scoring, not after;
-2. run STD (the built-in ``std`` policy, trusted code, in this process or a
-   pool) on the same seeds, for the paired differences;
-3. run the policy file in separate processes with time limits
-   (:mod:`warehouse_marl.evaluation.harness`) on S1A2, S2A3 and S2A4 with the
-   official seeds, 100 replications each; any failure rejects the submission
-   and nothing is written;
+1. check the arguments (the file, the weights, the name; an existing entry needs ``overwrite``) and that the
+   leaderboard's current entries are valid, so a broken table is reported before minutes of scoring, not after;
+2. run STD (the built-in ``std`` policy, trusted code, in this process or a pool) on the same seeds, for the
+   paired differences;
+3. run the policy file in separate processes with time limits (:mod:`warehouse_marl.evaluation.harness`) on
+   S1A2, S2A3 and S2A4 with the official seeds, 100 replications each; any failure rejects the submission and
+   nothing is written;
 
    with ``backend="ray"``, steps 2 and 3 run on a Ray cluster instead, one Ray task per (scenario, seed),
    the policy under the same harness on every node (:mod:`warehouse_marl.evaluation.backends` says how),
@@ -404,61 +402,6 @@ def submit(
     return SubmitResult(entry, target, written, position, len(entries), ranked[position - 1]["score"])
 
 
-LIFELONG_FOLDER = "lifelong"
-"""Where :func:`submit_lifelong` writes its entries, inside the leaderboard folder: ``lifelong/entries/NAME.json``
-(the lifelong track has no ranking, README table or chart yet)."""
-
-
-def submit_lifelong(
-    policy_file: str | Path,
-    name: str,
-    scenarios: Sequence[Scenario],
-    weights: str | Path | None = None,
-    directory: str | Path = "leaderboard",
-    workers: int = 1,
-    overwrite: bool = False,
-    limits: Limits = Limits(),
-    progress: bool = True,
-    replications: int = OFFICIAL_REPLICATIONS,
-    memory_limit: int | None = DEFAULT_MEMORY_LIMIT,
-    backend: str | _backends.RayBackend | None = None,
-) -> tuple[dict, Path]:
-    """Score a policy file on lifelong scenarios (official seeds, paired with STD, the same sandbox as
-    :func:`submit`) and write its entry to ``DIRECTORY/lifelong/entries/NAME.json``.
-
-    The entry has the paper track's layout, each scenario's block with the lifelong measures
-    (:func:`scenario_block`); it is not ranked and the leaderboard's README and chart are not touched.
-
-    Returns:
-        ``(entry, the file written)``.
-
-    Raises:
-        SubmissionError: Bad arguments, a scenario not of the lifelong track, or the name taken without
-            ``overwrite``.
-        SubmissionRejected: The policy failed; nothing was written.
-    """
-    validate_name(name)
-    _check_paths(policy_file, weights)
-    scenarios = list(scenarios)
-    paper = [s.id for s in scenarios if s.track != "lifelong"]
-    if not scenarios or paper:
-        raise SubmissionError(f"submit_lifelong takes lifelong scenarios only, got {', '.join(paper) or 'none'}")
-    if workers < 1:
-        raise SubmissionError(f"--workers must be >= 1, got {workers}")
-    folder = check_leaderboard_dir(Path(directory) / LIFELONG_FOLDER)
-    target = lb.entry_path(folder, name)
-    if target.exists() and not overwrite:
-        raise SubmissionError(f"entry {name!r} already exists ({target}); pass --overwrite to replace it")
-    result, std_rows = score_policy(policy_file, weights, scenarios, "official", replications, workers, limits,
-                                    progress, label=f"scoring {name}", memory_limit=memory_limit, backend=backend)
-    path, weights_path = _check_paths(policy_file, weights)
-    used = workers if _backends.resolve_backend(backend) is None else (result.workers or 1)
-    entry = build_entry(name, path, weights_path, scenarios, "official", replications, result, std_rows, used,
-                        limits)
-    lb.entries_dir(folder).mkdir(parents=True, exist_ok=True)
-    return entry, write_entry(entry, target)
-
-
 def check(
     policy_file: str | Path,
     weights: str | Path | None = None,
@@ -680,7 +623,6 @@ __all__ = [
     "BASELINE",
     "CHECK_REPLICATIONS",
     "LEADERBOARD_SCENARIOS",
-    "LIFELONG_FOLDER",
     "OFFICIAL_REPLICATIONS",
     "Difference",
     "RescoreResult",
@@ -701,7 +643,6 @@ __all__ = [
     "simulator_block",
     "std_mean_differences",
     "submit",
-    "submit_lifelong",
     "validate_name",
     "write_entry",
 ]
