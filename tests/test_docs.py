@@ -94,7 +94,7 @@ def test_ci_runs_the_readme_test_command_verbatim():
     if not (ROOT / ".ci" / "run").is_file():
         pytest.skip("no .ci/run (an sdist holds no CI script)")
     ci = (ROOT / ".ci" / "run").read_text().splitlines()
-    command = next(line for line in ci if line.startswith("python3 -m venv"))
+    command = next(line for line in ci if "python3 -m venv" in line)
     readme = (ROOT / "README.md").read_text()
     assert f"```bash\n{command}\n```" in readme
 
