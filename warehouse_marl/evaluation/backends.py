@@ -53,7 +53,7 @@ from typing import Callable, Iterator, Sequence
 
 from warehouse_marl._version import __version__
 from warehouse_marl.core.scenarios import Scenario
-from warehouse_marl.evaluation.harness import PolicyHarness, SandboxResult
+from warehouse_marl.evaluation.harness import PolicyHarness, SandboxResult, scenario_compute
 from warehouse_marl.evaluation.limits import Limits
 from warehouse_marl.evaluation.policy_file import check_policy_path, read_policy_files
 from warehouse_marl.evaluation.rejection import SubmissionRejected
@@ -214,7 +214,10 @@ class _PolicyHost:
         self._harness: PolicyHarness | None = None
 
     def run(self, job_id: int, k: int, seed: int, files: list) -> tuple:
-        """One replication: ``(job_id, row, truncated, policy sha256, weights sha256)``.
+        """One replication: ``(job_id, row, truncated, policy sha256, weights sha256, (cpu ms, wall ms))``.
+
+        The last item is the harness's per-decision times of the replication
+        (:attr:`~warehouse_marl.evaluation.harness.PolicyHarness.times`), measured on this host.
 
         ``files`` is ``[ObjectRef]`` of ``(policy name, policy bytes, weights name, weights bytes)``, fetched only
         to make the harness (at the first task, and after a restart of this actor).
@@ -232,7 +235,8 @@ class _PolicyHost:
         if not self._harness.alive:
             raise SubmissionRejected(f"{self._harness.name}: this policy host stopped after an earlier rejection")
         rows, flags = self._harness.run([(k, seed)])
-        return job_id, rows[0], flags[0], self._harness.policy_sha256, self._harness.weights_sha256
+        return (job_id, rows[0], flags[0], self._harness.policy_sha256, self._harness.weights_sha256,
+                self._harness.times[0])
 
     def close(self) -> bool:
         """Stop the harness's worker and remove its scratch folder."""
@@ -375,7 +379,8 @@ def run_policy_file_on_ray(
 
     Returns:
         As ``run_policy_file``: the measures per replication in seed order (identical to it), the files'
-        sha256, the wall time on the driver's clock, and ``workers``: the policy hosts used.
+        sha256, the wall time on the driver's clock, ``workers``: the policy hosts used, and ``compute``: per
+        scenario, the summary of every decision's times as each host's harness measured them.
 
     Raises:
         ValueError: Bad arguments (missing file, unequal lengths).
@@ -446,7 +451,7 @@ def run_policy_file_on_ray(
                 with contextlib.suppress(Exception):
                     ray.cancel(ref)
             _close_hosts(ray, hosts)
-    for _, row, _, ran_policy, ran_weights in results:
+    for _, row, _, ran_policy, ran_weights, _ in results:
         if (ran_policy, ran_weights) != (policy_sha, weights_sha):
             raise BackendError(f"a policy host ran {name} of sha256 {ran_policy}, not the {policy_sha} read here")
     result_rows, truncated, i = [], [], 0
@@ -456,7 +461,7 @@ def run_policy_file_on_ray(
         truncated.append(sum(r[2] for r in results[i : i + n]))
         i += n
     return SandboxResult(result_rows, truncated, time.monotonic() - start, policy_sha, weights_sha,
-                         workers=len(hosts))
+                         workers=len(hosts), compute=scenario_compute([r[5] for r in results], [len(s) for s in seeds]))
 
 
 def _close_hosts(ray, hosts: list, timeout_s: float = 30.0) -> None:

@@ -50,7 +50,7 @@ import sys
 import tempfile
 import time
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from multiprocessing.connection import wait
 from pathlib import Path
 from typing import Callable, Sequence
@@ -67,8 +67,10 @@ from warehouse_marl.evaluation.limits import (
     PHASE_RESET,
     PHASE_WORDS,
     Limits,
+    process_cpu_ns,
     where,
 )
+from warehouse_marl.evaluation.compute import compute_summary
 from warehouse_marl.evaluation.policy_file import check_policy_path, read_policy_files
 from warehouse_marl.evaluation.rejection import REPR_LIMIT, SubmissionRejected, one_line, short_repr
 from warehouse_marl.evaluation.wire import choice_from_plain, dumps_request, loads_plain
@@ -94,6 +96,10 @@ class SandboxResult:
         policy_sha256: The sha256 of the policy file's bytes as read before the run (the bytes that ran).
         weights_sha256: The same of the weights file, ``None`` without one.
         workers: The worker processes that held the policy (on Ray, the policy hosts); ``None`` if not told.
+        compute: Per scenario (in the same order), :func:`~warehouse_marl.evaluation.compute.compute_summary` of
+            every decision of its replications: the worker's CPU milliseconds and the round trip's wall
+            milliseconds per decision, measured by the parent (:mod:`warehouse_marl.evaluation.compute`);
+            ``decisions`` is the sum of the rows' ``"decisions"``. Empty if not measured.
     """
 
     per_replication: list[list[dict]]
@@ -102,6 +108,23 @@ class SandboxResult:
     policy_sha256: str = ""
     weights_sha256: str | None = None
     workers: int | None = None
+    compute: list[dict] = field(default_factory=list)
+
+
+def scenario_compute(times: Sequence[tuple[Sequence[float], Sequence[float]]], counts: Sequence[int]) -> list[dict]:
+    """Per scenario, the compute summary of its replications' decisions.
+
+    Args:
+        times: Per replication, in the order the scenarios' seeds were run, ``(cpu ms list, wall ms list)``.
+        counts: Replications per scenario.
+    """
+    out, i = [], 0
+    for n in counts:
+        cpu = [v for one in times[i : i + n] for v in one[0]]
+        wall = [v for one in times[i : i + n] for v in one[1]]
+        out.append(compute_summary(cpu, wall))
+        i += n
+    return out
 
 
 def _start_replication(scenario: Scenario, seed: int) -> Replication:
@@ -140,6 +163,13 @@ class _Worker:
     forks: int = 0
     t: int = -1
     amr: int = -1
+    cpu0: int | None = None  # the worker's CPU clock (ns) when the current decision began
+    wall0: int = 0  # the parent's perf_counter_ns then
+    cpu1: int | None = None  # and when its answer arrived
+    wall1: int = 0
+    cpu_ms: list = field(default_factory=list)  # the replication's decisions' CPU ms so far
+    wall_ms: list = field(default_factory=list)  # and wall ms
+    choices: list | None = None  # the choices applied, when the harness records them
     finished: bool = False  # sent the stop message
     booted: bool = False  # sent "booted" (accepted once)
     ready: bool = False  # imported the file: can take a replication
@@ -164,8 +194,15 @@ class PolicyHarness:
         workers: Worker processes to start, ``>= 1``.
         limits: Time limits, measured by this process's clock and enforced by killing the worker.
         memory_limit: Each worker's address-space limit in bytes (``RLIMIT_AS``), ``None`` for none.
+        record_choices: Keep every choice applied (:attr:`choices`, for a replay); off by default, and then it
+            costs nothing.
 
     Attributes:
+        times: After each :meth:`run`, per job in its order, ``(cpu ms, wall ms)``: one value per decision each,
+            measured from this side (:mod:`warehouse_marl.evaluation.compute`).
+        choices: With ``record_choices``, after each :meth:`run`, per job, the choices applied in order as plain
+            data (an ``int`` task id or a :class:`~warehouse_marl.core.Decision` with a list of ``(row, col)``
+            tuples); else ``None``.
         policy_sha256: The sha256 of ``policy_bytes``.
         weights_sha256: The sha256 of ``weights_bytes``, ``None`` without weights.
         start: This process's ``time.monotonic()`` when the harness was made (the total limit counts from it).
@@ -181,6 +218,7 @@ class PolicyHarness:
         workers: int = 1,
         limits: Limits = Limits(),
         memory_limit: int | None = DEFAULT_MEMORY_LIMIT,
+        record_choices: bool = False,
     ) -> None:
         if workers < 1:
             raise ValueError(f"workers must be >= 1, got {workers}")
@@ -192,6 +230,9 @@ class PolicyHarness:
         self.scenarios = list(scenarios)
         self.limits = limits
         self.memory_limit = memory_limit
+        self.record_choices = bool(record_choices)
+        self.times: list[tuple[list[float], list[float]]] = []
+        self.choices: list[list] | None = None
         self.policy_sha256 = hashlib.sha256(policy_bytes).hexdigest()
         self.weights_sha256 = None if weights_bytes is None else hashlib.sha256(weights_bytes).hexdigest()
         _warm_engine(self.scenarios)
@@ -260,6 +301,8 @@ class PolicyHarness:
         except BaseException:  # Ctrl-C, or our own error: the workers are in an unknown state, stop them
             self._stop_workers()
             raise
+        self.times = run.times
+        self.choices = run.choices
         return run.rows, run.flags
 
     def _stop_workers(self) -> None:
@@ -288,6 +331,11 @@ class PolicyHarness:
         self.close()
 
 
+def _start_clocks(worker: _Worker) -> None:
+    """Start the clocks of ``worker``'s decision: its CPU clock (:func:`process_cpu_ns`) and the parent's wall."""
+    worker.cpu0, worker.wall0 = process_cpu_ns(worker.process.pid), time.perf_counter_ns()
+
+
 class _Run:
     """One :meth:`PolicyHarness.run`: its jobs and their results, and the parent's side of the protocol.
 
@@ -304,6 +352,8 @@ class _Run:
         self.jobs = [(int(k), int(seed)) for k, seed in jobs]
         self.rows: list = [None] * len(self.jobs)
         self.flags: list = [False] * len(self.jobs)
+        self.times: list = [None] * len(self.jobs)
+        self.choices: list | None = [None] * len(self.jobs) if harness.record_choices else None
         self.queue = deque(range(len(self.jobs)))
         self.stop_when_done = stop_when_done
         self.done = 0
@@ -323,6 +373,8 @@ class _Run:
             sim = _start_replication(self.scenarios[k], seed)
             worker.job, worker.sim = (job_id, k, seed), sim
             worker.decision, worker.forks = 1, 0
+            worker.cpu_ms, worker.wall_ms = [], []
+            worker.choices = [] if self.choices is not None else None
             request = sim.request  # every replication asks at t = 0; the worker answers after make and reset
             worker.t, worker.amr = int(request.time), int(request.amr)
             self.send(worker, ("start", seed, sim.policy_seed, request), PHASE_MAKE)
@@ -347,6 +399,8 @@ class _Run:
         """Send ``message`` and start the clock of the call it begins (``phase``)."""
         data = dumps_request(message)
         worker.phase, worker.started = phase, time.monotonic()
+        if phase == PHASE_DECIDE:  # a decision's clocks: the last thing before the request goes out
+            _start_clocks(worker)
         try:
             worker.conn.send_bytes(data)
         except OSError:  # the worker died just now: its pipe reports EOF at the next wait, with the details
@@ -368,6 +422,8 @@ class _Run:
         """The message ``worker`` sent, read as plain data; a dead worker or a message of a class is rejected."""
         try:
             data = worker.conn.recv_bytes()
+            if worker.phase == PHASE_DECIDE:  # the decision's clocks stop as soon as its answer is here
+                worker.cpu1, worker.wall1 = process_cpu_ns(worker.process.pid), time.perf_counter_ns()
         except (EOFError, OSError):
             worker.process.join(5)
             raise self.reject(worker, f"the worker process died (exit code {worker.process.exitcode}); "
@@ -399,6 +455,8 @@ class _Run:
         if kind in ("made", "reset"):  # the worker goes on by itself: the next call's clock starts now
             has_reset = kind == "made" and len(message) == 2 and message[1] is True
             worker.phase, worker.started = (PHASE_RESET if has_reset else PHASE_DECIDE), time.monotonic()
+            if worker.phase == PHASE_DECIDE:  # the first decision: make_policy and reset are not in its time
+                _start_clocks(worker)
             return False
         if kind == "choice":
             self.apply_choice(worker, message)
@@ -422,6 +480,12 @@ class _Run:
         except InvalidDecision as exc:
             raise self.reject(worker, f"the policy returned {one_line(text, REPR_LIMIT + 40)}, which is not a "
                                       f"valid choice: {one_line(exc)}") from None
+        wall_ms = (worker.wall1 - worker.wall0) / 1e6
+        cpu = None if worker.cpu0 is None or worker.cpu1 is None else (worker.cpu1 - worker.cpu0) / 1e6
+        worker.wall_ms.append(wall_ms)
+        worker.cpu_ms.append(wall_ms if cpu is None or cpu < 0 else cpu)  # no CPU clock: the wall time
+        if worker.choices is not None:
+            worker.choices.append(choice)
 
     def finish_replication(self, worker: _Worker) -> None:
         """Record the measures of ``worker``'s replication, which is over, and give it the next job."""
@@ -430,6 +494,9 @@ class _Run:
         self.rows[job_id] = {"seed": int(worker.job[2]), **metrics.summary(), "forks": worker.forks,
                              "decisions": worker.decision}
         self.flags[job_id] = bool(metrics.truncated)
+        self.times[job_id] = (worker.cpu_ms, worker.wall_ms)
+        if self.choices is not None:
+            self.choices[job_id] = worker.choices
         worker.phase = PHASE_IDLE
         self.give_job(worker)
 
@@ -517,6 +584,7 @@ def run_policy_file(
                             scenarios, min(workers, len(jobs)), limits, memory_limit)
     try:
         rows, flags = harness.run(jobs, progress, label, stop_when_done=True)
+        times = harness.times
     finally:
         harness.close()
     result_rows, truncated, i = [], [], 0
@@ -526,7 +594,8 @@ def run_policy_file(
         truncated.append(sum(flags[i : i + n]))
         i += n
     return SandboxResult(result_rows, truncated, time.monotonic() - harness.start, harness.policy_sha256,
-                         harness.weights_sha256, min(workers, len(jobs)))
+                         harness.weights_sha256, min(workers, len(jobs)),
+                         scenario_compute(times, [len(s) for s in seeds]))
 
 
-__all__ = ["PolicyHarness", "SandboxResult", "run_policy_file"]
+__all__ = ["PolicyHarness", "SandboxResult", "run_policy_file", "scenario_compute"]
