@@ -30,10 +30,15 @@ waypoints (:class:`~warehouse_marl.core.InvalidDecision`), or kills its own
 process is rejected: :class:`~warehouse_marl.evaluation.rejection.SubmissionRejected`,
 with one line that says where and what.
 
+No process the policy starts outlives the run: while a harness is open its
+process is the child subreaper (on Linux), and at close and on every rejection
+it kills every descendant of its workers, including those that left the
+worker's group with ``setsid`` or a double fork (:mod:`warehouse_marl.evaluation.reaper`).
+
 This is isolation, not a security sandbox: the worker runs with the user's
 permissions and can still read and write any file they can (the board itself,
-by its absolute path), use the network, or start a process in a new session.
-The guarantee is about the measures, the clock and the terminal.
+by its absolute path) and use the network while the run lasts. The guarantee is
+about the measures, the clock, the terminal, and no process left behind.
 
 Results do not depend on the number of workers: every replication gets a
 fresh policy from ``make_policy`` and a generator from the replication's own
@@ -70,6 +75,7 @@ from warehouse_marl.evaluation.limits import (
     process_cpu_ns,
     where,
 )
+from warehouse_marl.evaluation import reaper
 from warehouse_marl.evaluation.compute import compute_summary
 from warehouse_marl.evaluation.policy_file import check_policy_path, read_policy_files
 from warehouse_marl.evaluation.rejection import REPR_LIMIT, SubmissionRejected, one_line, short_repr
@@ -241,13 +247,16 @@ class PolicyHarness:
         self._logs: list[Path] = []
         self._rejected = False
         self._closed = False
+        self._entered = False
         self._scratch = Path(tempfile.mkdtemp(prefix="warehouse-marl-submit-"))
+        self._since, self._entered = reaper.enter(), True  # the child subreaper while any harness is open
         try:
             for i in range(workers):
                 process, conn, log = spawn_worker(self._scratch, i, policy_name, policy_bytes, weights_name,
                                                   weights_bytes, self.scenarios, memory_limit)
                 self._logs.append(log)
                 self._pool.append(_Worker(process, conn))
+                reaper.spawned(self._pids())  # before the policy's code can run: our other children are known
         except BaseException:
             self.close()
             raise
@@ -305,11 +314,25 @@ class PolicyHarness:
         self.choices = run.choices
         return run.rows, run.flags
 
-    def _stop_workers(self) -> None:
-        """After a rejection or an error mid-run: kill every worker's group; the harness runs nothing more."""
-        self._rejected = True
+    def _pids(self) -> list[int]:
+        return [w.process.pid for w in self._pool if w.process.pid is not None]
+
+    def _kill_all(self) -> None:
+        """Kill every worker, its group and every descendant of it (a new session's too: :mod:`.reaper`)."""
+        pids = self._pids()
+        reaper.sweep(pids, self._since)  # first, while the parent links still lead from the workers
         for worker in self._pool:
             kill_group(worker.process)
+        reaper.sweep(pids, self._since)
+
+    def _stop_workers(self) -> None:
+        """After a rejection or an error mid-run: kill every worker and all it started; the harness runs nothing
+        more."""
+        self._rejected = True
+        self._kill_all()
+        for worker in self._pool:
+            worker.process.join(5)
+        reaper.reap_orphans(self._since)
 
     def close(self) -> None:
         """Stop every worker (a clean exit first where one was told to stop) and remove the scratch folder."""
@@ -319,9 +342,14 @@ class PolicyHarness:
         for worker in self._pool:
             if worker.finished and worker.job is None and not self._rejected:
                 worker.process.join(2)  # a clean exit first
-            kill_group(worker.process)  # then whatever it left behind
+        self._kill_all()  # then whatever they left behind, in their group or not
+        for worker in self._pool:
             worker.process.join(5)
             worker.conn.close()
+        if self._entered:
+            reaper.reap_orphans(self._since)
+            reaper.leave(self._pids())
+            self._entered = False
         shutil.rmtree(self._scratch, ignore_errors=True)
 
     def __enter__(self) -> "PolicyHarness":
