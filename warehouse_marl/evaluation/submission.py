@@ -39,11 +39,12 @@ from warehouse_marl.core.scenarios import Scenario, get_scenario, paper_scenario
 from warehouse_marl.core.seeds import seeds_for
 from warehouse_marl.evaluation import backends as _backends
 from warehouse_marl.evaluation import leaderboard as lb
+from warehouse_marl.evaluation.compute import COMPUTE_FIELDS
 from warehouse_marl.evaluation.harness import SandboxResult, run_policy_file
 from warehouse_marl.evaluation.limits import Limits
 from warehouse_marl.evaluation.policy_file import check_policy_path
 from warehouse_marl.evaluation.rejection import SubmissionRejected
-from warehouse_marl.evaluation.runner import MEASURES, evaluate, forks_per_decision, measures_of
+from warehouse_marl.evaluation.runner import LIFELONG_MEASURES, MEASURES, evaluate, forks_per_decision, measures_of
 from warehouse_marl.evaluation.stats import json_safe, mean, paired_difference, summarize
 from warehouse_marl.evaluation.text_table import text_table
 from warehouse_marl.evaluation.worker import DEFAULT_MEMORY_LIMIT
@@ -173,12 +174,14 @@ def simulator_block(scenarios: Sequence[Scenario]) -> dict:
     }
 
 
-def scenario_block(scenario: Scenario, rows: Sequence[dict], std_rows: Sequence[dict], truncated: int) -> dict:
+def scenario_block(scenario: Scenario, rows: Sequence[dict], std_rows: Sequence[dict], truncated: int,
+                   compute: dict | None = None) -> dict:
     """An entry's ``scenarios[ID]`` object from the policy's and STD's replications on the same seeds.
 
     A lifelong scenario's block also has ``track`` and ``primary``, and its ``metrics`` and ``vs_std`` cover the
-    lifelong measures too (:func:`~warehouse_marl.evaluation.runner.measures_of`); a paper scenario's block is
-    as it always was.
+    lifelong measures too (:func:`~warehouse_marl.evaluation.runner.measures_of`). ``compute``: the harness's
+    per-decision compute summary of the scenario (:data:`~warehouse_marl.evaluation.compute.COMPUTE_FIELDS`;
+    every entry has it), left out of the block when ``None`` (a block rebuilt from rows alone).
     """
     if [r["seed"] for r in rows] != [r["seed"] for r in std_rows]:
         raise ValueError(f"{scenario.id}: the policy's and STD's replications are not on the same seeds")
@@ -194,6 +197,7 @@ def scenario_block(scenario: Scenario, rows: Sequence[dict], std_rows: Sequence[
         "map_sha256": scenario.map_sha256 or scenario.load_map().sha256,
         "truncated": int(truncated),
         "lookahead": lookahead_block(sum(r["forks"] for r in rows), sum(r["decisions"] for r in rows)),
+        **({} if compute is None else {"compute": {key: compute[key] for key in COMPUTE_FIELDS}}),
         "metrics": metrics,
         "per_replication": [dict(r) for r in rows],
         "vs_std": diffs,
@@ -213,14 +217,26 @@ def build_entry(
     limits: Limits,
     date: datetime | None = None,
 ) -> dict:
-    """The entry (schema: :mod:`warehouse_marl.evaluation.leaderboard`) of a scored policy."""
+    """The entry (schema: :mod:`warehouse_marl.evaluation.leaderboard`) of a scored policy.
+
+    Its ``track`` is the scenarios' (one track for all); each scenario's ``compute`` is the sandbox's
+    (``result.compute``, in the order of ``scenarios``).
+
+    Raises:
+        ValueError: Scenarios of both tracks.
+    """
     date = date or datetime.now(timezone.utc)
+    tracks = sorted({s.track for s in scenarios})
+    if len(tracks) != 1:
+        raise ValueError(f"an entry holds one track's scenarios, got {', '.join(s.id for s in scenarios) or 'none'}")
     blocks = {
-        s.id: scenario_block(s, rows, std, trunc)
-        for s, rows, std, trunc in zip(scenarios, result.per_replication, std_rows, result.truncated)
+        s.id: scenario_block(s, rows, std, trunc, compute)
+        for s, rows, std, trunc, compute in zip(scenarios, result.per_replication, std_rows, result.truncated,
+                                                result.compute)
     }
     return {
         "schema_version": lb.SCHEMA_VERSION,
+        "track": tracks[0],
         "name": name,
         "policy_file": policy_file.name,
         "policy_sha256": result.policy_sha256 or _sha256(policy_file),  # hashed before the run, what ran
@@ -430,8 +446,9 @@ def check(
     result, std_rows = score_policy(policy_file, weights, scenarios, "dev", replications, workers, limits, progress,
                                     label="checking", memory_limit=memory_limit, backend=backend)
     return [
-        {"scenario": s.id, **scenario_block(s, rows, std, trunc)}
-        for s, rows, std, trunc in zip(scenarios, result.per_replication, std_rows, result.truncated)
+        {"scenario": s.id, **scenario_block(s, rows, std, trunc, compute)}
+        for s, rows, std, trunc, compute in zip(scenarios, result.per_replication, std_rows, result.truncated,
+                                                result.compute)
     ]
 
 
@@ -525,10 +542,11 @@ def _rescore(entry, policy_file, weights, workers, sample, progress, memory_limi
     else:
         result = _backends.run_policy_file_on_ray(ray_backend, path, scenarios, seeds, weights_path, limits,
                                                   progress, label, memory_limit)
-    for sid, rows in zip(sids, result.per_replication):
+    for sid, rows in zip(sids, result.per_replication):  # replications only: compute depends on the machine
+        fields = lb.replication_fields(entry["scenarios"][sid].get("track") == "lifelong")
         for old, new in zip(entry["scenarios"][sid]["per_replication"], rows):
             new = json_safe(new)
-            for key in lb.REPLICATION_FIELDS:
+            for key in fields:
                 if old[key] != new[key]:
                     differences.append(Difference(key, sid, old["seed"], old[key], new[key]))
     if sample is None:
@@ -553,7 +571,7 @@ def std_mean_differences(scenario_id: str, std_rows: Sequence[dict], vs_std: dic
         a mean with a missing or NaN value is ``None``, as the entry records it.
     """
     differences = []
-    for m in MEASURES:
+    for m in (m for m in (*MEASURES, *LIFELONG_MEASURES) if m in vs_std):
         values = [r[m] for r in std_rows]
         now = None if any(v is None or (isinstance(v, float) and math.isnan(v)) for v in values) else mean(values)
         was = vs_std[m]["std_mean"]
@@ -563,17 +581,9 @@ def std_mean_differences(scenario_id: str, std_rows: Sequence[dict], vs_std: dic
 
 
 def baseline_files(directory: str | Path, entry: dict) -> tuple[Path, Path | None] | None:
-    """The entry's policy (and weights) file in ``DIRECTORY/baselines/`` if its sha256 matches, else ``None``."""
-    folder = Path(directory) / "baselines"
-    policy = folder / entry["policy_file"]
-    if not policy.is_file() or _sha256(policy) != entry["policy_sha256"]:
-        return None
-    if entry["weights_file"] is None:
-        return policy, None
-    weights = folder / entry["weights_file"]
-    if not weights.is_file() or _sha256(weights) != entry["weights_sha256"]:
-        return None
-    return policy, weights
+    """The entry's policy (and weights) file in ``DIRECTORY/baselines/`` if its sha256 matches, else ``None``
+    (:func:`warehouse_marl.evaluation.leaderboard.baseline_files`)."""
+    return lb.baseline_files(directory, entry)
 
 
 def format_check(blocks: Sequence[dict]) -> str:
@@ -581,8 +591,6 @@ def format_check(blocks: Sequence[dict]) -> str:
 
     The paper's scenarios share one table of the paper's four measures; lifelong scenarios get a second one, of
     traffic and the lifelong measures (the primary one marked ``*``)."""
-    from warehouse_marl.evaluation.runner import LIFELONG_MEASURES
-
     n = len(blocks[0]["per_replication"]) if blocks else 0
     lines = [f"Check passed: {n} dev replications per scenario ran without error; nothing was written.", ""]
     paper = [b for b in blocks if b.get("track", "paper") != "lifelong"]

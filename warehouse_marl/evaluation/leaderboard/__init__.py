@@ -35,7 +35,7 @@ The modules, each importing only those before it:
 """
 
 from warehouse_marl.core.files import atomic_write
-from warehouse_marl.evaluation.leaderboard.chart import render_chart
+from warehouse_marl.evaluation.leaderboard.chart import render_chart, render_compute_chart
 from warehouse_marl.evaluation.leaderboard.ranking import (
     entry_gap_closed,
     format_lookahead,
@@ -44,11 +44,14 @@ from warehouse_marl.evaluation.leaderboard.ranking import (
     relative_makespan,
     scenario_ids_of,
 )
+from warehouse_marl.evaluation.leaderboard.pareto import pareto_front
 from warehouse_marl.evaluation.leaderboard.readme import GENERATED_MARKER, readme_text, regenerate
 from warehouse_marl.evaluation.leaderboard.schema import (
     CONFIDENCE,
     DATE_FORMAT,
     DIFF_FIELDS,
+    LIFELONG_REPLICATION_FIELDS,
+    LIFELONG_SCENARIO_FIELDS,
     LIMIT_FIELDS,
     LOOKAHEAD_FIELDS,
     NAME_PATTERN,
@@ -58,7 +61,12 @@ from warehouse_marl.evaluation.leaderboard.schema import (
     SIMULATOR_FIELDS,
     SIMULATOR_SCENARIO_FIELDS,
     TOP_LEVEL_FIELDS,
+    TRACK_FOLDERS,
     EntryError,
+    block_measures,
+    block_primary,
+    replication_fields,
+    scenario_fields,
     validate_entry,
 )
 from warehouse_marl.evaluation.leaderboard.store import (
@@ -69,14 +77,33 @@ from warehouse_marl.evaluation.leaderboard.store import (
     load_entries,
     load_entry,
 )
+from warehouse_marl.evaluation.leaderboard.tracks import (
+    COMPUTE_COLUMNS,
+    TRACK_SCENARIOS,
+    TRACKS,
+    baseline_files,
+    block_gap_closed,
+    higher_is_better,
+    load_track,
+    policy_committed,
+    primary_ratio,
+    rank_track,
+    track_bound_rows,
+    track_dir,
+    track_scenario_ids,
+)
 from warehouse_marl.evaluation.leaderboard.tables import BOUND_LABEL, MEASURE_TITLES, render_markdown, render_text
 
 __all__ = [
-    "BOUND_LABEL", "CONFIDENCE", "DATE_FORMAT", "DIFF_FIELDS", "GENERATED_MARKER", "LIMIT_FIELDS",
+    "BOUND_LABEL", "COMPUTE_COLUMNS", "CONFIDENCE", "DATE_FORMAT", "DIFF_FIELDS", "GENERATED_MARKER",
+    "LIFELONG_REPLICATION_FIELDS", "LIFELONG_SCENARIO_FIELDS", "LIMIT_FIELDS",
     "LOOKAHEAD_FIELDS", "MEASURE_TITLES", "NAME_PATTERN", "REPLICATION_FIELDS", "SCENARIO_FIELDS", "SCHEMA_VERSION",
-    "SIMULATOR_FIELDS", "SIMULATOR_SCENARIO_FIELDS",
-    "TOP_LEVEL_FIELDS", "EntryError", "LeaderboardError", "atomic_write", "check_compatible", "entries_dir",
-    "entry_gap_closed", "entry_path", "format_lookahead", "load_entries", "load_entry", "lower_bounds", "rank",
-    "readme_text", "regenerate", "relative_makespan", "render_chart", "render_markdown", "render_text",
-    "scenario_ids_of", "validate_entry",
+    "SIMULATOR_FIELDS", "SIMULATOR_SCENARIO_FIELDS", "TOP_LEVEL_FIELDS", "TRACKS", "TRACK_FOLDERS",
+    "TRACK_SCENARIOS", "EntryError", "LeaderboardError", "atomic_write", "baseline_files", "block_gap_closed",
+    "block_measures", "block_primary", "check_compatible", "entries_dir", "entry_gap_closed", "entry_path",
+    "format_lookahead", "higher_is_better", "load_entries", "load_entry", "load_track", "lower_bounds",
+    "pareto_front", "policy_committed", "primary_ratio", "rank", "rank_track", "readme_text", "regenerate",
+    "relative_makespan", "render_chart", "render_compute_chart", "render_markdown", "render_text",
+    "replication_fields", "scenario_fields", "scenario_ids_of", "track_bound_rows", "track_dir",
+    "track_scenario_ids", "validate_entry",
 ]

@@ -1,4 +1,5 @@
-"""The leaderboard's chart (``leaderboard/chart.png``): each entry's paired difference to STD with its 95% CI.
+"""The leaderboard's charts: each entry's paired difference to STD with its 95% CI (``chart.png``, per track's
+folder), and per track the score against the compute per decision (``compute-paper.png``, ``compute-lifelong.png``).
 
 matplotlib is imported when a chart is drawn, not with the leaderboard, so
 reading and printing a leaderboard does not load it.
@@ -7,8 +8,10 @@ reading and printing a leaderboard does not load it.
 from __future__ import annotations
 
 import io
+import math
 from typing import Sequence
 
+from warehouse_marl.evaluation.leaderboard.pareto import pareto_front
 from warehouse_marl.evaluation.leaderboard.ranking import rank, scenario_ids_of
 from warehouse_marl.evaluation.leaderboard.tables import MEASURE_TITLES
 from warehouse_marl.evaluation.runner import MEASURES
@@ -73,6 +76,55 @@ def render_chart(entries: Sequence[dict]) -> bytes:
             if i == n_rows - 1:
                 ax.set_xlabel("change vs STD, % (95% CI)")
     fig.suptitle("Paired difference to STD on the same seeds (negative = less than STD)", fontsize=11)
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", metadata={"Software": None})
+    return buffer.getvalue()
+
+
+def render_compute_chart(ranked: Sequence[dict], track: str) -> bytes:
+    """A PNG: each entry's score against its CPU milliseconds per decision (log x), the Pareto front marked.
+
+    ``ranked`` are :func:`~.tracks.rank_track` rows of ``track``. Lower is better on both axes; the front
+    (:func:`~.pareto.pareto_front`: no entry is better on both) is drawn as filled points joined by a step line,
+    the others hollow; every point is labelled with its entry's name. Rows without a score or a positive
+    compute are left out (a log axis has no 0). Drawn with matplotlib's Agg canvas directly, as :func:`render_chart`.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    points = [(r["ms_per_decision"], r["score"], r["name"]) for r in ranked
+              if math.isfinite(r["score"]) and math.isfinite(r["ms_per_decision"]) and r["ms_per_decision"] > 0]
+    title = f"{track} track: score against compute per decision"
+    if not points:
+        fig = Figure(figsize=(6, 1.5), dpi=100)
+        FigureCanvasAgg(fig)
+        fig.text(0.5, 0.5, f"{title}: no entries yet", ha="center", va="center")
+        buffer = io.BytesIO()
+        fig.savefig(buffer, format="png", metadata={"Software": None})
+        return buffer.getvalue()
+    xs, ys, names = zip(*points)
+    front = pareto_front(xs, ys)
+    fig = Figure(figsize=(7.5, 5.0), dpi=100, layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    on = sorted((x, y) for x, y, f in zip(xs, ys, front) if f)
+    if on:
+        ax.step([x for x, _ in on], [y for _, y in on], where="post", color="tab:orange", linewidth=1.2,
+                label="Pareto front (no entry better on both)")
+    ax.scatter([x for x, f in zip(xs, front) if f], [y for y, f in zip(ys, front) if f], color="tab:orange",
+               zorder=3)
+    ax.scatter([x for x, f in zip(xs, front) if not f], [y for y, f in zip(ys, front) if not f],
+               facecolors="none", edgecolors="tab:blue", zorder=3)
+    for x, y, name in points:
+        ax.annotate(name, (x, y), textcoords="offset points", xytext=(5, 4), fontsize=8)
+    ax.axhline(1.0, color="0.6", linewidth=1)
+    ax.set_xscale("log")
+    ax.set_xlabel("CPU ms per decision (median, mean over the scenarios; log scale)")
+    ax.set_ylabel("score (ratio to STD; lower is better)")
+    ax.set_title(title, fontsize=11)
+    ax.grid(color="0.9")
+    if on:
+        ax.legend(fontsize=8, loc="best")
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", metadata={"Software": None})
     return buffer.getvalue()

@@ -19,17 +19,20 @@ from datetime import datetime
 from typing import Sequence
 
 from warehouse_marl.core.config import is_int
-from warehouse_marl.core.scenarios import get_scenario, scenario_ids
+from warehouse_marl.core.scenarios import TRACKS, get_scenario, scenario_ids
 from warehouse_marl.core.seeds import seeds_for
-from warehouse_marl.evaluation.runner import MEASURES, forks_per_decision
+from warehouse_marl.evaluation.compute import COMPUTE_FIELDS
+from warehouse_marl.evaluation.runner import LIFELONG_MEASURES, MEASURES, forks_per_decision
 from warehouse_marl.evaluation.stats import summarize
 
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 """The version of the entry JSON schema written and accepted here.
 
 2 added ``lookahead`` and per-replication forks; 3 added ``simulator`` (the
 package version and each scenario's map and rules hashes that produced the
-numbers).
+numbers); 4 added ``track`` (the entry's) and each scenario's ``compute`` (the
+policy's CPU and wall milliseconds per decision, measured by the harness), and
+lifelong entries are checked by the same validator.
 """
 
 NAME_PATTERN = re.compile(r"^[a-z0-9][a-z0-9._-]{0,63}$")
@@ -42,20 +45,34 @@ DATE_FORMAT = "%Y-%m-%dT%H:%M:%SZ"
 """An entry's ``date``: UTC, ISO 8601, to the second."""
 
 _HEX64 = re.compile(r"^[0-9a-f]{64}$")
-_SCENARIO_ID = re.compile(r"^[A-Za-z0-9_.]+-v[0-9]+$")
+_SCENARIO_ID = re.compile(r"^[A-Za-z0-9_.]+(-[A-Za-z0-9_.]+)*-v[0-9]+$")
 _REL_TOL = 1e-9
 
 TOP_LEVEL_FIELDS = (
-    "schema_version", "name", "policy_file", "policy_sha256", "weights_file", "weights_sha256", "package_version",
+    "schema_version", "track", "name", "policy_file", "policy_sha256", "weights_file", "weights_sha256", "package_version",
     "simulator", "seed_set", "replications", "date", "wall_time_s", "workers", "limits", "lookahead", "scenarios",
 )
 """The keys of an entry, in the order they are written."""
 
-SCENARIO_FIELDS = ("map_sha256", "truncated", "lookahead", "metrics", "per_replication", "vs_std")
-"""The keys of ``scenarios[ID]``, in the order they are written."""
+SCENARIO_FIELDS = ("map_sha256", "truncated", "lookahead", "compute", "metrics", "per_replication", "vs_std")
+"""The keys of a paper scenario's ``scenarios[ID]``, in the order they are written."""
+
+LIFELONG_SCENARIO_FIELDS = ("track", "primary", *SCENARIO_FIELDS)
+"""The keys of a lifelong scenario's ``scenarios[ID]``: its ``track`` (``"lifelong"``) and ``primary`` measure
+first, then those of :data:`SCENARIO_FIELDS`."""
 
 REPLICATION_FIELDS = ("seed", *MEASURES, "forks", "decisions")
-"""The keys of one ``per_replication`` item (as ``warehouse-marl evaluate --json`` gives them)."""
+"""The keys of one ``per_replication`` item of a paper scenario (as ``warehouse-marl evaluate --json`` gives
+them)."""
+
+LIFELONG_REPLICATION_FIELDS = ("seed", *MEASURES, *LIFELONG_MEASURES, "arrivals", "deliveries", "forks", "decisions")
+"""The keys of one ``per_replication`` item of a lifelong scenario: the paper's measures, the lifelong ones, the
+tasks that arrived and were delivered in the measured window, forks and decisions."""
+
+_INTEGER_FIELDS = frozenset(("seed", "traffic", "distance", "makespan", "backlog", "lost_steps", "arrivals",
+                             "deliveries", "forks", "decisions"))
+# Every other replication field is a number >= 0, or null where it is undefined (mft with nothing delivered, a
+# flow time with no task in the window).
 
 SIMULATOR_FIELDS = ("package_version", "scenarios")
 """The keys of ``simulator``; ``simulator.scenarios[ID]`` has :data:`SIMULATOR_SCENARIO_FIELDS`."""
@@ -71,6 +88,30 @@ DIFF_FIELDS = ("std_mean", "n", "mean", "std", "percent", "ci_low", "ci_high", "
 
 LIMIT_FIELDS = ("decision_s", "setup_s", "total_s")
 """The keys of ``limits``."""
+
+TRACK_FOLDERS = {"paper": "", "lifelong": "lifelong"}
+"""Where each track's entries live inside a leaderboard folder: ``<folder>/entries/NAME.json``."""
+
+
+def scenario_fields(lifelong: bool) -> tuple[str, ...]:
+    """The keys of ``scenarios[ID]``: :data:`LIFELONG_SCENARIO_FIELDS` or :data:`SCENARIO_FIELDS`."""
+    return LIFELONG_SCENARIO_FIELDS if lifelong else SCENARIO_FIELDS
+
+
+def replication_fields(lifelong: bool) -> tuple[str, ...]:
+    """The keys of one ``per_replication`` item: :data:`LIFELONG_REPLICATION_FIELDS` or :data:`REPLICATION_FIELDS`."""
+    return LIFELONG_REPLICATION_FIELDS if lifelong else REPLICATION_FIELDS
+
+
+def block_measures(block: dict) -> tuple[str, ...]:
+    """The measures summarised in a scenario block (``metrics`` and ``vs_std``): the paper's, and for a lifelong
+    block (one with ``track``) the lifelong ones after them."""
+    return MEASURES + LIFELONG_MEASURES if block.get("track") == "lifelong" else MEASURES
+
+
+def block_primary(block: dict) -> str:
+    """The measure a scenario block is ranked by: its ``primary`` (lifelong), else ``"makespan"``."""
+    return block.get("primary", "makespan")
 
 
 class EntryError(ValueError):
@@ -113,13 +154,16 @@ def _want(source: str, field: str, ok: bool, what: str, value) -> None:
         raise _fail(source, field, f"expected {what}, got {_kind(value)}")
 
 
-def validate_entry(data, source: str = "<entry>", registry_check: bool = True) -> dict:
+def validate_entry(data, source: str = "<entry>", registry_check: bool = True, track: str | None = None) -> dict:
     """Check an entry against the schema (``leaderboard/README.md``, "Entry schema").
 
     Beyond types and ranges it checks that the entry is internally consistent:
     the seeds are the first ``replications`` of the published seed set, the
-    means and stds are those of the per-replication numbers, and each paired
-    difference agrees with STD's mean minus the entry's mean. With
+    means and stds are those of the per-replication numbers, each paired
+    difference agrees with STD's mean minus the entry's mean, and each
+    scenario's ``compute`` counts that scenario's decisions. Every scenario
+    must be of the entry's ``track`` (a lifelong scenario's block carries
+    ``track`` and ``primary`` and the lifelong measures). With
     ``registry_check``, a scenario that is registered must have the same map
     sha256 as the entry (a changed map makes an entry stale).
 
@@ -127,6 +171,7 @@ def validate_entry(data, source: str = "<entry>", registry_check: bool = True) -
         data: The parsed JSON.
         source: The file, for messages.
         registry_check: Compare map hashes with the scenario registry.
+        track: The track of the folder the entry was read from (``None``: any); the entry's must be it.
 
     Returns:
         ``data``, unchanged.
@@ -141,6 +186,12 @@ def validate_entry(data, source: str = "<entry>", registry_check: bool = True) -
               f"{SCHEMA_VERSION}" + (" (the entry was written by an older version: score it again)" if older else ""),
               version)
     _keys(source, "", data, TOP_LEVEL_FIELDS)
+    entry_track = data["track"]
+    _want(source, "track", entry_track in TRACKS, " or ".join(f'"{t}"' for t in TRACKS), entry_track)
+    if track is not None and entry_track != track:
+        where = f"{TRACK_FOLDERS[track]}/entries/" if TRACK_FOLDERS.get(track) else "entries/"
+        raise _fail(source, "track", f"{entry_track!r} is not the track of the folder it was read from "
+                                     f"({track!r}: {where}); move the entry to its track's folder")
     name = data["name"]
     _want(source, "name", isinstance(name, str) and bool(NAME_PATTERN.match(name)),
           "a name of lowercase letters, digits, '.', '_', '-' (1-64 characters, starting with a letter or digit)",
@@ -183,7 +234,7 @@ def validate_entry(data, source: str = "<entry>", registry_check: bool = True) -
     _want(source, "scenarios", isinstance(scenarios, dict) and bool(scenarios),
           "an object with one key per scenario id", scenarios)
     for sid, block in scenarios.items():
-        _validate_scenario(source, sid, block, n, seed_set, registry_check)
+        _validate_scenario(source, sid, block, n, seed_set, registry_check, entry_track)
     _validate_simulator(source, data["simulator"], data["package_version"], scenarios, registry_check)
     blocks = [block["lookahead"] for block in scenarios.values()]
     _validate_lookahead(source, "lookahead", data["lookahead"], sum(b["forks"] for b in blocks),
@@ -228,11 +279,27 @@ def _validate_lookahead(source: str, field: str, value, forks: int, decisions: i
         raise _fail(source, f"{field}.forks_per_decision", f"{ratio!r} is not forks / decisions ({want!r})")
 
 
-def _validate_scenario(source: str, sid: str, block, n: int, seed_set: str, registry_check: bool) -> None:
+def _scenario_track(sid: str, block) -> str:
+    """A scenario's track: the registered scenario's, else ``"lifelong"`` for a block that says so, else paper."""
+    registered = _registered(sid)
+    if registered is not None:
+        return registered.track
+    return "lifelong" if isinstance(block, dict) and block.get("track") == "lifelong" else "paper"
+
+
+def _validate_scenario(source: str, sid: str, block, n: int, seed_set: str, registry_check: bool,
+                       entry_track: str = "paper") -> None:
     base = f"scenarios.{sid}"
     if not _SCENARIO_ID.match(sid):
         raise _fail(source, base, "the key must be a versioned scenario id such as \"S2A4-v0\"")
-    _keys(source, base, block, SCENARIO_FIELDS)
+    track = _scenario_track(sid, block)
+    if track != entry_track:
+        raise _fail(source, base, f"a scenario of the {track} track, in an entry of the {entry_track} track; "
+                                  "each track's entries hold its own scenarios only")
+    lifelong = track == "lifelong"
+    _keys(source, base, block, scenario_fields(lifelong))
+    if lifelong:
+        _validate_lifelong_header(source, sid, block)
     sha = block["map_sha256"]
     _want(source, f"{base}.map_sha256", isinstance(sha, str) and bool(_HEX64.match(sha)), "64 lowercase hex digits",
           sha)
@@ -249,14 +316,17 @@ def _validate_scenario(source: str, sid: str, block, n: int, seed_set: str, regi
     _want(source, f"{base}.per_replication", isinstance(reps, list) and len(reps) == n,
           f"a list of {n} replications (the entry's replications)", reps if not isinstance(reps, list) else
           f"a list of {len(reps)}")
+    fields = replication_fields(lifelong)
     for i, rep in enumerate(reps):
         field = f"{base}.per_replication[{i}]"
-        _keys(source, field, rep, REPLICATION_FIELDS)
-        for key in ("seed", "traffic", "distance", "makespan", "forks", "decisions"):
-            _want(source, f"{field}.{key}", is_int(rep[key]) and rep[key] >= 0, "an integer >= 0", rep[key])
-        mft = rep["mft"]
-        _want(source, f"{field}.mft", mft is None or (_is_num(mft) and mft >= 0),
-              "a number >= 0, or null (nothing delivered)", mft)
+        _keys(source, field, rep, fields)
+        for key in fields:
+            value = rep[key]
+            if key in _INTEGER_FIELDS:
+                _want(source, f"{field}.{key}", is_int(value) and value >= 0, "an integer >= 0", value)
+            else:
+                _want(source, f"{field}.{key}", value is None or (_is_num(value) and value >= 0),
+                      "a number >= 0, or null (nothing delivered)", value)
     expected = list(seeds_for(sid, seed_set, n))
     for i, (rep, seed) in enumerate(zip(reps, expected)):
         if rep["seed"] != seed:
@@ -264,10 +334,12 @@ def _validate_scenario(source: str, sid: str, block, n: int, seed_set: str, regi
                         f"{rep['seed']} is not seed {i + 1} of the {seed_set!r} seed set of {sid} ({seed})")
     _validate_lookahead(source, f"{base}.lookahead", block["lookahead"], sum(r["forks"] for r in reps),
                         sum(r["decisions"] for r in reps), "per_replication[*]")
+    _validate_compute(source, f"{base}.compute", block["compute"], block["lookahead"]["decisions"])
 
+    measures = block_measures(block)
     metrics = block["metrics"]
-    _keys(source, f"{base}.metrics", metrics, MEASURES)
-    for m in MEASURES:
+    _keys(source, f"{base}.metrics", metrics, measures)
+    for m in measures:
         field = f"{base}.metrics.{m}"
         _keys(source, field, metrics[m], ("mean", "std"))
         values = [rep[m] for rep in reps]
@@ -286,8 +358,8 @@ def _validate_scenario(source: str, sid: str, block, n: int, seed_set: str, regi
                             f"{got!r} is not the {key} of per_replication[*].{m} ({want[key]!r})")
 
     diffs = block["vs_std"]
-    _keys(source, f"{base}.vs_std", diffs, MEASURES)
-    for m in MEASURES:
+    _keys(source, f"{base}.vs_std", diffs, measures)
+    for m in measures:
         field = f"{base}.vs_std.{m}"
         d = diffs[m]
         _keys(source, field, d, DIFF_FIELDS)
@@ -310,6 +382,36 @@ def _validate_scenario(source: str, sid: str, block, n: int, seed_set: str, regi
                 raise _fail(source, f"{field}.percent", f"{d['percent']!r} is not 100 * mean / std_mean")
 
 
+def _validate_lifelong_header(source: str, sid: str, block: dict) -> None:
+    """A lifelong block's ``track`` and ``primary`` (the registered scenario's primary measure, where registered)."""
+    base = f"scenarios.{sid}"
+    _want(source, f"{base}.track", block["track"] == "lifelong", '"lifelong"', block["track"])
+    registered = _registered(sid)
+    if registered is not None:
+        want = registered.primary
+        _want(source, f"{base}.primary", block["primary"] == want, f'"{want}" (the primary measure of {sid})',
+              block["primary"])
+    else:
+        _want(source, f"{base}.primary", block["primary"] in ("flow_mean", "throughput"),
+              '"flow_mean" or "throughput"', block["primary"])
+
+
+def _validate_compute(source: str, field: str, value, decisions: int) -> None:
+    """A ``compute`` object: the scenario's decisions, and per clock a median no larger than its 99th percentile."""
+    _keys(source, field, value, COMPUTE_FIELDS)
+    got = value["decisions"]
+    _want(source, f"{field}.decisions", is_int(got) and got >= 0, "an integer >= 0", got)
+    if got != decisions:
+        raise _fail(source, f"{field}.decisions", f"{got} is not the scenario's lookahead.decisions ({decisions})")
+    for key in COMPUTE_FIELDS[1:]:
+        _want(source, f"{field}.{key}", _is_num(value[key]) and value[key] >= 0, "a number of milliseconds >= 0",
+              value[key])
+    for clock in ("cpu", "wall"):
+        median, p99 = value[f"{clock}_ms_median"], value[f"{clock}_ms_p99"]
+        if median > p99:
+            raise _fail(source, f"{field}.{clock}_ms_median", f"{median!r} is above {clock}_ms_p99 ({p99!r})")
+
+
 def _registered(sid: str):
     """The registered scenario with exactly this id, or ``None``."""
-    return get_scenario(sid) if sid in scenario_ids() else None
+    return get_scenario(sid) if sid in scenario_ids(None) else None

@@ -17,8 +17,7 @@ import json
 from pathlib import Path
 from typing import Sequence
 
-from warehouse_marl.evaluation.leaderboard.schema import EntryError, _close, _fail, validate_entry
-from warehouse_marl.evaluation.runner import MEASURES
+from warehouse_marl.evaluation.leaderboard.schema import EntryError, _close, _fail, block_measures, validate_entry
 
 
 class LeaderboardError(ValueError):
@@ -35,8 +34,8 @@ def entry_path(directory: str | Path, name: str) -> Path:
     return entries_dir(directory) / f"{name}.json"
 
 
-def load_entry(path: str | Path, registry_check: bool = True) -> dict:
-    """Read and validate one entry file; its ``name`` must be the file's stem.
+def load_entry(path: str | Path, registry_check: bool = True, track: str | None = None) -> dict:
+    """Read and validate one entry file; its ``name`` must be the file's stem, its ``track`` ``track`` if given.
 
     Raises:
         EntryError: Not valid JSON (with line and column), or not the schema.
@@ -49,7 +48,7 @@ def load_entry(path: str | Path, registry_check: bool = True) -> dict:
         raise EntryError(f"{source}: not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}") from None
     except ValueError as exc:
         raise EntryError(f"{source}: not valid JSON: {exc}") from None
-    validate_entry(data, source, registry_check)
+    validate_entry(data, source, registry_check, track)
     if data["name"] != path.stem:
         raise _fail(source, "name", f"{data['name']!r} is not the file's name ({path.stem!r})")
     return data
@@ -59,10 +58,11 @@ def _no_constant(text: str):
     raise ValueError(f"{text} is not allowed (JSON has no NaN or infinity; use null)")
 
 
-def load_entries(directory: str | Path, registry_check: bool = True) -> list[dict]:
-    """Every entry of a leaderboard folder, validated, sorted by name.
+def load_entries(directory: str | Path, registry_check: bool = True, track: str | None = "paper") -> list[dict]:
+    """Every entry of a track's folder (``DIRECTORY/entries/*.json``), validated, sorted by name.
 
-    Also checks that the entries can share a table: the same seed set and
+    ``track``: the folder's track, which every entry's must be (``None``: not checked). Also checks
+    that the entries can share a table: one track, the same seed set and
     number of replications, and, per scenario, the same STD baseline (entries
     scored by different simulator versions disagree there).
 
@@ -72,7 +72,7 @@ def load_entries(directory: str | Path, registry_check: bool = True) -> list[dic
     """
     folder = entries_dir(directory)
     paths = sorted(folder.glob("*.json")) if folder.is_dir() else []
-    entries = [load_entry(p, registry_check) for p in paths]
+    entries = [load_entry(p, registry_check, track) for p in paths]
     check_compatible(entries, [str(p) for p in paths])
     return entries
 
@@ -84,6 +84,9 @@ def check_compatible(entries: Sequence[dict], sources: Sequence[str] | None = No
         return
     first, first_src = entries[0], sources[0]
     for entry, src in zip(entries[1:], sources[1:]):
+        if entry.get("track") != first.get("track"):
+            raise LeaderboardError(f"{src}: field track: {entry.get('track')!r} differs from {first_src}'s "
+                                   f"{first.get('track')!r}; a table holds one track's entries")
         for key in ("seed_set", "replications"):
             if entry[key] != first[key]:
                 raise LeaderboardError(
@@ -93,7 +96,7 @@ def check_compatible(entries: Sequence[dict], sources: Sequence[str] | None = No
     baseline: dict[tuple[str, str], tuple[float | None, str]] = {}
     for entry, src in zip(entries, sources):
         for sid, block in entry["scenarios"].items():
-            for m in MEASURES:
+            for m in block_measures(block):
                 value = block["vs_std"][m]["std_mean"]
                 key = (sid, m)
                 if key not in baseline:
