@@ -1,7 +1,8 @@
-"""No process a policy starts outlives its run: a new session's, a double fork's, after a normal end or a rejection.
+"""The harness's integrity: no process a policy starts outlives its run, and a choice's size is capped.
 
-Each policy starts ``sleep 300`` out of the worker's process group at its first decision and writes the pid to a
-file the test names; once ``run_policy_file`` has returned (or raised), that pid is gone or at most a zombie.
+Each escaping policy starts ``sleep 300`` out of the worker's process group at its first decision and writes the pid to a
+file the test names; once ``run_policy_file`` has returned (or raised), that pid is gone or at most a zombie. A decision with more than ``MAX_WAYPOINTS`` waypoints is refused in
+the worker before it is copied, by the parent in a forged message, and in-process by ``Simulation.dispatch``.
 """
 
 from __future__ import annotations
@@ -13,11 +14,12 @@ from pathlib import Path
 
 import pytest
 
+from warehouse_marl.core import MAX_WAYPOINTS, Decision, InvalidDecision
 from warehouse_marl.core.scenarios import get_scenario
-from warehouse_marl.evaluation import Limits, SubmissionRejected, run_policy_file
-from warehouse_marl.evaluation import reaper
+from warehouse_marl.evaluation import Limits, SubmissionRejected, reaper, run_policy_file
+from warehouse_marl.evaluation.wire import TooManyWaypoints, choice_from_plain
 
-pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the subreaper and /proc are Linux's")
+linux_only = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the subreaper and /proc are Linux's")
 
 FAST = Limits(decision_s=5.0, setup_s=60.0, total_s=300.0)
 SCENARIO = "S1A2-v0"
@@ -88,6 +90,7 @@ def _run(tmp_path: Path, escape: str, reject: bool) -> int:
     return int(pid_file.read_text())
 
 
+@linux_only
 @pytest.mark.parametrize("reject", [False, True], ids=["normal end", "rejection"])
 @pytest.mark.parametrize("escape", [NEW_SESSION, DOUBLE_FORK], ids=["new session", "double fork"])
 def test_an_escaped_process_does_not_outlive_the_run(tmp_path, escape, reject):
@@ -102,12 +105,14 @@ def test_an_escaped_process_does_not_outlive_the_run(tmp_path, escape, reject):
         assert ppid != os.getpid()
 
 
+@linux_only
 def test_the_subreaper_setting_is_restored(tmp_path):
     before = reaper._get_subreaper()
     _run(tmp_path, NEW_SESSION, reject=False)
     assert reaper._get_subreaper() == before
 
 
+@linux_only
 def test_a_child_of_ours_that_no_worker_started_is_left_alone(tmp_path):
     import subprocess
 
@@ -118,3 +123,44 @@ def test_a_child_of_ours_that_no_worker_started_is_left_alone(tmp_path):
     finally:
         ours.kill()
         ours.wait()
+
+
+# --------------------------------------------------------------------------- the cap on waypoints
+_LONG = '''
+class Policy:
+    def __call__(self, request):
+        task = int(request.tasks.ids[0])
+        r, c = (int(v) for v in request.tasks.pickups[0])
+        return Decision(task=task, waypoints={waypoints})
+
+
+def make_policy(weights_path=None):
+    return Policy()
+'''
+
+
+@pytest.mark.parametrize("waypoints, count", [("[(r, c)] * 2_000_000", "2000000"),
+                                              ("((r, c) for _ in range(2_000_000))", f"more than {MAX_WAYPOINTS}")],
+                         ids=["list", "generator"])
+def test_too_many_waypoints_are_rejected_at_once(tmp_path, waypoints, count):
+    policy = tmp_path / "long.py"
+    policy.write_text("from warehouse_marl.core import Decision\n" + _LONG.format(waypoints=waypoints))
+    start = time.monotonic()
+    with pytest.raises(SubmissionRejected) as caught:
+        run_policy_file(policy, [get_scenario(SCENARIO)], [[1]], limits=FAST, progress=False)
+    assert time.monotonic() - start < 10
+    message = str(caught.value)
+    assert f"scenario {SCENARIO}, seed 1, decision 1" in message
+    assert f"returned a Decision with {count} waypoints; at most {MAX_WAYPOINTS} are allowed per decision" in message
+
+
+def test_the_cap_holds_in_process_and_on_a_forged_message():
+    sim = get_scenario(SCENARIO).simulation(1)
+    task = int(sim.request.tasks.ids[0])
+    cell = tuple(int(v) for v in sim.request.tasks.pickups[0])
+    with pytest.raises(InvalidDecision, match=f"with {MAX_WAYPOINTS + 1} waypoints; at most {MAX_WAYPOINTS}"):
+        sim.dispatch(Decision(task, [cell] * (MAX_WAYPOINTS + 1)))
+    with pytest.raises(TooManyWaypoints, match="with 5000 waypoints"):
+        choice_from_plain(("decision", task, [cell] * 5000))
+    assert choice_from_plain(("decision", task, [cell] * MAX_WAYPOINTS)).waypoints == [cell] * MAX_WAYPOINTS
+    sim.dispatch(Decision(task, [cell] * MAX_WAYPOINTS))  # at the cap: allowed

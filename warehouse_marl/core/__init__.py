@@ -38,10 +38,10 @@ from warehouse_marl.core.request import DispatchRequest, std_task
 from warehouse_marl.core.routing import RouteBudgetError, RouteTable, bfs_fields, route_table
 from warehouse_marl.core.sim import Simulation
 from warehouse_marl.core.streams import draw_starts, generate_tasks, replication_streams
-from warehouse_marl.core.types import AmrState, Decision, InvalidDecision, Metrics, TaskKind, TaskSet
+from warehouse_marl.core.types import MAX_WAYPOINTS, AmrState, Decision, InvalidDecision, Metrics, TaskKind, TaskSet
 
 __all__ = [
-    "DOCK", "FLOOR", "GLYPHS", "OBSTACLE", "PAPER_DISPATCH", "SHELF", "TRAINING_NEAR_PENALTY",
+    "DOCK", "FLOOR", "GLYPHS", "MAX_WAYPOINTS", "OBSTACLE", "PAPER_DISPATCH", "SHELF", "TRAINING_NEAR_PENALTY",
     "AmrState", "Decision", "DispatchRequest", "DispatchRules", "Disruption", "InvalidDecision", "LifelongMeasures",
     "MapError", "Metrics", "Mission", "Replication", "RouteBudgetError", "RouteTable",
     "SimConfig", "Simulation", "Solution", "TaskKind", "TaskSet", "TaskStream", "TrafficRules", "WarehouseMap",

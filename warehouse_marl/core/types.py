@@ -8,8 +8,9 @@ layer above the core.
 from __future__ import annotations
 
 import enum
-from collections.abc import Sequence
+from collections.abc import Sequence, Sized
 from dataclasses import dataclass
+from itertools import islice
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -46,6 +47,14 @@ STOPPED_STATES = (AmrState.PARKED, AmrState.BROKEN)
 """States the traffic rules treat as a parked AMR (``TrafficRules.parked_contacts``)."""
 
 
+MAX_WAYPOINTS = 4096
+"""The most waypoints one :class:`Decision` may give; a decision with more is refused (:class:`InvalidDecision`).
+
+Far above any real route: a route given cell by cell on the largest shipped map (W500, 500 x 500) is at most its
+diameter, about 1,000 cells, and on S1 and S2 (110 x 110) a few hundred. The cap keeps a choice's size (what the
+harness reads from a policy's worker, what the engines route through) bounded."""
+
+
 class InvalidDecision(ValueError):
     """A policy returned something that is not a valid dispatch decision."""
 
@@ -58,7 +67,8 @@ class Decision:
         task: Id of an unassigned task.
         waypoints: ``(row, col)`` cells visited in order on the way to the
             pickup. Consecutive 4-neighbours are stepped directly; other legs
-            take the shortest route. ``None``: the shortest route.
+            take the shortest route. ``None``: the shortest route. At most
+            :data:`MAX_WAYPOINTS`.
     """
 
     task: int
@@ -201,10 +211,17 @@ def validate_decision(decision, assigned: np.ndarray, wmap: WarehouseMap, where:
         height, width = wmap.shape
         if isinstance(waypoints, (str, bytes)):
             raise InvalidDecision(f"{where}: waypoints must be a sequence of (row, col), got {waypoints!r}")
+        count = len(waypoints) if isinstance(waypoints, Sized) else None  # the cap first, before any iteration
+        if count is not None and count > MAX_WAYPOINTS:
+            raise InvalidDecision(f"{where}: a Decision with {count} waypoints; at most {MAX_WAYPOINTS} are "
+                                  "allowed per decision")
         try:
-            points = [tuple(p) for p in waypoints]
+            points = [tuple(p) for p in islice(waypoints, MAX_WAYPOINTS + 1)]
         except TypeError:
             raise InvalidDecision(f"{where}: waypoints must be a sequence of (row, col), got {waypoints!r}")
+        if len(points) > MAX_WAYPOINTS:
+            raise InvalidDecision(f"{where}: a Decision with more than {MAX_WAYPOINTS} waypoints; at most "
+                                  f"{MAX_WAYPOINTS} are allowed per decision")
         for p in points:
             ok = len(p) == 2 and all(is_integral(v) for v in p)
             if not ok or not (0 <= p[0] < height and 0 <= p[1] < width):

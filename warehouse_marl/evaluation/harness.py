@@ -64,6 +64,8 @@ from warehouse_marl.core import InvalidDecision, Replication, open_replication
 from warehouse_marl.core.config import LIFELONG_DEFAULTS
 from warehouse_marl.core.scenarios import Scenario
 from warehouse_marl.core.sim import Simulation
+from warehouse_marl.evaluation import reaper
+from warehouse_marl.evaluation.compute import compute_summary
 from warehouse_marl.evaluation.limits import (
     PHASE_DECIDE,
     PHASE_IDLE,
@@ -75,11 +77,9 @@ from warehouse_marl.evaluation.limits import (
     process_cpu_ns,
     where,
 )
-from warehouse_marl.evaluation import reaper
-from warehouse_marl.evaluation.compute import compute_summary
 from warehouse_marl.evaluation.policy_file import check_policy_path, read_policy_files
 from warehouse_marl.evaluation.rejection import REPR_LIMIT, SubmissionRejected, one_line, short_repr
-from warehouse_marl.evaluation.wire import choice_from_plain, dumps_request, loads_plain
+from warehouse_marl.evaluation.wire import TooManyWaypoints, choice_from_plain, dumps_request, loads_plain
 from warehouse_marl.evaluation.worker import DEFAULT_MEMORY_LIMIT, keep_log, kill_group, spawn_worker
 
 # The message that ends each phase.
@@ -501,6 +501,8 @@ class _Run:
         worker.forks += forks
         try:
             choice = choice_from_plain(plain)
+        except TooManyWaypoints as exc:
+            raise self.reject(worker, f"the worker sent a choice of {exc}") from None
         except ValueError:
             raise self.reject(worker, f"the worker sent a malformed choice {short_repr(plain)}") from None
         try:

@@ -8,6 +8,9 @@ Worker to parent, :func:`loads_plain`: plain data only (tuples, lists, dicts, st
 unpickler that accepts no class at all. A policy can take over its worker process, so what the worker sends is
 untrusted; unpickling a class could run its code in the parent. A choice travels as :func:`plain_choice` makes
 it and becomes a task id or a :class:`~warehouse_marl.core.Decision` again with :func:`choice_from_plain`.
+Both sides refuse a decision with more than :data:`~warehouse_marl.core.MAX_WAYPOINTS` waypoints
+(:class:`TooManyWaypoints`): the worker before it reads them (:func:`waypoint_count_error`), the parent in a
+message that was forged past that check.
 """
 
 from __future__ import annotations
@@ -15,11 +18,13 @@ from __future__ import annotations
 import copyreg
 import io
 import pickle
+from collections.abc import Sized
+from itertools import islice
 from typing import Sequence
 
 import numpy as np
 
-from warehouse_marl.core import Decision, RouteTable, WarehouseMap, route_table
+from warehouse_marl.core import MAX_WAYPOINTS, Decision, RouteTable, WarehouseMap, route_table
 from warehouse_marl.evaluation.rejection import one_line
 
 _REGISTRY: dict[tuple[str, str], object] = {}  # in a worker: ("map" | "routes", sha256) -> its map or route table
@@ -148,6 +153,31 @@ def _safe_repr(value) -> str:
         return f"<{type(value).__name__} object; its repr raised {type(exc).__name__}>"
 
 
+class TooManyWaypoints(ValueError):
+    """A decision gives more than :data:`~warehouse_marl.core.MAX_WAYPOINTS` waypoints; the message says how many."""
+
+
+def _too_many(count: int | None) -> TooManyWaypoints:
+    many = f"more than {MAX_WAYPOINTS}" if count is None else str(count)
+    return TooManyWaypoints(f"a Decision with {many} waypoints; at most {MAX_WAYPOINTS} are allowed per decision")
+
+
+def waypoint_count_error(choice) -> TooManyWaypoints | None:
+    """The worker's first check of a choice: too many waypoints by ``len()``, before anything reads or copies them.
+
+    Returns:
+        The error to report, ``None`` when the choice is not a :class:`Decision` with a sized sequence of more
+        than :data:`~warehouse_marl.core.MAX_WAYPOINTS` waypoints (an unsized one is capped as it is read).
+    """
+    if not isinstance(choice, Decision):
+        return None
+    waypoints = choice.waypoints
+    if waypoints is None or isinstance(waypoints, (str, bytes)) or not isinstance(waypoints, Sized):
+        return None
+    count = len(waypoints)
+    return _too_many(count) if count > MAX_WAYPOINTS else None
+
+
 def plain_choice(choice):
     """The worker's side: a policy's choice as plain data the parent can check with ``sim.dispatch``.
 
@@ -162,11 +192,16 @@ def plain_choice(choice):
         elif isinstance(waypoints, (str, bytes)):
             plain = waypoints
         else:
+            error = waypoint_count_error(choice)
+            if error is not None:
+                raise error
             try:
-                points = [tuple(p) for p in waypoints]
+                points = [tuple(p) for p in islice(waypoints, MAX_WAYPOINTS + 1)]
             except TypeError:
                 plain = {"opaque": _safe_repr(waypoints)}
             else:
+                if len(points) > MAX_WAYPOINTS:
+                    raise _too_many(None)
                 plain = [tuple(_plain_int(v) for v in p) for p in points]
         return ("decision", _plain_int(task), plain)
     return ("task", _plain_int(choice))
@@ -184,6 +219,7 @@ def choice_from_plain(plain):
     """The parent's side of :func:`plain_choice`: a task id, a :class:`Decision`, or a stand-in that fails the check.
 
     Raises:
+        TooManyWaypoints: A decision with more than :data:`~warehouse_marl.core.MAX_WAYPOINTS` waypoints.
         ValueError: ``plain`` is not a choice message.
     """
     if not isinstance(plain, tuple) or not plain or plain[0] not in ("task", "decision"):
@@ -192,11 +228,14 @@ def choice_from_plain(plain):
         return _from_plain(plain[1])
     if plain[0] == "decision" and len(plain) == 3:
         waypoints = plain[2]
+        if isinstance(waypoints, (tuple, list)) and len(waypoints) > MAX_WAYPOINTS:
+            raise _too_many(len(waypoints))
         waypoints = _from_plain(waypoints) if not isinstance(waypoints, (str, bytes)) else waypoints
         return Decision(_from_plain(plain[1]), waypoints)
     raise ValueError("malformed choice message")
 
 
 __all__ = [
-    "choice_from_plain", "dumps_request", "freeze_arrays", "loads_plain", "plain_choice", "register_map", "registered",
+    "TooManyWaypoints", "choice_from_plain", "dumps_request", "freeze_arrays", "loads_plain", "plain_choice",
+    "register_map", "registered", "waypoint_count_error",
 ]

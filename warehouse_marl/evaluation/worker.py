@@ -33,7 +33,14 @@ from warehouse_marl.core import fork_count
 from warehouse_marl.core.scenarios import Scenario
 from warehouse_marl.evaluation.policy_file import FACTORY_NAME, load_policy_factory
 from warehouse_marl.evaluation.rejection import SubmissionRejected, describe_exception, short_repr
-from warehouse_marl.evaluation.wire import freeze_arrays, plain_choice, register_map, registered
+from warehouse_marl.evaluation.wire import (
+    TooManyWaypoints,
+    freeze_arrays,
+    plain_choice,
+    register_map,
+    registered,
+    waypoint_count_error,
+)
 
 DEFAULT_MEMORY_LIMIT = 4 * 1024**3
 """The worker's default address-space limit (``RLIMIT_AS``) in bytes: 4 GiB."""
@@ -270,9 +277,21 @@ def decide(policy, request, send: Callable, frozen: list, policy_file: str, memo
         send("error", _failure("the policy", exc, policy_file, memory_limit))
         return False
     forks = fork_count() - before
+    try:  # the cap on waypoints first, by len(): an over-long list is neither copied nor even repr'd
+        too_many = waypoint_count_error(choice)
+    except BaseException as exc:
+        send("error", f"the policy returned a Decision whose waypoints' len() raised "
+                      f"{describe_exception(exc, policy_file)}")
+        return False
+    if too_many is not None:
+        send("error", f"the policy returned {too_many}")
+        return False
     text = short_repr(choice)
     try:
         plain = plain_choice(choice)
+    except TooManyWaypoints as exc:  # an unsized sequence of waypoints, capped as it was read
+        send("error", f"the policy returned {exc}")
+        return False
     except BaseException as exc:
         # The choice's own code raised while it was read (a task id whose __index__ raises, waypoints whose
         # iteration raises), even KeyboardInterrupt or SystemExit: that is the policy's failure too.
