@@ -1,8 +1,9 @@
 """The harness's integrity: no process a policy starts outlives its run, and a choice's size is capped.
 
-Each escaping policy starts ``sleep 300`` out of the worker's process group at its first decision and writes the pid to a
-file the test names; once ``run_policy_file`` has returned (or raised), that pid is gone or at most a zombie. A decision with more than ``MAX_WAYPOINTS`` waypoints is refused in
-the worker before it is copied, by the parent in a forged message, and in-process by ``Simulation.dispatch``.
+Each escaping policy starts ``sleep 300`` out of the worker's process group at its first decision and writes the
+pid to a file the test names; once ``run_policy_file`` has returned (or raised), that pid is gone or at most a
+zombie. A decision with more than ``MAX_WAYPOINTS`` waypoints is refused in the worker before it is copied, by the
+parent in a forged message, and in-process by ``Simulation.dispatch``.
 """
 
 from __future__ import annotations

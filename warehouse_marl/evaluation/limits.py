@@ -106,6 +106,6 @@ def process_cpu_ns(pid: int) -> int | None:
 
 
 __all__ = [
-    "PHASE_DECIDE", "PHASE_IDLE", "PHASE_IMPORT", "PHASE_MAKE", "PHASE_RESET", "PHASE_WORDS", "Limits", "process_cpu_ns",
-    "where",
+    "PHASE_DECIDE", "PHASE_IDLE", "PHASE_IMPORT", "PHASE_MAKE", "PHASE_RESET", "PHASE_WORDS", "Limits",
+    "process_cpu_ns", "where",
 ]
