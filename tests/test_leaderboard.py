@@ -47,6 +47,7 @@ def stub_chart(monkeypatch) -> None:
     ``lb.chart.render_chart``."""
     monkeypatch.setattr(lb, "render_chart", lambda entries: PNG_STUB)
     monkeypatch.setattr(lb.chart, "render_chart", lambda entries: PNG_STUB)
+    monkeypatch.setattr(lb.chart, "render_compute_chart", lambda ranked, track: PNG_STUB)
 
 
 @pytest.fixture(autouse=True)
@@ -71,9 +72,11 @@ def submit_tiny(tiny, board: Path, path: Path, name: str = "mine", replications:
 
 @pytest.fixture(scope="module")
 def template_board(tiny_scenario, tmp_path_factory):
-    """A leaderboard folder holding a valid 'std' entry and a README with a hand-written part (made once)."""
+    """A leaderboard folder holding a valid 'std' entry (its policy file committed in baselines/) and a README with a
+    hand-written part (made once)."""
     folder = tmp_path_factory.mktemp("template") / "board"
-    folder.mkdir()
+    (folder / "baselines").mkdir(parents=True)
+    shutil.copy(STD_FILE, folder / "baselines" / STD_FILE.name)
     (folder / "README.md").write_text(f"# My board\n\nHand-written text.\n\n{lb.GENERATED_MARKER}\n\nold tables\n")
     with pytest.MonkeyPatch.context() as mp:
         stub_chart(mp)
@@ -113,8 +116,13 @@ def test_good_submission_writes_entry_readme_and_chart(tiny, board, real_chart):
     readme = (board / "README.md").read_text()
     assert readme.startswith("# My board\n\nHand-written text.\n")
     assert "old tables" not in readme and readme.count(lb.GENERATED_MARKER) == 1
-    assert "| good |" in readme and "| std |" in readme and f"### {tiny.id}" in readme
+    mark = lb.UNCOMMITTED_MARK  # good.py is not in the board's baselines/, std.py is
+    assert f"| good {mark} |" in readme and "| std |" in readme and f"### {tiny.id}" in readme
+    assert readme.count(f"{mark} The entry's policy file") == 1 and "## Lifelong track\n\nNo entries yet." in readme
     assert (board / "chart.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (board / "compute-paper.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and "(compute-paper.png)" in readme
+    assert not (board / "compute-lifelong.png").exists()  # no lifelong entries: no chart, no link
+    assert entry["track"] == "paper" and block["compute"]["decisions"] == block["lookahead"]["decisions"] > 0
     assert result.num_entries == 2 and result.rank in (1, 2)
     assert not list(board.rglob("*.tmp"))
 
@@ -336,6 +344,9 @@ def test_identical_results_with_one_and_two_workers(tiny, tmp_path):
     b = submit_tiny(tiny, tmp_path / "b", RANDOM_FILE, "random", replications=8, workers=2).entry
     for key in ("date", "wall_time_s", "workers"):
         a.pop(key), b.pop(key)
+    for entry in (a, b):  # the compute per decision is the machine's, not the policy's
+        compute = entry["scenarios"][tiny.id].pop("compute")
+        assert compute["decisions"] == entry["scenarios"][tiny.id]["lookahead"]["decisions"]
     assert a == b
 
 
@@ -373,7 +384,7 @@ def test_entry_write_failing_midway_leaves_no_partial_file(tiny, board, monkeypa
                 yield chunk
         return real_write(path, counting())
 
-    monkeypatch.setattr(lb, "atomic_write", spy)
+    monkeypatch.setattr(lb.store, "atomic_write", spy)
     with pytest.raises(ValueError, match="not JSON compliant"):
         submission.write_entry(broken, target)
     assert '"per_replication"' in "".join(written)  # it failed midway: most of the file had gone to the temporary file
@@ -460,7 +471,7 @@ def _edit(entry: dict, sid: str, case: str):
 SCHEMA_CASES = {
     "missing": "field package_version: missing",
     "extra": "field comment: unknown field",
-    "version": "field schema_version: expected 3",
+    "version": "field schema_version: expected 4 (the entry was written by an older version: score it again)",
     "simulator_missing": "field simulator: missing",
     "simulator_map": "field simulator.scenarios.{sid}.map_sha256: is not scenarios.{sid}.map_sha256",
     "simulator_config": "field simulator.scenarios.{sid}.config_sha256: 222222222222... is not the rules of the registered",
@@ -620,7 +631,9 @@ def test_cli_leaderboard_prints_tables(tiny, board, capsys):
     assert "Score" in out and tiny.id in out and "Diff. %" in out
     code = main(["leaderboard", "--leaderboard-dir", str(board), "--markdown"])
     out, _ = capsys.readouterr()
-    assert code == 0 and out == lb.render_markdown(lb.load_entries(board))
+    assert code == 0 and out == lb.render_markdown(lb.load_entries(board), lifelong=[], board_dir=board,
+                                                   compute_charts=True, lifelong_chart_name=lb.LIFELONG_CHART)
+    assert "## Paper track" in out and "## Lifelong track\n\nNo entries yet." in out and "ms/decision" in out
 
 
 def test_checkout_script_runs_check(tmp_path):
@@ -704,8 +717,8 @@ def test_board_shows_the_lower_bound_row_and_the_gap_closed(tiny, board, capsys,
 
     md = lb.render_markdown(entries, None, bounds_path=path)
     ratio = f"{bound / std_mean:.3f}"
-    assert "| Rank | Entry | Look-ahead | Score | " + tiny.id + " | gap closed | Package | Date |" in md
-    assert f"| - | {lb.BOUND_LABEL} | - | {ratio} | {ratio} | 100.0% | - | - |" in md  # first, unranked
+    assert "| Rank | Entry | Look-ahead | Score | " + tiny.id + " | gap closed | ms/decision | Package | Date |" in md
+    assert f"| - | {lb.BOUND_LABEL} | - | {ratio} | {ratio} | 100.0% | - | - | - |" in md  # first, unranked
     assert "| 1 | std | none | 1.000 | 1.000 [1.000, 1.000] | 0.0% |" in md
     assert "| 2 | random | none | " in md and f"| {closed:.1f}% |" in md
     row = next(line for line in md.splitlines() if line.startswith(f"| {lb.BOUND_LABEL} |"))  # the scenario table
@@ -713,11 +726,12 @@ def test_board_shows_the_lower_bound_row_and_the_gap_closed(tiny, board, capsys,
     assert cells[1:8] == ["-"] * 7  # look-ahead, traffic and distance
     assert cells[8:12] == [f"{bound:.2f}", f"{std_mean - bound:.2f}", f"{100 * (std_mean - bound) / std_mean:.2f}",
                            "100.0%"]
-    assert cells[12:] == ["-"] * 3
+    assert cells[12:] == ["-"] * 4  # mft and the compute
     assert md.index(f"| - | {lb.BOUND_LABEL} |") < md.index("| 1 | std |")
 
-    text = lb.render_text(entries, path)
+    text = lb.render_text(entries, path, lifelong=[], board_dir=board)
     assert lb.BOUND_LABEL in text and f"{closed:.1f}%" in text and "0.0%" in text
+    assert f"random {lb.UNCOMMITTED_MARK}" in text and f"std {lb.UNCOMMITTED_MARK}" not in text
     monkeypatch.setattr(bounds_mod, "bounds_path", lambda: path)  # the shipped file, as the CLI reads it
     assert main(["leaderboard", "--leaderboard-dir", str(board)]) == 0
     assert capsys.readouterr().out == text
@@ -765,7 +779,8 @@ def _package_imports() -> dict[str, set[str]]:
 def test_leaderboard_modules_import_one_way_and_only_chart_imports_matplotlib():
     graph = _package_imports()
     assert {m for m, deps in graph.items() if "matplotlib" in deps} == {"chart"}
-    order = ["schema", "store", "ranking", "tables", "chart", "readme"]  # each imports only modules before it
+    order = ["schema", "store", "ranking", "tracks", "pareto", "tables", "chart", "readme"]  # each imports only
+    # modules before it
     assert sorted(graph) == sorted([*order, "__init__"])
     for i, module in enumerate(order):
         assert graph[module] - {"matplotlib"} <= set(order[:i]), (module, graph[module])

@@ -37,8 +37,9 @@ def _add_leaderboard_dir(parser: argparse.ArgumentParser) -> None:
         default="leaderboard",
         metavar="DIR",
         help=(
-            "the leaderboard folder, holding entries/*.json, README.md and chart.png (default: 'leaderboard' in "
-            "the current directory, i.e. the repository's when run from a checkout)"
+            "the leaderboard folder, holding entries/*.json (the paper track), lifelong/entries/*.json (the "
+            "lifelong track), README.md and the charts (default: 'leaderboard' in the current directory, i.e. the "
+            "repository's when run from a checkout)"
         ),
     )
 
@@ -54,7 +55,8 @@ def _add_submit_parser(sub) -> None:
         description=(
             "Score a policy file on S1A2, S2A3 and S2A4 with the official seeds (100 replications each), paired "
             "with STD on the same seeds, and write leaderboard/entries/NAME.json; then regenerate the "
-            "leaderboard's README tables and chart. The file defines make_policy(weights_path) -> policy "
+            "leaderboard's README tables and charts. With --scenario naming lifelong scenarios it scores the "
+            "lifelong track instead. The file defines make_policy(weights_path) -> policy "
             "(leaderboard/README.md documents the format). It runs in separate processes with time limits; a "
             "policy that fails to import, raises, hangs or returns an invalid choice is rejected with one message "
             "naming the scenario, seed and decision, and nothing is written (exit status 1)."
@@ -82,10 +84,11 @@ def _add_submit_parser(sub) -> None:
         "--scenario",
         default=None,
         metavar="NAME[,NAME...]",
-        help="score on these scenarios instead of the leaderboard's S1A2, S2A3, S2A4: with --check any "
+        help="score on these scenarios instead of the paper track's S1A2, S2A3, S2A4: with --check any "
         "scenarios (names as evaluate takes them, 'lifelong' for the lifelong track's); without it, lifelong "
-        "scenarios only, whose entry is written to DIR/lifelong/entries/NAME.json with the lifelong measures "
-        "(not ranked: the leaderboard ranks the paper's track)",
+        "scenarios only, whose entry is written to DIR/lifelong/entries/NAME.json with the lifelong measures and "
+        "ranked on the lifelong track (the board ranks it on S1A3-P85, S2A4-P70, S2A4-P85, S2A4-P95, S2A8-P85B "
+        "and S2A8-K12; an entry missing some ranks after the complete ones)",
     )
     su.add_argument("--overwrite", action="store_true", help="replace an existing entry of the same name")
     su.add_argument(
@@ -135,10 +138,11 @@ def _add_leaderboard_parser(sub) -> None:
         "leaderboard",
         help="print the current leaderboard",
         description=(
-            "Print the leaderboard from its entries: the ranking (score = mean over the scenarios of the entry's "
-            "mean makespan over STD's on the same seeds; lower is better) and a table per scenario in the paper's "
-            "layout. Every entry is validated against the schema first; an invalid one is reported (file and "
-            "field) with exit status 1."
+            "Print the leaderboard from its entries, both tracks: the paper track's ranking (score = mean over "
+            "its scenarios of the entry's mean makespan over STD's on the same seeds; lower is better) and the "
+            "lifelong track's (the same with each scenario's primary measure: mean flow time, or throughput "
+            "inverted), each with a table per scenario and the compute per decision. Every entry is validated "
+            "against the schema first; an invalid one is reported (file and field) with exit status 1."
         ),
     )
     _add_leaderboard_dir(le)
@@ -148,7 +152,8 @@ def _add_leaderboard_parser(sub) -> None:
     le.add_argument(
         "--write",
         action="store_true",
-        help="also regenerate README.md (below its generated marker) and chart.png from the entries, atomically",
+        help="also regenerate README.md (below its generated marker) and the charts (chart.png, lifelong/chart.png, "
+        "compute-paper.png, compute-lifelong.png) from both tracks' entries, atomically",
     )
     check = le.add_mutually_exclusive_group()
     check.add_argument(
@@ -221,11 +226,11 @@ def _cmd_submit(args: argparse.Namespace) -> int:
                                  "leave --scenario out, or pass --check, or name lifelong scenarios only")
             from warehouse_marl.evaluation.lifelong_entries import submit_lifelong
 
-            entry, written = submit_lifelong(
+            result = submit_lifelong(
                 args.policy_file, args.name, scenarios, args.weights, args.leaderboard_dir, args.workers,
                 args.overwrite, limits, not args.no_progress, memory_limit=args.memory_limit, backend=backend,
             )
-            _print_lifelong_entry(entry, written)
+            _print_lifelong_entry(result)
             return EXIT_OK
         result = submission.submit(
             args.policy_file, args.name, args.weights, args.leaderboard_dir, args.workers, args.overwrite, limits,
@@ -259,14 +264,16 @@ def _cmd_submit(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _print_lifelong_entry(entry: dict, written: Path) -> None:
+def _print_lifelong_entry(result) -> None:
     """What ``submit --scenario`` on lifelong scenarios prints: each scenario's primary measure, the policy's mean
-    against STD's, and the file written."""
+    against STD's, the entry's score and rank on the lifelong track, and the files written."""
+    entry = result.entry
     for sid, block in entry["scenarios"].items():
         primary = block["primary"]
         print(f"Scored {entry['name']!r} on {sid} ({entry['replications']} {entry['seed_set']} replications): "
               f"{primary} {block['metrics'][primary]['mean']:.2f} (STD {block['vs_std'][primary]['std_mean']:.2f}).")
-    print(f"Wrote {written} (the lifelong track is not ranked on the leaderboard yet).")
+    print(f"Lifelong track: score {result.score:.3f}, rank {result.rank} of {result.num_entries}.")
+    print("Wrote " + ", ".join(str(p) for p in result.written) + ".")
 
 
 def _cmd_leaderboard(args: argparse.Namespace) -> int:
@@ -280,17 +287,25 @@ def _cmd_leaderboard(args: argparse.Namespace) -> int:
         what = "is not a folder" if folder.exists() else "no such folder"
         raise UsageError(f"--leaderboard-dir {args.leaderboard_dir!r}: {what}")
     try:
-        entries = lb.load_entries(args.leaderboard_dir)
-        text = lb.render_markdown(entries) if args.markdown else lb.render_text(entries)  # reads the bounds file
+        entries = lb.load_track(folder, "paper")
+        lifelong = lb.load_track(folder, "lifelong")
+        if args.markdown:  # both read the bounds files
+            text = lb.render_markdown(entries, lifelong=lifelong, board_dir=folder, compute_charts=True,
+                                      lifelong_chart_name=lb.LIFELONG_CHART)
+        else:
+            text = lb.render_text(entries, lifelong=lifelong, board_dir=folder)
         if args.check_sample is not None or args.full:
+            sample = None if args.full else args.check_sample
             with backend_session(backend):
-                same = _check_board(folder, entries, None if args.full else args.check_sample, args.workers, backend)
+                checks = [_check_board(folder, track_entries, sample, args.workers, backend)  # both run
+                          for track_entries in (entries, lifelong)]
+            same = all(checks)
             if not same:
                 print(f"{PROG} leaderboard: error: entries differ from the current simulator (above); nothing was "
                       "written", file=sys.stderr)
                 return EXIT_FAILURE
         if args.write:
-            written = lb.regenerate(args.leaderboard_dir, entries)
+            written = lb.regenerate(folder, entries, lifelong=lifelong)
     except (lb.EntryError, lb.LeaderboardError, BackendError) as exc:
         print(f"{PROG} leaderboard: error: {exc}", file=sys.stderr)
         return EXIT_FAILURE
@@ -301,7 +316,8 @@ def _cmd_leaderboard(args: argparse.Namespace) -> int:
 
 
 def _check_board(folder: Path, entries: list[dict], sample: int | None, workers: int, backend=None) -> bool:
-    """``leaderboard --check-sample N`` / ``--full``: STD's means now, and a re-run of each entry found in baselines/.
+    """``leaderboard --check-sample N`` / ``--full`` on one track's entries: STD's means now, and a re-run of each
+    entry found in baselines/ (replications only: the compute per decision depends on the machine).
 
     ``backend``: ``None`` for ``workers`` processes, or a ``RayBackend`` (in an open session).
 
@@ -339,12 +355,15 @@ def _std_differences(entries: list[dict], workers: int, backend=None):
     from warehouse_marl.core.scenarios import get_scenario
     from warehouse_marl.evaluation import submission
 
-    first = entries[0]
-    sids = list(first["scenarios"])
-    rows = submission._std_rows([get_scenario(sid) for sid in sids], "official", first["replications"], workers,
+    blocks = {}  # per scenario, the first entry's block that has it (every entry of a track shares one STD)
+    for entry in entries:
+        for sid, block in entry["scenarios"].items():
+            blocks.setdefault(sid, block)
+    sids = list(blocks)
+    rows = submission._std_rows([get_scenario(sid) for sid in sids], "official", entries[0]["replications"], workers,
                                 backend)
     for sid, std in zip(sids, rows):
-        yield from submission.std_mean_differences(sid, std, first["scenarios"][sid]["vs_std"])
+        yield from submission.std_mean_differences(sid, std, blocks[sid]["vs_std"])
 
 
 def _cmd_verify(args: argparse.Namespace) -> int:

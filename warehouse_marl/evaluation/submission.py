@@ -32,7 +32,7 @@ import warnings
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Iterator, Sequence
+from typing import Sequence
 
 from warehouse_marl._version import __version__
 from warehouse_marl.core.scenarios import Scenario, get_scenario, paper_scenario_ids
@@ -41,6 +41,7 @@ from warehouse_marl.evaluation import backends as _backends
 from warehouse_marl.evaluation import leaderboard as lb
 from warehouse_marl.evaluation.compute import COMPUTE_FIELDS
 from warehouse_marl.evaluation.harness import SandboxResult, run_policy_file
+from warehouse_marl.evaluation.leaderboard import iter_entry_json, write_entry
 from warehouse_marl.evaluation.limits import Limits
 from warehouse_marl.evaluation.policy_file import check_policy_path
 from warehouse_marl.evaluation.rejection import SubmissionRejected
@@ -73,10 +74,10 @@ class SubmitResult:
     Attributes:
         entry: The entry written.
         entry_path: Its file.
-        written: Every file written, in order (entry, chart, README).
-        rank: The entry's place in the new ranking (1 is best).
-        num_entries: Entries in the new ranking.
-        score: The entry's score (mean relative makespan; STD is 1).
+        written: Every file written, in order (entry, charts, README).
+        rank: The entry's place in its track's new ranking (1 is best).
+        num_entries: Entries in that ranking.
+        score: The entry's score (mean ratio to STD on the primary measure; STD is 1).
     """
 
     entry: dict
@@ -256,43 +257,6 @@ def build_entry(
     }
 
 
-def iter_entry_json(entry: dict) -> Iterator[str]:
-    """The entry as JSON text, in pieces: two-space indents, one line per replication and per leaf object.
-
-    Raises:
-        ValueError: A NaN or infinite number (JSON has none), at the point it is reached.
-    """
-    import json
-
-    def leafy(value) -> bool:
-        if isinstance(value, dict):
-            return all(not isinstance(v, (dict, list)) for v in value.values())
-        if isinstance(value, list):
-            return all(not isinstance(v, (dict, list)) for v in value)
-        return True
-
-    def walk(value, pad: str) -> Iterator[str]:
-        if leafy(value):
-            yield json.dumps(value, allow_nan=False)
-            return
-        inner = pad + "  "
-        items = list(value.items()) if isinstance(value, dict) else list(enumerate(value))
-        yield "{\n" if isinstance(value, dict) else "[\n"
-        for i, (key, item) in enumerate(items):
-            yield inner + (json.dumps(key) + ": " if isinstance(value, dict) else "")
-            yield from walk(item, inner)
-            yield ",\n" if i < len(items) - 1 else "\n"
-        yield pad + ("}" if isinstance(value, dict) else "]")
-
-    yield from walk(entry, "")
-    yield "\n"
-
-
-def write_entry(entry: dict, path: str | Path) -> Path:
-    """Write an entry atomically: a crash or an error midway leaves no partial file (and any old one intact)."""
-    return lb.atomic_write(path, iter_entry_json(entry))
-
-
 def score_policy(
     policy_file: str | Path,
     weights: str | Path | None = None,
@@ -386,14 +350,7 @@ def submit(
     target = lb.entry_path(directory, name)
     if target.exists() and not overwrite:
         raise SubmissionError(f"entry {name!r} already exists ({target}); pass --overwrite to replace it")
-    others = [e for e in lb.load_entries(directory) if e["name"] != name]  # fail now on a broken table
-    lb.lower_bounds(others)  # and on a malformed bounds file
-    for other in others[:1]:
-        if other["replications"] != replications:
-            raise lb.LeaderboardError(
-                f"{lb.entry_path(directory, other['name'])}: field replications: {other['replications']} differs "
-                f"from this run's {replications}; entries in one table must be scored on the same seeds"
-            )
+    others, other_track = board_before_scoring(directory, "paper", name, replications)
     scenarios = list(scenarios) if scenarios is not None else leaderboard_scenarios()
     result, std_rows = score_policy(policy_file, weights, scenarios, "official", replications, workers, limits,
                                     progress, label=f"scoring {name}", memory_limit=memory_limit, backend=backend)
@@ -401,21 +358,52 @@ def submit(
     used = workers if _backends.resolve_backend(backend) is None else (result.workers or 1)
     entry = build_entry(name, path, weights_path, scenarios, "official", replications, result, std_rows, used,
                         limits)
-    lb.validate_entry(entry, f"new entry {name!r}")
+    return publish_entry(directory, entry, others, other_track, overwrite)
+
+
+def board_before_scoring(directory: Path, track: str, name: str, replications: int) -> tuple[list, list]:
+    """A track's other entries and the other track's, validated before any scoring (a broken board, a malformed
+    bounds file or another number of replications is reported before minutes of scoring, not after).
+
+    Raises:
+        EntryError, LeaderboardError: As :func:`submit`.
+    """
+    others = [e for e in lb.load_track(directory, track) if e["name"] != name]
+    other_track = lb.load_track(directory, "lifelong" if track == "paper" else "paper")  # the README shows both
+    lb.track_bound_rows(others, track)
+    for other in others[:1]:
+        if other["replications"] != replications:
+            raise lb.LeaderboardError(
+                f"{lb.entry_path(lb.track_dir(directory, track), other['name'])}: field replications: "
+                f"{other['replications']} differs from this run's {replications}; entries in one table must be "
+                "scored on the same seeds"
+            )
+    return others, other_track
+
+
+def publish_entry(directory: Path, entry: dict, others: Sequence[dict], other_track: Sequence[dict],
+                  overwrite: bool) -> SubmitResult:
+    """Validate a new entry with its track's others, render the board in memory, then write the entry, the charts
+    and the README (each atomically); the entry's rank among its track's.
+
+    Raises:
+        SubmissionError: The name was taken while scoring, without ``overwrite``.
+        EntryError, LeaderboardError: The entry is invalid or cannot share its track's table.
+    """
+    track, name = entry["track"], entry["name"]
+    lb.validate_entry(entry, f"new entry {name!r}", track=track)
     entries = sorted([*others, entry], key=lambda e: e["name"])
     lb.check_compatible(entries)
-    readme = directory / "README.md"
-    current = readme.read_text(encoding="utf-8") if readme.is_file() else None
-    readme_text = lb.readme_text(current, entries)
-    chart = lb.render_chart(entries)
-    lb.entries_dir(directory).mkdir(parents=True, exist_ok=True)
+    paper, lifelong = (entries, list(other_track)) if track == "paper" else (list(other_track), entries)
+    files = lb.board_files(directory, paper, lifelong)
+    target = lb.entry_path(lb.track_dir(directory, track), name)
+    target.parent.mkdir(parents=True, exist_ok=True)
     if target.exists() and not overwrite:  # someone else took the name while we were scoring
         raise SubmissionError(f"entry {name!r} already exists ({target}); pass --overwrite to replace it")
-    written = [write_entry(entry, target), lb.atomic_write(directory / "chart.png", chart),
-               lb.atomic_write(readme, readme_text)]
-    ranked = lb.rank(entries)
-    position = next(i for i, r in enumerate(ranked, 1) if r["entry"]["name"] == name)
-    return SubmitResult(entry, target, written, position, len(entries), ranked[position - 1]["score"])
+    written = [write_entry(entry, target), *lb.write_board_files(files)]
+    ranked = lb.rank_track(entries, track)
+    row = next(r for r in ranked if r["name"] == name)
+    return SubmitResult(entry, target, written, row["rank"], len(entries), row["score"])
 
 
 def check(
@@ -638,6 +626,7 @@ __all__ = [
     "SubmissionRejected",
     "SubmitResult",
     "baseline_files",
+    "board_before_scoring",
     "build_entry",
     "check",
     "check_leaderboard_dir",
@@ -645,6 +634,7 @@ __all__ = [
     "iter_entry_json",
     "leaderboard_scenarios",
     "lookahead_block",
+    "publish_entry",
     "rescore",
     "scenario_block",
     "score_policy",

@@ -12,24 +12,30 @@ import math
 from typing import Sequence
 
 from warehouse_marl.evaluation.leaderboard.pareto import pareto_front
-from warehouse_marl.evaluation.leaderboard.ranking import rank, scenario_ids_of
 from warehouse_marl.evaluation.leaderboard.tables import MEASURE_TITLES
+from warehouse_marl.evaluation.leaderboard.tracks import rank_track, track_scenario_ids
 from warehouse_marl.evaluation.runner import MEASURES
+
+CHART_MEASURES = {"paper": MEASURES, "lifelong": ("flow_mean", "throughput", "wait_mean", "traffic")}
+"""The rows of each track's paired-difference chart (:func:`render_chart`)."""
 
 
 def render_chart(entries: Sequence[dict]) -> bytes:
     """A PNG: per measure and scenario, each entry's change vs STD in % with its 95% CI.
 
     The change is ``100 * (entry - STD) / STD``, from the paired difference
-    (negative: the entry has less, which is better for every measure). Drawn
-    with matplotlib's Agg canvas directly (no pyplot, no global backend change).
+    (negative: the entry has less, which is better for every measure but
+    throughput). The entries are one track's: the paper's four measures, or
+    the lifelong :data:`CHART_MEASURES`. Drawn with matplotlib's Agg canvas
+    directly (no pyplot, no global backend change).
     """
     # Imported here so that loading the leaderboard (and the command line) does not load matplotlib.
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    ranked = rank(entries)
-    sids = scenario_ids_of(entries)
+    track = entries[0].get("track", "paper") if entries else "paper"
+    ranked = rank_track(entries, track)
+    sids = track_scenario_ids(entries, track)
     names = [r["entry"]["name"] for r in ranked]
     if not entries:
         fig = Figure(figsize=(6, 1.5), dpi=100)
@@ -38,12 +44,13 @@ def render_chart(entries: Sequence[dict]) -> bytes:
         buffer = io.BytesIO()
         fig.savefig(buffer, format="png", metadata={"Software": None})
         return buffer.getvalue()
-    n_rows, n_cols = len(MEASURES), max(1, len(sids))
-    height = 1.2 + len(MEASURES) * (0.6 + 0.32 * max(1, len(names)))
+    measures = CHART_MEASURES[track]
+    n_rows, n_cols = len(measures), max(1, len(sids))
+    height = 1.2 + len(measures) * (0.6 + 0.32 * max(1, len(names)))
     fig = Figure(figsize=(4.2 * n_cols + 1.2, height), dpi=100, layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(n_rows, n_cols, squeeze=False, sharey=True)
-    for i, m in enumerate(MEASURES):
+    for i, m in enumerate(measures):
         for j in range(n_cols):
             ax = axes[i][j]
             if j >= len(sids):
@@ -70,12 +77,13 @@ def render_chart(entries: Sequence[dict]) -> bytes:
                 ax.errorbar(xs, ys, xerr=[lows, highs], fmt="o", color="tab:blue", ecolor="tab:blue", capsize=3)
             ax.set_yticks(range(len(names)), names)
             ax.set_ylim(len(names) - 0.5, -0.5)
-            title, unit = MEASURE_TITLES[m]
+            title = MEASURE_TITLES[m][0]
             ax.set_title(f"{sid}: {title}", fontsize=10)
             ax.grid(axis="x", color="0.9")
             if i == n_rows - 1:
                 ax.set_xlabel("change vs STD, % (95% CI)")
-    fig.suptitle("Paired difference to STD on the same seeds (negative = less than STD)", fontsize=11)
+    note = "" if "throughput" not in measures else "; more throughput is better"
+    fig.suptitle(f"Paired difference to STD on the same seeds (negative = less than STD{note})", fontsize=11)
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", metadata={"Software": None})
     return buffer.getvalue()
@@ -102,7 +110,7 @@ def render_compute_chart(ranked: Sequence[dict], track: str) -> bytes:
         buffer = io.BytesIO()
         fig.savefig(buffer, format="png", metadata={"Software": None})
         return buffer.getvalue()
-    xs, ys, names = zip(*points)
+    xs, ys = [p[0] for p in points], [p[1] for p in points]
     front = pareto_front(xs, ys)
     fig = Figure(figsize=(7.5, 5.0), dpi=100, layout="constrained")
     FigureCanvasAgg(fig)

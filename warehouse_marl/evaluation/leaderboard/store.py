@@ -1,4 +1,4 @@
-"""Reading and writing a leaderboard folder: entry files, validated on read, and atomic writes.
+"""Reading and writing a leaderboard folder: entry files, validated on read, and written atomically.
 
 A leaderboard is a folder (``leaderboard/`` in the repository)::
 
@@ -15,8 +15,9 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Sequence
+from typing import Iterator, Sequence
 
+from warehouse_marl.core.files import atomic_write
 from warehouse_marl.evaluation.leaderboard.schema import EntryError, _close, _fail, block_measures, validate_entry
 
 
@@ -111,3 +112,40 @@ def check_compatible(entries: Sequence[dict], sources: Sequence[str] | None = No
                         f"{src}: field scenarios.{sid}.vs_std.{m}.std_mean: {value!r} differs from {other_src}'s "
                         f"{other!r}; the entries were scored by different simulator versions: score them again"
                     )
+
+
+def iter_entry_json(entry: dict) -> Iterator[str]:
+    """The entry as JSON text, in pieces: two-space indents, one line per replication and per leaf object.
+
+    Raises:
+        ValueError: A NaN or infinite number (JSON has none), at the point it is reached.
+    """
+    import json
+
+    def leafy(value) -> bool:
+        if isinstance(value, dict):
+            return all(not isinstance(v, (dict, list)) for v in value.values())
+        if isinstance(value, list):
+            return all(not isinstance(v, (dict, list)) for v in value)
+        return True
+
+    def walk(value, pad: str) -> Iterator[str]:
+        if leafy(value):
+            yield json.dumps(value, allow_nan=False)
+            return
+        inner = pad + "  "
+        items = list(value.items()) if isinstance(value, dict) else list(enumerate(value))
+        yield "{\n" if isinstance(value, dict) else "[\n"
+        for i, (key, item) in enumerate(items):
+            yield inner + (json.dumps(key) + ": " if isinstance(value, dict) else "")
+            yield from walk(item, inner)
+            yield ",\n" if i < len(items) - 1 else "\n"
+        yield pad + ("}" if isinstance(value, dict) else "]")
+
+    yield from walk(entry, "")
+    yield "\n"
+
+
+def write_entry(entry: dict, path: str | Path) -> Path:
+    """Write an entry atomically: a crash or an error midway leaves no partial file (and any old one intact)."""
+    return atomic_write(path, iter_entry_json(entry))
