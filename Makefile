@@ -1,5 +1,7 @@
 # Developer shortcuts. Each target makes .venv on first use.
 PY := .venv/bin/python
+# The lifelong track's ranked scenarios (warehouse_marl.evaluation.leaderboard.TRACK_SCENARIOS["lifelong"]).
+LIFELONG_BOARD := S1A3-P85-v0,S2A4-P70-v0,S2A4-P85-v0,S2A4-P95-v0,S2A8-P85B-v0,S2A8-K12-v0
 
 .PHONY: install test evaluate bench calibrate maps leaderboard bounds headroom results clean
 
@@ -23,8 +25,8 @@ bench: install  ## speed benchmarks
 calibrate: install  ## STD vs the paper's Tables 2-5 on dev seeds, with rule variants
 	$(PY) benchmarks/calibrate.py --variants
 
-leaderboard: install  ## score the baseline entries again (after any change to the simulator's numbers or the schema)
-	rm -f leaderboard/entries/*.json  # an entry of an older schema blocks submit; the old ones stay in git
+leaderboard: install  ## score both tracks' baseline entries again (after any change to the simulator's numbers or the schema)
+	rm -f leaderboard/entries/*.json leaderboard/lifelong/entries/*.json  # an entry of an older schema blocks submit; the old ones stay in git
 	.venv/bin/warehouse-marl submit leaderboard/baselines/std.py --name std --overwrite --workers 2
 	.venv/bin/warehouse-marl submit leaderboard/baselines/random.py --name random --overwrite --workers 2
 	.venv/bin/warehouse-marl submit leaderboard/baselines/planner_traffic.py --name planner-traffic --overwrite --workers 2
@@ -34,6 +36,11 @@ leaderboard: install  ## score the baseline entries again (after any change to t
 	.venv/bin/warehouse-marl submit leaderboard/baselines/rollout_flow.py --name rollout-flow --overwrite --workers 2
 	.venv/bin/warehouse-marl submit leaderboard/baselines/plan.py --name plan --overwrite --workers 2
 	.venv/bin/warehouse-marl submit leaderboard/baselines/distilled.py --name distilled --overwrite --workers 2
+	.venv/bin/warehouse-marl submit leaderboard/baselines/std.py --name std --scenario $(LIFELONG_BOARD) --overwrite --workers 2
+	.venv/bin/warehouse-marl submit leaderboard/baselines/fcfs.py --name fcfs --scenario $(LIFELONG_BOARD) --overwrite --workers 2
+	.venv/bin/warehouse-marl submit leaderboard/baselines/std_age.py --name std-age --scenario $(LIFELONG_BOARD) --overwrite --workers 2
+	.venv/bin/warehouse-marl submit leaderboard/baselines/rollout.py --name rollout --scenario $(LIFELONG_BOARD) --overwrite --workers 2
+	.venv/bin/warehouse-marl submit leaderboard/baselines/distilled.py --name distilled --scenario $(LIFELONG_BOARD) --overwrite --workers 2
 	$(PY) tools/results_doc.py
 
 bounds: install  ## recompute the shipped per-seed lower bounds (maps/bounds.json) on the official seeds
