@@ -155,6 +155,17 @@ def _add_leaderboard_parser(sub) -> None:
         help="also regenerate README.md (below its generated marker) and the charts (chart.png, lifelong/chart.png, "
         "compute-paper.png, compute-lifelong.png) from both tracks' entries, atomically",
     )
+    le.add_argument(
+        "--html",
+        metavar="DIR",
+        help="write the leaderboard as a static web site into DIR instead of printing it (both tracks, a page per "
+        "entry and per scenario, replay GIFs; docs/site.md); the site is built aside and moved into place whole",
+    )
+    le.add_argument("--force", action="store_true",
+                    help="with --html: replace DIR even if it is a non-empty folder that is not a generated site")
+    le.add_argument("--no-replay-cache", action="store_true",
+                    help="with --html: record every replay (and run STD) again instead of reading the cache "
+                    "($XDG_CACHE_HOME or ~/.cache, warehouse_marl/)")
     check = le.add_mutually_exclusive_group()
     check.add_argument(
         "--check-sample",
@@ -286,6 +297,8 @@ def _cmd_leaderboard(args: argparse.Namespace) -> int:
     if not folder.is_dir():  # a typo must not read as an empty leaderboard
         what = "is not a folder" if folder.exists() else "no such folder"
         raise UsageError(f"--leaderboard-dir {args.leaderboard_dir!r}: {what}")
+    if args.html is not None:
+        return _cmd_site(args)
     try:
         entries = lb.load_track(folder, "paper")
         lifelong = lb.load_track(folder, "lifelong")
@@ -396,4 +409,24 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     sampled = "" if args.sample is None else f" (a sample: the first {args.sample} seeds per scenario)"
     print(f"{entry['name']}: reproduces: {scope}{sampled} equal the entry, with the entry's policy file"
           f"{' and weights' if entry['weights_file'] else ''} (sha256 {entry['policy_sha256'][:12]})")
+    return EXIT_OK
+
+
+def _cmd_site(args: argparse.Namespace) -> int:
+    """``leaderboard --html DIR``: build the static site (:func:`warehouse_marl.evaluation.site.build_site`)."""
+    from warehouse_marl.evaluation import SubmissionRejected
+    from warehouse_marl.evaluation import leaderboard as lb
+    from warehouse_marl.evaluation.site import SiteError, build_site
+
+    try:
+        result = build_site(args.html, args.leaderboard_dir, force=args.force, cache_dir=not args.no_replay_cache,
+                            log=lambda line: print(line, file=sys.stderr))
+    except SiteError as exc:
+        raise UsageError(str(exc)) from None
+    except (lb.EntryError, lb.LeaderboardError, SubmissionRejected, OSError) as exc:
+        print(f"{PROG} leaderboard: error: {exc}; the site was not written", file=sys.stderr)
+        return EXIT_FAILURE
+    for page in result.pages:
+        print(page)
+    print(f"Wrote {len(result.pages)} pages, {len(result.images)} images to {result.out} in {result.seconds:.1f} s.")
     return EXIT_OK
