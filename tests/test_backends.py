@@ -136,7 +136,9 @@ def test_submit_on_ray_writes_the_entry_the_process_backend_writes(local_ray, ti
     for entry in (a, b):
         for key in ("date", "wall_time_s", "workers"):
             entry.pop(key)
-    assert a == b
+    computes = [[block.pop("compute") for block in entry["scenarios"].values()] for entry in (a, b)]
+    assert [[c["decisions"] for c in cs] for cs in computes[0:1]] == [[c["decisions"] for c in cs] for cs in computes[1:]]
+    assert a == b  # every number but the timings of each decision
 
 
 def test_bounds_on_ray_equal_the_process_backend(local_ray, tiny):
