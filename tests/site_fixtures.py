@@ -70,3 +70,33 @@ def build_test_site(tmp: Path) -> tuple[Path, Path, object]:
     site = Path(tmp) / "site"
     result = build_site(site, board, cache_dir=Path(tmp) / "cache")
     return board, site, result
+
+
+_SHARED: dict = {}
+
+
+def shared_site(tmp_path_factory) -> tuple[Path, Path, object]:
+    """:func:`build_test_site` once per test session (both site test modules call it with pytest's factory)."""
+    if "site" not in _SHARED:
+        _SHARED["site"] = build_test_site(tmp_path_factory.mktemp("site-build"))
+    return _SHARED["site"]
+
+
+def local_references(site: Path) -> dict[str, list[str]]:
+    """Per page of the site (relative path): every ``href`` and ``src`` it holds, in order."""
+    from html.parser import HTMLParser
+
+    class _Refs(HTMLParser):
+        def __init__(self) -> None:
+            super().__init__()
+            self.refs: list[str] = []
+
+        def handle_starttag(self, tag, attrs) -> None:
+            self.refs += [value for key, value in attrs if key in ("href", "src") and value is not None]
+
+    out = {}
+    for page in sorted(site.rglob("*.html")):
+        parser = _Refs()
+        parser.feed(page.read_text(encoding="utf-8"))
+        out[page.relative_to(site).as_posix()] = parser.refs
+    return out
