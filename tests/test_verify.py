@@ -87,7 +87,7 @@ def test_verify_with_another_file_reports_its_hash_and_its_numbers(board, capsys
 
 def test_entries_record_the_simulator(board, tiny):
     entry = lb.load_entry(board / "entries" / "std.json")
-    assert entry["schema_version"] == 3
+    assert entry["schema_version"] == lb.SCHEMA_VERSION == 4 and entry["track"] == "paper"
     assert entry["simulator"]["scenarios"] == {tiny.id: {"map_sha256": tiny.load_map().sha256,
                                                          "config_sha256": tiny.config_sha256}}
 
