@@ -351,3 +351,37 @@ def test_readme_and_files_with_both_tracks(paper_entry, lifelong_entry, tmp_path
                           board)
     assert "Paper track: 2 entries" in text and "Lifelong track: 3 entries" in text
     assert f"mine {lb.UNCOMMITTED_MARK}" in text
+
+
+# --------------------------------------------------------------------------- submit on the lifelong track
+def test_submit_lifelong_writes_a_ranked_entry_and_the_board(tmp_path, capsys):
+    from warehouse_marl.cli import main
+    from warehouse_marl.evaluation.lifelong_entries import submit_lifelong
+
+    board = tmp_path / "board"
+    fcfs = ROOT / "leaderboard" / "baselines" / "fcfs.py"
+    fast = Limits(decision_s=5.0, setup_s=30.0, total_s=300.0)
+    scenario = get_scenario("S2A4-P70")
+    result = submit_lifelong(fcfs, "fcfs", [scenario], directory=board, replications=2, limits=fast, progress=False)
+    assert result.entry_path == board / "lifelong" / "entries" / "fcfs.json"
+    assert lb.load_track(board, "lifelong") == [result.entry] and lb.load_track(board, "paper") == []
+    block = result.entry["scenarios"][scenario.id]
+    assert result.entry["track"] == "lifelong" and block["compute"]["decisions"] == block["lookahead"]["decisions"]
+    assert (result.rank, result.num_entries) == (1, 1)
+    assert result.score == pytest.approx(block["metrics"]["flow_mean"]["mean"] / block["vs_std"]["flow_mean"]["std_mean"])
+    names = sorted(str(p.relative_to(board)) for p in result.written)
+    assert names == ["README.md", "chart.png", "compute-lifelong.png", "lifelong/chart.png", "lifelong/entries/fcfs.json"]
+    readme = (board / "README.md").read_text()
+    assert "## Paper track\n\nNo entries yet." in readme and f"| 1 | fcfs {lb.UNCOMMITTED_MARK} |" in readme
+    with pytest.raises(submission.SubmissionError, match="already exists"):
+        submit_lifelong(fcfs, "fcfs", [scenario], directory=board, replications=2, limits=fast, progress=False)
+    with pytest.raises(submission.SubmissionError, match="lifelong scenarios only, got S2A4-v0"):
+        submit_lifelong(fcfs, "x", [get_scenario("S2A4")], directory=board, replications=2, progress=False)
+    assert main(["leaderboard", "--leaderboard-dir", str(board)]) == 0
+    out = capsys.readouterr().out
+    assert "Paper track: no entries yet." in out and "Lifelong track: 1 entries" in out and "fcfs" in out
+    from warehouse_marl.cli.board import _print_lifelong_entry
+
+    _print_lifelong_entry(result)  # what submit --scenario prints
+    out = capsys.readouterr().out
+    assert f"Lifelong track: score {result.score:.3f}, rank 1 of 1." in out and "not ranked" not in out
