@@ -368,9 +368,11 @@ def test_submit_lifelong_writes_a_ranked_entry_and_the_board(tmp_path, capsys):
     block = result.entry["scenarios"][scenario.id]
     assert result.entry["track"] == "lifelong" and block["compute"]["decisions"] == block["lookahead"]["decisions"]
     assert (result.rank, result.num_entries) == (1, 1)
-    assert result.score == pytest.approx(block["metrics"]["flow_mean"]["mean"] / block["vs_std"]["flow_mean"]["std_mean"])
+    flow = block["metrics"]["flow_mean"]["mean"]
+    assert result.score == pytest.approx(flow / block["vs_std"]["flow_mean"]["std_mean"])
     names = sorted(str(p.relative_to(board)) for p in result.written)
-    assert names == ["README.md", "chart.png", "compute-lifelong.png", "lifelong/chart.png", "lifelong/entries/fcfs.json"]
+    assert names == ["README.md", "chart.png", "compute-lifelong.png", "lifelong/chart.png",
+                     "lifelong/entries/fcfs.json"]
     readme = (board / "README.md").read_text()
     assert "## Paper track\n\nNo entries yet." in readme and f"| 1 | fcfs {lb.UNCOMMITTED_MARK} |" in readme
     with pytest.raises(submission.SubmissionError, match="already exists"):

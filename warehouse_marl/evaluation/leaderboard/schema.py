@@ -49,8 +49,9 @@ _SCENARIO_ID = re.compile(r"^[A-Za-z0-9_.]+(-[A-Za-z0-9_.]+)*-v[0-9]+$")
 _REL_TOL = 1e-9
 
 TOP_LEVEL_FIELDS = (
-    "schema_version", "track", "name", "policy_file", "policy_sha256", "weights_file", "weights_sha256", "package_version",
-    "simulator", "seed_set", "replications", "date", "wall_time_s", "workers", "limits", "lookahead", "scenarios",
+    "schema_version", "track", "name", "policy_file", "policy_sha256", "weights_file", "weights_sha256",
+    "package_version", "simulator", "seed_set", "replications", "date", "wall_time_s", "workers", "limits",
+    "lookahead", "scenarios",
 )
 """The keys of an entry, in the order they are written."""
 
