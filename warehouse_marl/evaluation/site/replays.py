@@ -17,6 +17,8 @@ import numpy as np
 
 from warehouse_marl.core.scenarios import get_scenario
 from warehouse_marl.core.seeds import seeds_for
+from warehouse_marl.evaluation.limits import Limits
+from warehouse_marl.evaluation.replay import ReplayPolicy, record_replication
 from warehouse_marl.evaluation.site.cache import cache_key, cached
 
 REPLAY_SCENARIOS = {"paper": "S2A4-v0", "lifelong": "S2A4-P85-v0"}
@@ -43,19 +45,6 @@ def replay_target(track: str) -> tuple[str, int, int | None]:
     return sid, int(seeds_for(sid, "official", 1)[0]), REPLAY_STEPS[track]
 
 
-def _record(policy_file: Path, weights_file: Path | None, scenario, seed: int) -> list:
-    """The choices the policy file makes on ``seed``, in order (run in the harness's sandbox)."""
-    from warehouse_marl.evaluation.site._replay import record_replication
-
-    return record_replication(policy_file, scenario, seed, weights_path=weights_file)
-
-
-def _replay_policy(choices):
-    from warehouse_marl.evaluation.site._replay import ReplayPolicy
-
-    return ReplayPolicy(choices)
-
-
 def _frames(scenario, seed: int, choices, steps: int | None):
     """RGB frames of the replication replayed from ``choices``: every :data:`EVERY` steps, at most ``steps``."""
     from warehouse_marl.render.rgb import MapCanvas, render_simulation
@@ -64,7 +53,7 @@ def _frames(scenario, seed: int, choices, steps: int | None):
     sim = scenario.simulation(seed)
     canvas = MapCanvas(sim.map, SCALE)
     start = None
-    for t in step_boundaries(sim, _replay_policy(choices)):
+    for t in step_boundaries(sim, ReplayPolicy(choices)):
         start = t if start is None else start
         last = sim.done or (steps is not None and t - start >= steps)
         if (t - start) % EVERY == 0 or last:
@@ -108,7 +97,9 @@ def replay_gif(entry: dict, track: str, policy_file: Path, weights_file: Path | 
 
     def make() -> bytes:
         scenario = get_scenario(sid)
-        choices = _record(policy_file, weights_file, scenario, seed)
+        lim = entry["limits"]  # the limits the entry was scored under
+        limits = Limits(lim["decision_s"], lim["setup_s"], lim["total_s"])
+        choices = record_replication(policy_file, scenario, seed, weights_path=weights_file, limits=limits)
         return gif_bytes(_frames(scenario, seed, choices, steps))
 
     return cached(cache_dir, f"{key}.gif", make)
