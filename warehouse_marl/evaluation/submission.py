@@ -14,10 +14,14 @@
    the policy under the same harness on every node (:mod:`warehouse_marl.evaluation.backends` says how),
    with the same numbers;
 4. build the entry (schema: :mod:`warehouse_marl.evaluation.leaderboard`),
-   with the look-ahead the sandbox counted (simulator forks per decision),
-   validate it, and render the README tables and the chart in memory;
-5. write ``entries/NAME.json``, ``chart.png`` and ``README.md``, each
+   with the look-ahead the sandbox counted (simulator forks per decision) and
+   the compute per decision it measured, validate it, and render both tracks'
+   README tables and the charts in memory (:func:`publish_entry`);
+5. write ``entries/NAME.json``, the charts and ``README.md``, each
    atomically (temporary file, then rename).
+
+:func:`warehouse_marl.evaluation.lifelong_entries.submit_lifelong` does the
+same for the lifelong track (``lifelong/entries/NAME.json``).
 
 :func:`check` runs steps 2-3 on a few *dev* seeds and writes nothing: a quick
 validation before the real run.
