@@ -3,7 +3,7 @@ PY := .venv/bin/python
 # The lifelong track's ranked scenarios (warehouse_marl.evaluation.leaderboard.TRACK_SCENARIOS["lifelong"]).
 LIFELONG_BOARD := S1A3-P85-v0,S2A4-P70-v0,S2A4-P85-v0,S2A4-P95-v0,S2A8-P85B-v0,S2A8-K12-v0
 
-.PHONY: install test evaluate bench calibrate maps leaderboard bounds headroom results clean
+.PHONY: install test evaluate bench calibrate maps leaderboard bounds headroom results site clean
 
 .venv:
 	python3 -m venv .venv
@@ -52,6 +52,10 @@ headroom: install  ## the look-ahead baselines against STD on the official seeds
 
 results: install  ## docs/results.md and the README's results table, from leaderboard/entries and maps/bounds.json (seconds)
 	$(PY) tools/results_doc.py
+
+site: install  ## the leaderboard as a static web site in site/ (docs/site.md) and its screenshots docs/site_index.png, docs/site_rollout.png (needs Chromium: tools/install_browser.sh)
+	.venv/bin/warehouse-marl leaderboard --html site
+	$(PY) tools/site_screenshot.py --site site --out docs
 
 maps: install  ## regenerate maps/S1.txt and maps/S2.txt (then scenario versions need a bump)
 	$(PY) tools/make_maps.py
