@@ -128,7 +128,7 @@ def _copy_static(site: Path) -> list[str]:
     out = site / "static"
     out.mkdir()
     names = []
-    for item in resources.files("warehouse_marl.evaluation.site").joinpath("static").iterdir():
+    for item in resources.files(__package__).joinpath("static").iterdir():
         if item.name.endswith((".css", ".js")):
             (out / item.name).write_bytes(item.read_bytes())
             names.append(f"static/{item.name}")

@@ -10,7 +10,7 @@ import math
 from functools import lru_cache
 from pathlib import Path
 
-_TEMPLATE_PACKAGE = "warehouse_marl.evaluation.site"
+_TEMPLATE_PACKAGE = __name__.rpartition(".")[0]  # this package: its templates/ ship inside it
 
 
 @lru_cache(maxsize=1)
