@@ -24,6 +24,13 @@ def built(tmp_path_factory):
     return shared_site(tmp_path_factory)
 
 
+@pytest.fixture
+def quick_charts(monkeypatch):
+    """The paired-difference chart as a stub, for the tests that build the site again and do not look at it."""
+    stub = (Path(__file__).resolve().parents[1] / "leaderboard" / "chart.png").read_bytes()
+    monkeypatch.setattr(lb, "render_chart", lambda entries: stub)
+
+
 def _listing(folder: Path) -> dict[str, bytes]:
     return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
@@ -109,7 +116,7 @@ def test_scenario_pages_show_rules_and_reference_numbers(built):
     assert "20, all known at t = 0" in paper and "Lower bound" in paper
 
 
-def test_cli_rebuilds_a_generated_site_and_reports(built, tmp_path, monkeypatch, capsys):
+def test_cli_rebuilds_a_generated_site_and_reports(built, tmp_path, monkeypatch, capsys, quick_charts):
     board, site, _ = built
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))  # not the user's cache
     shutil.copytree(site.parent / "cache", tmp_path / "xdg" / "warehouse_marl")  # the fixture's replays
@@ -138,7 +145,7 @@ def test_bad_targets_are_one_line_errors(built, tmp_path, capsys):
     assert "\n" not in err and "--force" in err and _listing(foreign) == {"notes.txt": b"mine"}
 
 
-def test_force_replaces_a_foreign_folder(built, tmp_path):
+def test_force_replaces_a_foreign_folder(built, tmp_path, quick_charts):
     board, _, _ = built
     foreign = tmp_path / "foreign"
     foreign.mkdir()
@@ -169,7 +176,7 @@ def test_an_invalid_entry_is_one_line_and_leaves_the_site(built, tmp_path, capsy
     assert _listing(out) == before
 
 
-def test_a_failure_mid_build_leaves_the_site_as_it_was(built, tmp_path, monkeypatch):
+def test_a_failure_mid_build_leaves_the_site_as_it_was(built, tmp_path, monkeypatch, quick_charts):
     board, site, _ = built
     out = shutil.copytree(site, tmp_path / "out")
     before = _listing(out)

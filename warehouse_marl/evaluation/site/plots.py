@@ -24,11 +24,11 @@ MEASURE_LABELS = {
 """Axis labels of the primary measures."""
 
 
-def _figure(width: float, height: float):
+def _figure(width: float, height: float, layout: str | None = None):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(width, height), dpi=100, layout="constrained")
+    fig = Figure(figsize=(width, height), dpi=100, layout=layout)
     FigureCanvasAgg(fig)
     return fig
 
@@ -65,11 +65,20 @@ def per_seed_scatter(entry: dict, sids: Sequence[str], std: dict[str, list[dict]
     throughput a point above it.
     """
     sids = [sid for sid in sids if sid in entry["scenarios"]]
-    fig = _figure(3.3 * max(1, len(sids)) + 0.4, 3.5)
+    cols = min(3, max(1, len(sids)))  # rows of three panels at most
+    rows = max(1, math.ceil(len(sids) / cols))
+    width, height = 3.3 * cols + 0.4, 3.5 * rows
+    fig = _figure(width, height)
     if not sids:
         fig.text(0.5, 0.5, "not scored on this track's scenarios", ha="center", va="center")
         return _png(fig)
-    axes = fig.subplots(1, len(sids), squeeze=False)[0]
+    # Fixed margins rather than a constrained layout: as good for a grid of square panels, and several times faster.
+    fig.subplots_adjust(left=0.7 / width, right=1 - 0.15 / width, bottom=0.5 / height, top=1 - 0.35 / height,
+                        wspace=0.45, hspace=0.45)
+    grid = fig.subplots(rows, cols, squeeze=False)
+    axes = [ax for line in grid for ax in line]
+    for ax in axes[len(sids):]:
+        ax.set_visible(False)
     for ax, sid in zip(axes, sids):
         measure = get_scenario(sid).primary
         own = {r["seed"]: r[measure] for r in entry["scenarios"][sid]["per_replication"]}
