@@ -192,3 +192,13 @@ def test_a_failure_mid_build_leaves_the_site_as_it_was(built, tmp_path, monkeypa
         build_site(out, board, with_replays=False, cache_dir=site.parent / "cache")
     assert _listing(out) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no temporary folder left beside it
+
+
+def test_model_cards_are_found_by_name_or_policy_file(tmp_path):
+    from warehouse_marl.evaluation.site.build import _model_card
+
+    (tmp_path / "baselines" / "paper_dqn").mkdir(parents=True)
+    (tmp_path / "baselines" / "paper_dqn" / "README.md").write_text("# card\n")
+    assert _model_card(tmp_path, {"name": "paper-dqn-shield", "policy_file": "x.py"}) == "baselines/paper_dqn/README.md"
+    assert _model_card(tmp_path, {"name": "mine", "policy_file": "paper_dqn.py"}) == "baselines/paper_dqn/README.md"
+    assert _model_card(tmp_path, {"name": "std", "policy_file": "std.py"}) is None

@@ -77,11 +77,17 @@ def check_target(out: str | Path, force: bool = False) -> Path:
     return out
 
 
-def _model_card(repo: Path, name: str) -> str | None:
-    """The repository path of an entry's model card (``baselines/<name>/README.md``), if there is one."""
-    for folder in dict.fromkeys((name, name.replace("-", "_"))):
-        if (repo / "baselines" / folder / "README.md").is_file():
-            return f"baselines/{folder}/README.md"
+def _model_card(repo: Path, entry: dict) -> str | None:
+    """The repository path of an entry's model card, if there is one: ``baselines/<folder>/README.md`` for the
+    folder named like the entry or its policy file, or a prefix of that name (``paper_dqn_shield`` ->
+    ``paper_dqn``)."""
+    names = [entry["name"].replace("-", "_"), Path(entry["policy_file"]).stem]
+    for name in names:
+        parts = name.split("_")
+        for k in range(len(parts), 0, -1):
+            folder = "_".join(parts[:k])
+            if (repo / "baselines" / folder / "README.md").is_file():
+                return f"baselines/{folder}/README.md"
     return None
 
 
@@ -227,7 +233,7 @@ def _entry_page(site: Path, t: dict, row: dict, std: dict, repo: Path, board_dir
         replay = _write(site, f"images/replay-{t['id']}-{name}.gif", gif, images)
     return pages.write_page(
         site, f"entries/{t['id']}/{name}.html", "entry.html", e=e, row=row, track=t, scenarios=scenarios,
-        scatter=scatter, policy_href=policy_href, model_card=_model_card(repo, name), replay=replay,
+        scatter=scatter, policy_href=policy_href, model_card=_model_card(repo, e), replay=replay,
         replay_missing=missing, replay_sid=sid, replay_seed=seed, replay_steps=steps, **common)
 
 
