@@ -387,3 +387,11 @@ def test_submit_lifelong_writes_a_ranked_entry_and_the_board(tmp_path, capsys):
     _print_lifelong_entry(result)  # what submit --scenario prints
     out = capsys.readouterr().out
     assert f"Lifelong track: score {result.score:.3f}, rank 1 of 1." in out and "not ranked" not in out
+
+
+def test_compute_chart_labels_of_nearly_equal_entries_do_not_overprint():
+    from warehouse_marl.evaluation.leaderboard.chart import _label_offsets
+    # paper-dqn and paper-dqn-shield: the same score and compute to 0.1%; std far from both
+    names = ["paper-dqn", "paper-dqn-shield", "std", "random"]
+    offsets = _label_offsets([24.0, 24.02, 0.22, 0.19], [0.995, 0.9952, 1.0, 1.16], names)
+    assert offsets[0] == 4 and abs(offsets[1] - offsets[0]) >= 8 and offsets[2:] == [4, 4]

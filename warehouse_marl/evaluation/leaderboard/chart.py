@@ -89,6 +89,30 @@ def render_chart(entries: Sequence[dict]) -> bytes:
     return buffer.getvalue()
 
 
+def _label_offsets(xs: Sequence[float], ys: Sequence[float], names: Sequence[str],
+                   size: tuple[float, float] = (470.0, 270.0)) -> list[int]:
+    """The vertical offset in points of each point's label in the compute chart, so that no two labels overprint.
+
+    Each label starts 5 points right of its point; the first offset of 4, -8, 16, -20, 28, ... points whose box
+    (about 4.5 points a character wide, 8 high) meets no box placed before it is taken. ``size`` is the plot
+    area in points (x on a log scale), enough to tell which labels would meet.
+    """
+    lx = [math.log10(x) for x in xs]
+    span_x, span_y = (max(lx) - min(lx)) or 1.0, (max(ys) - min(ys)) or 1.0
+    placed: list[tuple[float, float, float, float]] = []
+    offsets: list[int] = []
+    for x, y, name in zip(lx, ys, names):
+        px, py = (x - min(lx)) / span_x * size[0] + 5, (y - min(ys)) / span_y * size[1]
+        for k in range(12):
+            dy = 4 + 12 * ((k + 1) // 2) * (1 if k % 2 == 0 else -1)
+            box = (px, py + dy, px + 4.5 * len(name), py + dy + 8)
+            if not any(box[0] < b[2] and b[0] < box[2] and box[1] < b[3] and b[1] < box[3] for b in placed):
+                break
+        placed.append(box)
+        offsets.append(dy)
+    return offsets
+
+
 def render_compute_chart(ranked: Sequence[dict], track: str) -> bytes:
     """A PNG: each entry's score against its CPU milliseconds per decision (log x), the Pareto front marked.
 
@@ -123,8 +147,8 @@ def render_compute_chart(ranked: Sequence[dict], track: str) -> bytes:
                zorder=3)
     ax.scatter([x for x, f in zip(xs, front) if not f], [y for y, f in zip(ys, front) if not f],
                facecolors="none", edgecolors="tab:blue", zorder=3)
-    for x, y, name in points:
-        ax.annotate(name, (x, y), textcoords="offset points", xytext=(5, 4), fontsize=8)
+    for (x, y, name), dy in zip(points, _label_offsets(xs, ys, [p[2] for p in points])):
+        ax.annotate(name, (x, y), textcoords="offset points", xytext=(5, dy), fontsize=8)
     ax.axhline(1.0, color="0.6", linewidth=1)
     ax.set_xscale("log")
     ax.set_xlabel("CPU ms per decision (median, mean over the scenarios; log scale)")
