@@ -802,7 +802,8 @@ def test_committed_entries_are_valid_and_the_readme_is_current():
         assert list(e["scenarios"]) == ["S1A2-v0", "S2A3-v0", "S2A4-v0"] and e["replications"] == 100
     readme = (BOARD / "README.md").read_text()
     stale = "leaderboard/README.md is stale: run warehouse-marl leaderboard --write"
-    assert readme == lb.readme_text(readme, entries), stale
+    lifelong = lb.load_track(BOARD, "lifelong")
+    assert readme == lb.readme_text(readme, entries, lifelong=lifelong, board_dir=BOARD), stale
     assert (BOARD / "chart.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
