@@ -244,6 +244,27 @@ def resolve_scenarios(spec: str, *, lifelong: bool = True) -> list[str]:
     return chosen
 
 
+def paper_scenarios_and_seeds(args: argparse.Namespace) -> tuple[list, dict[str, list[int]]]:
+    """The paper scenarios of ``args.scenario`` (maps loaded) and each one's first ``args.replications`` seeds of
+    ``args.seed_set``: what ``bounds`` and ``best-known`` work on.
+
+    Raises:
+        UsageError: An unknown scenario or a bad seed request.
+        MapError, OSError: A scenario's map is missing or changed (the command's error, not the user's).
+    """
+    from warehouse_marl.core.scenarios import get_scenario
+    from warehouse_marl.core.seeds import seeds_for
+
+    scenarios = [get_scenario(sid) for sid in resolve_scenarios(args.scenario, lifelong=False)]
+    try:
+        seeds = {s.id: seeds_for(s.id, args.seed_set, args.replications) for s in scenarios}
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    for scenario in scenarios:
+        scenario.load_map()
+    return scenarios, seeds
+
+
 def resolve_policies(spec: str) -> list[str]:
     """Policy names from a ``--policy`` value (comma-separated, case-insensitive).
 

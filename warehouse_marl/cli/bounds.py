@@ -10,7 +10,6 @@ from warehouse_marl.cli._common import (
     EXIT_FAILURE,
     EXIT_OK,
     PROG,
-    UsageError,
     _positive_int,
     _positive_seconds,
     add_backend_arguments,
@@ -19,7 +18,7 @@ from warehouse_marl.cli._common import (
     add_workers,
     backend_from_args,
     backend_session,
-    resolve_scenarios,
+    paper_scenarios_and_seeds,
 )
 
 
@@ -55,19 +54,12 @@ def add_parser(sub) -> None:
 def _cmd_bounds(args: argparse.Namespace) -> int:
     # Imported when the subcommand runs, not with the parser: keeps `warehouse-marl --help` fast.
     from warehouse_marl.core import MapError
-    from warehouse_marl.core.scenarios import get_scenario
-    from warehouse_marl.evaluation import seeds_for
     from warehouse_marl.evaluation.backends import BackendError, ReplicationFailed
     from warehouse_marl.evaluation.bounds import bounds_path, compute_bounds, write_bounds
 
     backend = backend_from_args(args)
-    scenarios = [get_scenario(sid) for sid in resolve_scenarios(args.scenario, lifelong=False)]
     try:
-        seeds = {s.id: seeds_for(s.id, args.seed_set, args.replications) for s in scenarios}
-        for scenario in scenarios:
-            scenario.load_map()
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
+        scenarios, seeds = paper_scenarios_and_seeds(args)
     except (MapError, OSError) as exc:
         print(f"{PROG} bounds: error: {exc}", file=sys.stderr)
         return EXIT_FAILURE

@@ -359,6 +359,38 @@ def run_tasks(
             return _gather(ray, refs, bar, on_error)
 
 
+def _star(job: tuple):
+    fn, args = job
+    return fn(*args)
+
+
+def map_jobs(fn: Callable, jobs: Sequence[tuple], labels: Sequence[tuple[str, str, int]], workers: int = 1,
+             progress: bool = True, backend: str | RayBackend | None = None, desc: str = "jobs",
+             unit: str = "job") -> list:
+    """``fn(*job)`` for every job, results in the order of ``jobs``, with a progress bar on stderr: in this
+    process (``workers`` 1), over ``workers`` processes, or one Ray task each (``backend`` ``"ray"`` or a
+    :class:`RayBackend`; ``workers`` not used). ``fn`` is a module-level function of the package; ``labels``
+    name a failed job on Ray, as for :func:`run_tasks`."""
+    import concurrent.futures
+
+    ray_backend = resolve_backend(backend)
+    if ray_backend is not None:
+        return run_tasks(ray_backend, fn, jobs, labels, progress, desc=desc, unit=unit)
+    with _progress_bar(len(jobs), progress, desc, unit) as bar:
+        if workers == 1:
+            results = []
+            for job in jobs:
+                results.append(fn(*job))
+                bar.update()
+            return results
+        with concurrent.futures.ProcessPoolExecutor(max_workers=min(workers, max(len(jobs), 1))) as pool:
+            results = []
+            for result in pool.map(_star, [(fn, job) for job in jobs]):
+                results.append(result)
+                bar.update()
+            return results
+
+
 def run_policy_file_on_ray(
     backend: RayBackend,
     policy_file: str | Path,

@@ -38,13 +38,13 @@ def bounds_path() -> Path:
     return maps_dir() / BOUNDS_FILE
 
 
-def load_bounds_file(path: str | Path | None = None) -> dict:
-    """The bounds data file as a dict (``{"scenarios": {}}`` if there is none).
+def load_scenarios_file(path: Path) -> dict:
+    """A per-scenario data file of ``maps/`` (this one's layout, or the best-known solutions') as a dict;
+    ``{"scenarios": {}}`` if there is none.
 
     Raises:
-        ValueError: The file exists but is not valid JSON of the documented layout (names the file).
+        ValueError: The file exists but is not valid JSON with a ``scenarios`` object (names the file).
     """
-    path = Path(path) if path is not None else bounds_path()
     if not path.is_file():
         return {"scenarios": {}}
     try:
@@ -54,6 +54,30 @@ def load_bounds_file(path: str | Path | None = None) -> dict:
     if not isinstance(data, dict) or not isinstance(data.get("scenarios"), dict):
         raise ValueError(f"{path}: expected an object with a 'scenarios' object")
     return data
+
+
+def scenarios_file_text(data: dict) -> str:
+    """A per-scenario data file's text: its top-level fields but ``scenarios`` first, one line each, then each
+    scenario's block (its fields, then one line per seed's row), scenarios sorted by id; diffs stay per seed."""
+    scenarios = dict(sorted(data["scenarios"].items()))
+    lines = ["{"] + [f"  {json.dumps(key)}: {json.dumps(value)}," for key, value in data.items() if key != "scenarios"]
+    lines.append('  "scenarios": {')
+    for n, (sid, blk) in enumerate(scenarios.items()):
+        lines.append(f"    {json.dumps(sid)}: {{")
+        lines += [f"      {json.dumps(key)}: {json.dumps(value)}," for key, value in blk.items() if key != "seeds"]
+        lines.append('      "seeds": [')
+        lines += [f"        {json.dumps(r)}" + ("," if i < len(blk["seeds"]) - 1 else "") for i, r in enumerate(blk["seeds"])]
+        lines += ["      ]", "    }" + ("," if n < len(scenarios) - 1 else "")]
+    return "\n".join(lines + ["  }", "}", ""])
+
+
+def load_bounds_file(path: str | Path | None = None) -> dict:
+    """The bounds data file as a dict (``{"scenarios": {}}`` if there is none).
+
+    Raises:
+        ValueError: The file exists but is not valid JSON of the documented layout (names the file).
+    """
+    return load_scenarios_file(Path(path) if path is not None else bounds_path())
 
 
 def seed_bounds(scenario: str | Scenario, path: str | Path | None = None) -> dict[int, dict]:
@@ -102,10 +126,6 @@ def seed_bound(scenario: Scenario, seed: int, time_limit_s: float) -> dict:
     }
 
 
-def _seed_bound_job(args) -> dict:
-    return seed_bound(*args)
-
-
 def compute_bounds(scenario: Scenario, seeds, time_limit_s: float, workers: int = 1, progress: bool = True,
                    backend=None) -> list[dict]:
     """:func:`seed_bound` for every seed, in order, over ``workers`` processes, with a progress bar on stderr.
@@ -113,33 +133,12 @@ def compute_bounds(scenario: Scenario, seeds, time_limit_s: float, workers: int 
     ``backend``: ``None`` or ``"process"`` (``workers`` processes), or ``"ray"`` / a
     :class:`~warehouse_marl.evaluation.backends.RayBackend`: one Ray task per seed (``workers`` not used).
     """
-    import concurrent.futures
-    import sys
-
-    from tqdm import tqdm
-
     from warehouse_marl.evaluation import backends
 
     jobs = [(scenario, int(s), time_limit_s) for s in seeds]
-    ray_backend = backends.resolve_backend(backend)
-    if ray_backend is not None:
-        labels = [(scenario.id, "bounds solver", s) for _, s, _ in jobs]
-        return backends.run_tasks(ray_backend, seed_bound, jobs, labels, progress, desc=f"bounds {scenario.id}",
-                                  unit="seed")
-    with tqdm(total=len(jobs), desc=f"bounds {scenario.id}", unit="seed", file=sys.stderr, disable=not progress,
-              dynamic_ncols=True) as bar:
-        if workers == 1:
-            rows = []
-            for job in jobs:
-                rows.append(_seed_bound_job(job))
-                bar.update()
-            return rows
-        with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
-            rows = []
-            for row in pool.map(_seed_bound_job, jobs):
-                rows.append(row)
-                bar.update()
-            return rows
+    labels = [(scenario.id, "bounds solver", s) for _, s, _ in jobs]
+    return backends.map_jobs(seed_bound, jobs, labels, workers, progress, backend, desc=f"bounds {scenario.id}",
+                             unit="seed")
 
 
 def write_bounds(scenario: Scenario, seed_set: str, rows: list[dict], solver: dict, path: str | Path | None = None) -> Path:
@@ -160,17 +159,4 @@ def write_bounds(scenario: Scenario, seed_set: str, rows: list[dict], solver: di
     merged.update({int(r["seed"]): r for r in rows})
     block["seeds"] = list(merged.values())
     data["scenarios"][scenario.id] = block
-    data["scenarios"] = dict(sorted(data["scenarios"].items()))
-    lines = ['{', f'  "note": {json.dumps(data["note"])},', f'  "solver": {json.dumps(data["solver"])},',
-             '  "scenarios": {']
-    for n, (sid, blk) in enumerate(data["scenarios"].items()):
-        lines.append(f'    {json.dumps(sid)}: {{')
-        for key in ("map_sha256", "config", "seed_set"):
-            lines.append(f'      {json.dumps(key)}: {json.dumps(blk[key])},')
-        lines.append('      "seeds": [')
-        lines += [f'        {json.dumps(r)}' + ("," if i < len(blk["seeds"]) - 1 else "")
-                  for i, r in enumerate(blk["seeds"])]
-        lines.append('      ]')
-        lines.append('    }' + ("," if n < len(data["scenarios"]) - 1 else ""))
-    lines += ['  }', '}', '']
-    return atomic_write(path, "\n".join(lines))
+    return atomic_write(path, scenarios_file_text(data))
