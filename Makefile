@@ -3,7 +3,7 @@ PY := .venv/bin/python
 # The lifelong track's ranked scenarios (warehouse_marl.evaluation.leaderboard.TRACK_SCENARIOS["lifelong"]).
 LIFELONG_BOARD := S1A3-P85-v0,S2A4-P70-v0,S2A4-P85-v0,S2A4-P95-v0,S2A8-P85B-v0,S2A8-K12-v0
 
-.PHONY: install test evaluate bench calibrate maps leaderboard bounds headroom results site clean
+.PHONY: install test evaluate bench calibrate maps leaderboard bounds best-known headroom results site clean
 
 .venv:
 	python3 -m venv .venv
@@ -45,6 +45,10 @@ leaderboard: install  ## score both tracks' baseline entries again (after any ch
 
 bounds: install  ## recompute the shipped per-seed lower bounds (maps/bounds.json) on the official seeds
 	.venv/bin/warehouse-marl bounds --scenario all --seed-set official --write --workers 2
+	$(PY) tools/results_doc.py
+
+best-known: install  ## search the official seeds' best-known solutions with traffic again, keeping the better per seed (maps/best_known.json; about 40 min on 2 cores)
+	.venv/bin/warehouse-marl best-known --scenario all --seed-set official --budget-s 20 --workers 2 --write
 	$(PY) tools/results_doc.py
 
 headroom: install  ## the look-ahead baselines against STD on the official seeds (docs/headroom.md)

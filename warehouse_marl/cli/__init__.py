@@ -22,6 +22,8 @@ Subcommands:
   (:mod:`warehouse_marl.rl.soup`).
 * ``bounds``: per-seed lower bounds on makespan, the exact traffic-free optimum
   (:mod:`warehouse_marl.evaluation.bounds`).
+* ``best-known``: per-seed best-known solutions with traffic, the least makespan found and its dispatch
+  (:mod:`warehouse_marl.evaluation.best_known`).
 
 Examples::
 
@@ -32,11 +34,11 @@ Examples::
     warehouse-marl leaderboard
 
 Bad arguments print one line on stderr and exit with status 2. ``evaluate``, ``submit``, ``leaderboard
---check-sample``, ``verify`` and ``bounds`` take ``--backend ray`` (``--address``, ``--max-retries``): the same
+--check-sample``, ``verify``, ``bounds`` and ``best-known`` take ``--backend ray`` (``--address``, ``--max-retries``): the same
 runs on a Ray cluster (:mod:`warehouse_marl.evaluation.backends`, ``docs/distributed.md``).
 
 Each subcommand family is a module here (:mod:`.evaluate`, :mod:`.board`,
-:mod:`.render`, :mod:`.train`, :mod:`.distill`, :mod:`.bounds`) that adds its subparsers and
+:mod:`.render`, :mod:`.train`, :mod:`.distill`, :mod:`.bounds`, :mod:`.best_known`) that adds its subparsers and
 handlers; :mod:`._common` holds what they share. A handler imports what its
 subcommand needs when it runs, so importing this package and building the
 parser loads none of gymnasium, pettingzoo, torch, matplotlib or pygame (a
@@ -51,7 +53,7 @@ import argparse
 import sys
 from typing import Sequence
 
-from warehouse_marl.cli import board, bounds, distill, evaluate, render, train
+from warehouse_marl.cli import best_known, board, bounds, distill, evaluate, render, train
 from warehouse_marl.cli._common import (
     EXIT_FAILURE,
     EXIT_INTERRUPTED,
@@ -79,6 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_parsers(sub)  # train, soup
     distill.add_parser(sub)  # train-dispatcher
     bounds.add_parser(sub)
+    best_known.add_parser(sub)
     return parser
 
 
