@@ -22,6 +22,7 @@ from warehouse_marl.cli import main
 from warehouse_marl.evaluation import Limits, SubmissionRejected, evaluate, run_policy_file, seeds_for, submission
 from warehouse_marl.evaluation import bounds as bounds_mod
 from warehouse_marl.evaluation import leaderboard as lb
+from warehouse_marl.evaluation.leaderboard import tables as tables_mod
 from warehouse_marl.policies import registry as policy_registry
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -726,8 +727,9 @@ def test_board_shows_the_lower_bound_row_and_the_gap_closed(tiny, board, capsys,
     assert cells[1:8] == ["-"] * 7  # look-ahead, traffic and distance
     assert cells[8:12] == [f"{bound:.2f}", f"{std_mean - bound:.2f}", f"{100 * (std_mean - bound) / std_mean:.2f}",
                            "100.0%"]
-    assert cells[12:] == ["-"] * 4  # mft and the compute
+    assert cells[12:] == ["-"] * 5  # the gap closed against the best-known (none here), mft and the compute
     assert md.index(f"| - | {lb.BOUND_LABEL} |") < md.index("| 1 | std |")
+    assert lb.BEST_KNOWN_LABEL not in md  # no best-known solutions for this scenario
 
     text = lb.render_text(entries, path, lifelong=[], board_dir=board)
     assert lb.BOUND_LABEL in text and f"{closed:.1f}%" in text and "0.0%" in text
@@ -737,6 +739,29 @@ def test_board_shows_the_lower_bound_row_and_the_gap_closed(tiny, board, capsys,
     assert capsys.readouterr().out == text
     lb.regenerate(board)
     assert f"| - | {lb.BOUND_LABEL} |" in (board / "README.md").read_text()
+
+
+def test_board_shows_the_best_known_row_and_the_gap_closed_against_it(tiny, board, monkeypatch):
+    submit_tiny(tiny, board, RANDOM_FILE, "random")
+    entries = lb.load_entries(board)
+    seeds = list(seeds_for(tiny.id, "official", 3))
+    path = write_bounds(board.parent / "bounds.json", tiny, dict(zip(seeds, (20, 26, 35))))
+    bound, best = 27.0, 28.5
+    monkeypatch.setattr(tables_mod, "best_known_means", lambda entries: {tiny.id: best})
+    std_mean = entries[1]["scenarios"][tiny.id]["metrics"]["makespan"]["mean"]
+    rnd_mean = entries[0]["scenarios"][tiny.id]["metrics"]["makespan"]["mean"]
+    md = lb.render_markdown(entries, None, bounds_path=path)
+    ratio, closed = f"{best / std_mean:.3f}", 100 * (std_mean - best) / (std_mean - bound)
+    assert f"| - | {lb.BEST_KNOWN_LABEL} | - | {ratio} | {ratio} | {closed:.1f}% | - | - | - |" in md
+    assert md.index(f"| - | {lb.BOUND_LABEL} |") < md.index(f"| - | {lb.BEST_KNOWN_LABEL} |") < md.index("| 1 | std |")
+    row = next(line for line in md.splitlines() if line.startswith(f"| {lb.BEST_KNOWN_LABEL} |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[8:13] == [f"{best:.2f}", f"{std_mean - best:.2f}", f"{100 * (std_mean - best) / std_mean:.2f}",
+                           f"{closed:.1f}%", "100.0%"]
+    row = next(line for line in md.splitlines() if line.startswith("| random"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[12] == f"{100 * (std_mean - rnd_mean) / (std_mean - best):.1f}%"
+    assert "Gap closed (best-known)" in md and "maps/best_known.json" in md
 
 
 def test_board_without_bounds_has_no_row_and_no_gap(tiny, board, capsys, monkeypatch):

@@ -114,6 +114,9 @@ def test_scenario_pages_show_rules_and_reference_numbers(built):
     assert "STD&#39;s mean" in html or "STD's mean" in html
     paper = (site / "scenarios" / "S2A4-v0.html").read_text(encoding="utf-8")
     assert "20, all known at t = 0" in paper and "Lower bound" in paper
+    # the shipped best-known solutions cover the board's seeds: their mean, and each entry's gap closed against it
+    assert "Best known (with traffic)" in paper and "of best-known" in paper
+    assert "Best known" not in html  # a lifelong scenario has none
 
 
 def test_cli_rebuilds_a_generated_site_and_reports(built, tmp_path, monkeypatch, capsys, quick_charts):

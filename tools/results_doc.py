@@ -5,7 +5,8 @@
 
 The data: the leaderboard entries (``leaderboard/entries/*.json``: every
 entry's per-replication measures on the official seeds, paired with STD) and
-the shipped per-seed lower bounds (``maps/bounds.json``). Nothing is run: after
+the shipped per-seed lower bounds (``maps/bounds.json``) and best-known solutions (``maps/best_known.json``).
+Nothing is run: after
 the entries or the bounds change (``make leaderboard``, ``make bounds``), run
 this again (``make results``). The per-scenario tables are those of
 ``tools/headroom_table.py``, fed from the entries instead of ``evaluate --json``
@@ -25,6 +26,7 @@ from pathlib import Path
 from headroom_table import PAPER_PERCENT, full_tables
 
 from warehouse_marl.evaluation import leaderboard as lb
+from warehouse_marl.evaluation.best_known import seed_best_known
 from warehouse_marl.evaluation.bounds import seed_bounds
 from warehouse_marl.evaluation.stats import mean, paired_difference
 
@@ -137,6 +139,32 @@ def bounds_table(entries: list[dict], merged: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
+def best_known_table(entries: list[dict], merged: dict[str, dict]) -> str:
+    """Per scenario, the shipped best-known solutions over the entries' seeds against STD and the lower bound."""
+    lines = ["| scenario | mean best-known makespan | STD / best-known | best-known / bound | gap STD -> bound "
+             "closed by the best-known | seeds proven optimal (= bound) | search budget (CPU s/seed) | "
+             "best entry: gap closed of the best-known's |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for sid, policies in merged.items():
+        seeds = [r["seed"] for r in policies["std"]["per_replication"]]
+        table, bounds = seed_best_known(sid), seed_bounds(sid)
+        if not all(s in table and s in bounds for s in seeds):
+            lines.append(f"| {sid} | - | - | - | - | - | - | - |")
+            continue
+        best_known = mean([table[s]["makespan"] for s in seeds])
+        bound = mean([bounds[s]["bound"] for s in seeds])
+        std = policies["std"]["makespan"]["mean"]
+        optimal = sum(table[s]["makespan"] == bounds[s]["bound"] for s in seeds)
+        budgets = sorted({table[s]["budget_s"] for s in seeds if "budget_s" in table[s]})
+        budget = ", ".join(f"{b:g}" for b in budgets) or "-"
+        entry = min((n for n in policies if n != "std"), key=lambda n: (policies[n]["makespan"]["mean"], n))
+        own = policies[entry]["makespan"]["mean"]
+        lines.append(f"| {sid} | {best_known:.2f} | {std / best_known:.3f} | {best_known / bound:.3f} | "
+                     f"{100 * (std - best_known) / (std - bound):.1f}% | {optimal}/{len(seeds)} | {budget} | "
+                     f"{100 * (std - own) / (std - best_known):.1f}% ({entry}) |")
+    return "\n".join(lines)
+
+
 def results_markdown(entries: list[dict], merged: dict[str, dict]) -> str:
     """The whole of ``docs/results.md``."""
     first = entries[0]
@@ -181,6 +209,16 @@ def results_markdown(entries: list[dict], merged: dict[str, dict]) -> str:
         "--seed-set official --write`); the best entry is the lowest mean makespan above.",
         "",
         bounds_table(entries, merged),
+        "",
+        "## The best-known solutions",
+        "",
+        "Per scenario, over the same seeds: the least makespan found *with* traffic per seed and the dispatch that "
+        "replays to it (`maps/best_known.json`, written by `warehouse-marl best-known --scenario all --seed-set "
+        "official --write`; how it searches is in [`headroom.md`](headroom.md#the-best-known-solutions)). With "
+        "the lower bound it brackets the best possible dispatch of each seed; a seed whose best-known makespan "
+        "equals its bound is solved to proven optimality.",
+        "",
+        best_known_table(entries, merged),
         "",
     ])
 

@@ -34,7 +34,7 @@ The modules, each importing only those before it:
 - :mod:`.store`: reading entries (:func:`load_entry`, :func:`load_entries`),
   :func:`check_compatible`, :class:`LeaderboardError`.
 - :mod:`.ranking`: the paper-only :func:`rank`, :func:`relative_makespan`, :func:`lower_bounds`,
-  :func:`entry_gap_closed`, :func:`format_lookahead`.
+  :func:`best_known_means`, :func:`entry_gap_closed`, :func:`format_lookahead`.
 - :mod:`.tracks`: :data:`TRACKS`, :data:`TRACK_SCENARIOS`, :func:`track_dir`, :func:`load_track`,
   :func:`rank_track`, :func:`track_bound_rows`, :func:`policy_committed`.
 - :mod:`.pareto`: :func:`pareto_front`.
@@ -47,6 +47,7 @@ from warehouse_marl.core.files import atomic_write
 from warehouse_marl.evaluation.leaderboard.chart import render_chart, render_compute_chart
 from warehouse_marl.evaluation.leaderboard.pareto import pareto_front
 from warehouse_marl.evaluation.leaderboard.ranking import (
+    best_known_means,
     entry_gap_closed,
     format_lookahead,
     lower_bounds,
@@ -97,6 +98,7 @@ from warehouse_marl.evaluation.leaderboard.store import (
     write_entry,
 )
 from warehouse_marl.evaluation.leaderboard.tables import (
+    BEST_KNOWN_LABEL,
     BOUND_LABEL,
     LIFELONG_BOUND_LABEL,
     MEASURE_TITLES,
@@ -124,6 +126,7 @@ from warehouse_marl.evaluation.leaderboard.tracks import (
 )
 
 __all__ = [
+    "BEST_KNOWN_LABEL",
     "BOUND_LABEL",
     "COMPUTE_CHARTS",
     "COMPUTE_COLUMNS",
@@ -170,6 +173,7 @@ __all__ = [
     "load_entry",
     "load_track",
     "lower_bounds",
+    "best_known_means",
     "pareto_front",
     "policy_committed",
     "primary_ratio",

@@ -13,6 +13,11 @@ divided by STD's mean makespan on the same seeds. Lower is better; STD scores
   makespan for every seed of a scenario (the traffic-free optimum), each
   entry's **gap closed** = (STD's mean makespan - the entry's) / (STD's - the
   mean bound): 0% for STD, 100% at the bound.
+- **the best-known solutions**: where the shipped best-known file
+  (:mod:`warehouse_marl.evaluation.best_known`) has a solution for every seed, the
+  mean best-known makespan *with* traffic, an upper bound on the best
+  dispatcher's: with the lower bound it brackets the optimum, and each entry's gap
+  closed is also given against it.
 """
 
 from __future__ import annotations
@@ -84,6 +89,30 @@ def lower_bounds(entries: Sequence[dict], bounds_path: str | Path | None = None)
         except ValueError as exc:
             raise LeaderboardError(f"the lower bounds cannot be read: {exc}") from None
         out[sid] = None if bound is None else bound["mean"]
+    return out
+
+
+def best_known_means(entries: Sequence[dict], path: str | Path | None = None) -> dict[str, float | None]:
+    """Per scenario of the entries, the mean shipped best-known makespan over their seeds, or ``None`` where the
+    best-known file (default: the shipped ``maps/best_known.json``) lacks one of the seeds or the scenario.
+
+    Raises:
+        LeaderboardError: The best-known file exists but is malformed.
+    """
+    from warehouse_marl.evaluation.best_known import BestKnownError, seed_best_known
+    from warehouse_marl.evaluation.leaderboard.schema import _registered
+
+    out: dict[str, float | None] = {}
+    for sid in scenario_ids_of(entries):
+        block = next(e["scenarios"][sid] for e in entries if sid in e["scenarios"])
+        seeds = [int(r["seed"]) for r in block["per_replication"]]
+        scenario = _registered(sid)
+        try:
+            table = seed_best_known(scenario, path) if scenario is not None else {}
+        except BestKnownError as exc:
+            raise LeaderboardError(f"the best-known solutions cannot be read: {exc}") from None
+        out[sid] = (math.fsum(table[s]["makespan"] for s in seeds) / len(seeds)
+                    if seeds and all(s in table for s in seeds) else None)
     return out
 
 

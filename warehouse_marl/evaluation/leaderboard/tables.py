@@ -4,6 +4,8 @@ Each track (:mod:`.tracks`) gets its ranking (:func:`~.tracks.rank_track`), then
 laid out like its Tables 2-5, the lifelong track's with the lifelong measures. Where a scenario has a bound (the
 paper's shipped traffic-free makespan bounds; the lifelong bounds of :mod:`warehouse_marl.core.lifelong_bounds`),
 the tables get a bound row and each entry's gap closed; without one the column shows "-" and there is no row.
+The paper track's tables also get a best-known row (the mean of the shipped best-known makespans with traffic,
+:mod:`warehouse_marl.evaluation.best_known`) and, per scenario, each entry's gap closed against it.
 Every table shows the compute per decision the harness measured (CPU milliseconds, median and 99th percentile),
 and an entry whose policy file is not committed beside the board is marked :data:`UNCOMMITTED_MARK`.
 """
@@ -14,7 +16,7 @@ import math
 from pathlib import Path
 from typing import Sequence
 
-from warehouse_marl.evaluation.leaderboard.ranking import format_lookahead
+from warehouse_marl.evaluation.leaderboard.ranking import best_known_means, entry_gap_closed, format_lookahead
 from warehouse_marl.evaluation.leaderboard.schema import _registered
 from warehouse_marl.evaluation.leaderboard.tracks import (
     TRACK_SCENARIOS,
@@ -49,6 +51,9 @@ TRACK_TITLES = {"paper": "Paper track", "lifelong": "Lifelong track"}
 
 BOUND_LABEL = "lower bound (traffic-free optimum)"
 """The name of the paper tables' bound row."""
+
+BEST_KNOWN_LABEL = "best known (with traffic)"
+"""The name of the paper tables' best-known row."""
 
 LIFELONG_BOUND_LABEL = "bound (no dispatcher beats it)"
 """The name of the lifelong tables' bound row."""
@@ -121,9 +126,15 @@ def _bound_gap(measure: str, std_mean: float | None, bound: float) -> float:
     return gap_closed(std_mean, bound, bound)
 
 
-def _ranking_table(entries: Sequence[dict], ranked: Sequence[dict], bounds: dict[str, float | None], track: str
-                   ) -> tuple[list[str], list[list[str]]]:
-    """The ranking's header and rows: the bound row first (if any bound), then the entries."""
+def _best_known(entries: Sequence[dict], track: str) -> dict[str, float | None]:
+    """Per scenario, the mean best-known makespan (:func:`~.ranking.best_known_means`; paper track only)."""
+    return best_known_means(entries) if track == "paper" else {sid: None for sid in track_scenario_ids(entries, track)}
+
+
+def _ranking_table(entries: Sequence[dict], ranked: Sequence[dict], bounds: dict[str, float | None], track: str,
+                   best: dict[str, float | None] | None = None) -> tuple[list[str], list[list[str]]]:
+    """The ranking's header and rows: the bound row first (if any bound), the best-known row (if any), then the
+    entries."""
     sids = track_scenario_ids(entries, track)
     header = ["Rank", "Entry", "Look-ahead", "Score"]
     for sid in sids:
@@ -142,6 +153,19 @@ def _ranking_table(entries: Sequence[dict], ranked: Sequence[dict], bounds: dict
             per += [_f(ratio, 3), _gap(_bound_gap(measure, std_mean, bounds[sid]), bounds[sid])]
         score = _f(math.fsum(ratios) / len(ratios), 3) if len(ratios) == len(sids) else _NONE
         rows.append([_NONE, _bound_label(track), _NONE, score, *per, _NONE, _NONE, _NONE])
+    if best and any(b is not None for b in best.values()):
+        ratios, per = [], []
+        for sid in sids:
+            measure, std_mean = _std_primary(entries, sid)
+            ratio = _bound_ratio(measure, std_mean, best[sid])
+            if ratio is None:
+                per += [_NONE, _NONE]
+                continue
+            ratios.append(ratio)
+            gap = math.nan if bounds[sid] is None else gap_closed(std_mean, best[sid], bounds[sid])
+            per += [_f(ratio, 3), _gap(gap, bounds[sid])]
+        score = _f(math.fsum(ratios) / len(ratios), 3) if len(ratios) == len(sids) else _NONE
+        rows.append([_NONE, BEST_KNOWN_LABEL, _NONE, score, *per, _NONE, _NONE, _NONE])
     for r in ranked:
         e = r["entry"]
         per = []
@@ -157,34 +181,45 @@ def _ranking_table(entries: Sequence[dict], ranked: Sequence[dict], bounds: dict
     return header, rows
 
 
-def _scenario_table(entries: Sequence[dict], ranked: Sequence[dict], sid: str, bound: float | None, track: str
-                    ) -> tuple[list[str], list[list[list[str]]]]:
+def _scenario_table(entries: Sequence[dict], ranked: Sequence[dict], sid: str, bound: float | None, track: str,
+                    best: float | None = None) -> tuple[list[str], list[list[list[str]]]]:
     """One scenario's header and rows; each cell is a list of lines (mean over (std), Diff. over (std) and CI).
 
     Columns: entry, look-ahead, then per measure of the track (:data:`TRACK_MEASURES`) its mean, Diff. and (paper)
-    Diff. %, the gap closed after the primary measure's, and last the CPU ms per decision. The bound row (first,
-    if there is a bound) has the mean bound and STD - bound in the primary measure's columns.
+    Diff. %, the gap closed after the primary measure's (paper: then the gap closed against ``best``, the mean
+    best-known makespan), and last the CPU ms per decision. The bound row (first, if there is a bound) has the
+    mean bound and STD - bound in the primary measure's columns; the best-known row (paper, if ``best``) the same.
     """
     primary, std_mean = _std_primary(entries, sid)
     paper = track == "paper"
     header = ["Entry", "Look-ahead"]
     for m in TRACK_MEASURES[track]:
         title, unit = MEASURE_TITLES[m]
-        header += [f"{title} ({unit})", "Diff."] + (["Diff. %"] if paper else []) + (
-            ["Gap closed"] if m == primary else [])
+        header += [f"{title} ({unit})", "Diff."] + (["Diff. %"] if paper else [])
+        if m == primary:
+            header += ["Gap closed"] + (["Gap closed (best-known)"] if paper else [])
     header.append("ms/decision")
+    best = best if paper else None
     rows = []
-    if bound is not None:
-        row = [[_bound_label(track)], [_NONE]]
+    for is_best, label, value in ((False, _bound_label(track), bound), (True, BEST_KNOWN_LABEL, best)):
+        if value is None:
+            continue
+        row = [[label], [_NONE]]
         for m in TRACK_MEASURES[track]:
             if m != primary:
                 row += [[_NONE]] * (3 if paper else 2)
                 continue
-            diff = None if std_mean is None else std_mean - bound
-            row += [[_f(bound)], [_f(diff)]]
+            diff = None if std_mean is None else std_mean - value
+            row += [[_f(value)], [_f(diff)]]
             if paper:
                 row.append([_f(None if not std_mean else 100.0 * diff / std_mean)])
-            row.append([_gap(_bound_gap(primary, std_mean, bound), bound)])
+            if not is_best:
+                row.append([_gap(_bound_gap(primary, std_mean, bound), bound)])
+            else:
+                row.append([_gap(math.nan if bound is None or std_mean is None else gap_closed(std_mean, best, bound),
+                                 bound)])
+            if paper:
+                row.append([_gap(1.0, best) if is_best else _NONE])
         row.append([_NONE])
         rows.append(row)
     for r in ranked:
@@ -200,13 +235,15 @@ def _scenario_table(entries: Sequence[dict], ranked: Sequence[dict], sid: str, b
                 row.append([_f(d["percent"])])
             if m == primary:
                 row.append([_gap(r["per_scenario"][sid]["gap_closed"], bound)])
+                if paper:
+                    row.append([_gap(entry_gap_closed(block, best), best)])
         p = r["per_scenario"][sid]
         row.append([_ms(p["cpu_ms_median"]), f"(p99 {_ms(p['cpu_ms_p99'])})"])
         rows.append(row)
     return header, rows
 
 
-def _bound_sentence(bounds: dict[str, float | None], track: str) -> str:
+def _bound_sentence(bounds: dict[str, float | None], track: str, best: dict[str, float | None] | None = None) -> str:
     if track == "lifelong":
         if not any(b is not None for b in bounds.values()):
             return "Gap closed: \"-\", as these scenarios have no bound (they are not registered)."
@@ -220,7 +257,8 @@ def _bound_sentence(bounds: dict[str, float | None], track: str) -> str:
     return ("Gap closed = (STD's mean makespan - the entry's) / (STD's - the mean lower bound) on the same seeds: "
             f"0% is STD, 100% reaches the bound. The {BOUND_LABEL} row is the mean over the seeds of the proven "
             "lower bound on each seed's makespan (`maps/bounds.json`; no dispatcher can beat it), its score the "
-            "floor of any entry's score; \"-\" where no bound is shipped.")
+            "floor of any entry's score; \"-\" where no bound is shipped." + (_BEST_KNOWN_SENTENCE if best and any(
+                b is not None for b in best.values()) else ""))
 
 
 def _score_sentence(track: str, sids: Sequence[str]) -> str:
@@ -233,6 +271,13 @@ def _score_sentence(track: str, sids: Sequence[str]) -> str:
             "so lower is better on both and STD scores 1.000. Per scenario: that ratio and its 95% confidence "
             "interval (the paired difference's, mapped through the ratio), then the gap closed.")
 
+
+_BEST_KNOWN_SENTENCE = (
+    f" The {BEST_KNOWN_LABEL} row is the mean over the seeds of the least makespan found *with* traffic "
+    "(`maps/best_known.json`, `warehouse-marl best-known`: a dispatch that replays to it), so the best possible "
+    "dispatch lies between the two rows; Gap closed (best-known) = (STD's mean makespan - the entry's) / (STD's - "
+    "the best-known mean): 100% matches the best-known solutions."
+)
 
 _LOOKAHEAD_SENTENCE = (
     "Look-ahead = simulator forks per decision, counted by the harness: \"none\" for a rule or a learned policy; "
@@ -282,16 +327,17 @@ def render_track_markdown(entries: Sequence[dict], track: str, chart_name: str |
         return "\n".join(lines)
     ranked = rank_track(entries, track, bounds_path, board_dir)
     bounds = track_bound_rows(entries, track, bounds_path)
+    best = _best_known(entries, track)
     sids = track_scenario_ids(entries, track)
     first = entries[0]
     lines += [
         _score_sentence(track, sids) + f" All entries: the {first['seed_set']} seeds, {first['replications']} "
         "replications per scenario.",
         "",
-        " ".join((_bound_sentence(bounds, track), _LOOKAHEAD_SENTENCE, _COMPUTE_SENTENCE)),
+        " ".join((_bound_sentence(bounds, track, best), _LOOKAHEAD_SENTENCE, _COMPUTE_SENTENCE)),
         "",
     ]
-    header, rows = _ranking_table(entries, ranked, bounds, track)
+    header, rows = _ranking_table(entries, ranked, bounds, track, best)
     lines += _markdown_table(header, rows, "|---:|---|---|---:|" + "---:|" * (2 * len(sids) + 1) + "---|---|")
     lines.append("")
     if not all(r["committed"] for r in ranked):
@@ -316,7 +362,7 @@ def render_track_markdown(entries: Sequence[dict], track: str, chart_name: str |
             + ". Gap closed, look-ahead and ms/decision as in the ranking.",
             "",
         ]
-        header, rows = _scenario_table(entries, ranked, sid, bounds[sid], track)
+        header, rows = _scenario_table(entries, ranked, sid, bounds[sid], track, best[sid])
         lines += _markdown_table(header, rows, "|---|---|" + "---:|" * (len(header) - 2))
         lines.append("")
     lines += [f"{h}# {TRACK_TITLES[track].split()[0]} entries", "",
@@ -371,22 +417,23 @@ def _text_track(entries: Sequence[dict], track: str, bounds_path, board_dir) -> 
     ranked = rank_track(entries, track, bounds_path, board_dir)
     sids = track_scenario_ids(entries, track)
     bounds = track_bound_rows(entries, track, bounds_path)
+    best = _best_known(entries, track)
     first = entries[0]
     out = [
         (f"{TRACK_TITLES[track]}: {len(entries)} entries; {first['seed_set']} seeds, {first['replications']} "
          "replications per scenario."),
         _score_sentence(track, sids),
-        _bound_sentence(bounds, track).replace("`", ""),
+        _bound_sentence(bounds, track, best).replace("`", "").replace("*", ""),
         _LOOKAHEAD_SENTENCE,
         _COMPUTE_SENTENCE,
         "",
     ]
-    out += text_table(*_ranking_table(entries, ranked, bounds, track))
+    out += text_table(*_ranking_table(entries, ranked, bounds, track, best))
     if not all(r["committed"] for r in ranked):
         out.append(_UNCOMMITTED_SENTENCE.replace("`", ""))
     out.append("")
     for sid in sids:
-        header, cells = _scenario_table(entries, ranked, sid, bounds[sid], track)
+        header, cells = _scenario_table(entries, ranked, sid, bounds[sid], track, best[sid])
         rows = []
         for row in cells:
             depth = max(len(c) for c in row)

@@ -150,7 +150,7 @@ def _write(site: Path, relpath: str, data: bytes, written: list[str]) -> str:
 
 
 def _load_tracks(board_dir: Path, bounds_path) -> list[dict]:
-    """Per track: its entries (validated), ranked rows and bounds."""
+    """Per track: its entries (validated), ranked rows, bounds and (paper) mean best-known makespans."""
     tracks = []
     for track in lb.TRACKS:
         entries = lb.load_track(board_dir, track)
@@ -162,6 +162,7 @@ def _load_tracks(board_dir: Path, bounds_path) -> list[dict]:
                        "sids": sids, "entries": entries, "rows": rows,
                        "pages": list(dict.fromkeys([*lb.TRACK_SCENARIOS[track], *sids])),  # a page each
                        "bounds": lb.track_bound_rows(entries, track, bounds_path),
+                       "best_known": lb.best_known_means(entries) if track == "paper" else {},
                        "uncommitted": any(not r["committed"] for r in rows)})
     return tracks
 
@@ -196,10 +197,13 @@ def _build(site: Path, board_dir: Path, tracks: list[dict], cache_dir: Path | No
             map_image = _write(site, f"images/map-{sid}.png", plots.map_png(sid), images)
             rows = [(r, r["per_scenario"][sid]) for r in t["rows"] if sid in r["per_scenario"]]
             std_mean = _mean(r[s["measure"]] for r in std[sid])
+            best = t["best_known"].get(sid)
+            best_gaps = None if best is None else {
+                r["name"]: lb.entry_gap_closed(r["entry"]["scenarios"][sid], best) for r, _ in rows}
             result.pages.append(pages.write_page(
                 site, f"scenarios/{sid}.html", "scenario.html", s=s, track=t, rows=rows, map_image=map_image,
-                rules=_rules(get_scenario(sid)), std_mean=std_mean, bound=t["bounds"].get(sid),
-                replications=len(std[sid]), **common))
+                rules=_rules(get_scenario(sid)), std_mean=std_mean, bound=t["bounds"].get(sid), best=best,
+                best_gaps=best_gaps, replications=len(std[sid]), **common))
         for row in t["rows"]:
             result.pages.append(_entry_page(site, t, row, std, repo, board_dir, cache_dir, with_replays, images,
                                             common, log))
