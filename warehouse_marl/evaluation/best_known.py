@@ -10,12 +10,12 @@ Per seed, the traffic-free optimum of ``maps/bounds.json`` is a lower bound on a
 best-known makespan an upper bound on the best one: together they bracket the optimum with traffic. A seed whose
 best-known makespan equals its bound is solved to proven optimality.
 
-:func:`search_seed` finds a solution: it starts from the best of STD, ``rollout``, ``rollout-flow`` and ``plan``
-(each recorded as it dispatches) and improves it by simulated annealing over plans (each AMR's task list; moves: one task moved, two
-swapped, a stretch reversed), every candidate dispatched on the compiled engine, until its time budget is spent
-or the bound is reached. ``warehouse-marl best-known`` runs it
-per seed and keeps, per seed, the better of the file's solution and the new one; ``--from-entry`` offers a
-leaderboard entry's per-seed dispatch instead (recorded from its committed policy file under the harness).
+:func:`search_seed` finds a solution: it starts from the best of the dispatches of :data:`START_POLICIES` (each
+recorded as it dispatches) and improves it by simulated annealing over plans (each AMR's task list; moves: one
+task moved, two swapped, a stretch reversed), every candidate dispatched on the compiled engine, until its time
+budget is spent or the bound is reached. ``warehouse-marl best-known`` runs it per seed and keeps, per seed, the
+better of the file's solution and the new one; ``--from-entry`` offers a leaderboard entry's per-seed dispatch
+instead (recorded from its committed policy file under the harness).
 
 File layout (``maps/best_known.json``)::
 
