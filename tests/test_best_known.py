@@ -105,16 +105,18 @@ def test_a_broken_file_is_named():
 
 
 def test_an_entrys_dispatch_is_taken_where_it_beats_the_file():
+    from warehouse_marl.cli.best_known import _entry_files
+
     seeds = seeds_for("S2A4-v0", "official", 2)
-    rows = bk.rows_from_entry(ROOT / "leaderboard", "rollout", S2A4, seeds, known={}, progress=False)
-    entry = json.loads((ROOT / "leaderboard" / "entries" / "rollout.json").read_text())
+    entry, files = _entry_files(str(ROOT / "leaderboard"), "rollout")
+    rows = bk.rows_from_entry(entry, *files, S2A4, seeds, known={}, progress=False)
     committed = {r["seed"]: r["makespan"] for r in entry["scenarios"]["S2A4-v0"]["per_replication"]}
     assert [(r["seed"], r["makespan"], r["source"]) for r in rows] == [(s, committed[s], "entry rollout")
                                                                        for s in seeds]
     known = {r["seed"]: r for r in rows}
-    assert bk.rows_from_entry(ROOT / "leaderboard", "rollout", S2A4, seeds, known, progress=False) == []
+    assert bk.rows_from_entry(entry, *files, S2A4, seeds, known, progress=False) == []
     with pytest.raises(bk.BestKnownError, match="no paper-track entry 'nobody'"):
-        bk.rows_from_entry(ROOT / "leaderboard", "nobody", S2A4, seeds, known={})
+        _entry_files(str(ROOT / "leaderboard"), "nobody")
 
 
 @pytest.mark.parametrize("sid", ["S1A2-v0", "S2A3-v0", "S2A4-v0"])

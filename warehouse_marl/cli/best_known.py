@@ -77,6 +77,28 @@ def summary_line(scenario, rows: list[dict], bounds: dict[int, dict], std: dict[
     return line + "; from " + ", ".join(f"{k} {v}" for k, v in sorted(sources.items()))
 
 
+def _entry_files(board: str, name: str):
+    """A paper-track entry of ``board`` and its committed ``(policy file, weights file or None)``.
+
+    Raises:
+        BestKnownError: No such entry, or its files with the entry's sha256 are not in ``board/baselines``.
+    """
+    from pathlib import Path
+
+    from warehouse_marl.evaluation import leaderboard as lb
+    from warehouse_marl.evaluation.best_known import BestKnownError
+
+    path = lb.entry_path(Path(board), name)
+    if not path.is_file():
+        raise BestKnownError(f"no paper-track entry {name!r} in {path.parent}")
+    entry = lb.load_entry(path)
+    files = lb.baseline_files(board, entry)
+    if files is None:
+        raise BestKnownError(f"entry {name!r}: its policy file {entry['policy_file']!r} with the entry's sha256 is "
+                             f"not committed in {Path(board) / 'baselines'}")
+    return entry, files
+
+
 def _cmd_best_known(args: argparse.Namespace) -> int:
     # Imported when the subcommand runs, not with the parser: keeps `warehouse-marl --help` fast.
     from warehouse_marl.core import MapError
@@ -99,8 +121,8 @@ def _cmd_best_known(args: argparse.Namespace) -> int:
     progress = not args.no_progress
     try:
         if args.from_entry:
-            computed = [bk.rows_from_entry(args.board, args.from_entry, s, seeds[s.id], known[s.id], progress)
-                        for s in scenarios]
+            entry, files = _entry_files(args.board, args.from_entry)
+            computed = [bk.rows_from_entry(entry, *files, s, seeds[s.id], known[s.id], progress) for s in scenarios]
         else:
             with backend_session(backend):
                 computed = [bk.compute_best_known(s, seeds[s.id], args.budget_s, args.workers, progress, backend)

@@ -338,29 +338,21 @@ def compute_best_known(scenario: Scenario, seeds, budget_s: float, workers: int 
                              unit="seed")
 
 
-def rows_from_entry(board: str | Path, name: str, scenario: Scenario, seeds, known: dict[int, dict],
-                    progress: bool = True) -> list[dict]:
-    """Best-known rows from a paper-track entry: its dispatch on every seed of ``seeds`` where its committed
-    makespan beats ``known`` (``{seed: row}``), recorded from its committed policy file under the harness.
+def rows_from_entry(entry: dict, policy_file: Path, weights_file: Path | None, scenario: Scenario, seeds,
+                    known: dict[int, dict], progress: bool = True) -> list[dict]:
+    """Best-known rows from a paper-track entry (validated): its dispatch on every seed of ``seeds`` where its
+    committed makespan beats ``known`` (``{seed: row}``), recorded from its policy file (and weights, the files
+    the entry was scored from) under the harness.
 
     Raises:
-        BestKnownError: No such entry, its policy file is not committed, it has no result for a seed, or its
-            dispatch uses waypoints (a sequence of task ids cannot hold them).
+        BestKnownError: The entry has no result for a seed, or its dispatch uses waypoints (a sequence of task
+            ids cannot hold them).
     """
     from tqdm import tqdm
 
-    from warehouse_marl.evaluation import leaderboard as lb
     from warehouse_marl.evaluation.replay import record_replication
 
-    board = Path(board)
-    path = lb.entry_path(board, name)
-    if not path.is_file():
-        raise BestKnownError(f"no paper-track entry {name!r} in {path.parent}")
-    entry = lb.load_entry(path)
-    files = lb.baseline_files(board, entry)
-    if files is None:
-        raise BestKnownError(f"entry {name!r}: its policy file {entry['policy_file']!r} with the entry's sha256 is "
-                             f"not committed in {board / 'baselines'}")
+    name = entry["name"]
     block = entry["scenarios"].get(scenario.id)
     results = {int(r["seed"]): int(r["makespan"]) for r in (block or {}).get("per_replication", [])}
     missing = [int(s) for s in seeds if int(s) not in results]
@@ -370,7 +362,7 @@ def rows_from_entry(board: str | Path, name: str, scenario: Scenario, seeds, kno
     rows = []
     bar = tqdm(wanted, desc=f"entry {name} {scenario.id}", unit="seed", disable=not progress, dynamic_ncols=True)
     for seed in bar:
-        choices = record_replication(files[0], scenario, seed, files[1])
+        choices = record_replication(policy_file, scenario, seed, weights_file)
         if any(not isinstance(c, int) for c in choices):
             raise BestKnownError(f"entry {name!r}, {scenario.id} seed {seed}: its dispatch uses waypoints, which a "
                                  "best-known sequence (task ids only) cannot hold")
