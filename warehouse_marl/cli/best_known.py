@@ -108,18 +108,11 @@ def _cmd_best_known(args: argparse.Namespace) -> int:
     from warehouse_marl.evaluation.harness import SubmissionRejected
 
     backend = backend_from_args(args)
-    try:
-        scenarios, seeds = paper_scenarios_and_seeds(args)
-    except (MapError, OSError) as exc:
-        print(f"{PROG} best-known: error: {exc}", file=sys.stderr)
-        return EXIT_FAILURE
-    try:  # the shipped file is replayed before any search: one that does not replay is refused at once
-        known = {s.id: bk.check_file(s) for s in scenarios}
-    except bk.BestKnownError as exc:
-        print(f"{PROG} best-known: error: {exc}", file=sys.stderr)
-        return EXIT_FAILURE
     progress = not args.no_progress
     try:
+        scenarios, seeds = paper_scenarios_and_seeds(args)
+        # the shipped file is replayed before any search: one that does not replay is refused at once
+        known = {s.id: bk.check_file(s) for s in scenarios}
         if args.from_entry:
             entry, files = _entry_files(args.board, args.from_entry)
             computed = [bk.rows_from_entry(entry, *files, s, seeds[s.id], known[s.id], progress) for s in scenarios]
@@ -129,7 +122,7 @@ def _cmd_best_known(args: argparse.Namespace) -> int:
                             for s in scenarios]
         changed = {s.id: bk.write_best_known(s, args.seed_set, rows) if args.write else [] for s, rows in
                    zip(scenarios, computed)}
-    except (bk.BestKnownError, BackendError, ReplicationFailed, SubmissionRejected) as exc:
+    except (MapError, OSError, bk.BestKnownError, BackendError, ReplicationFailed, SubmissionRejected) as exc:
         print(f"{PROG} best-known: error: {exc}", file=sys.stderr)
         return EXIT_FAILURE
     if args.json:

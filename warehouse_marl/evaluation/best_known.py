@@ -220,12 +220,15 @@ def follow(scenario: Scenario, seed: int, plan: Sequence[Sequence[int]], simulat
     """
     run = open_replication(simulation if simulation is not None else scenario.simulation(seed))
     lists = [list(p) for p in plan]
+    position = [0] * len(lists)  # per AMR, the first entry of its list not yet known to be taken
     taken: set[int] = set()
     sequence: list[int] = []
     while (amr := run.requesting_amr) is not None:
-        mine = [t for t in lists[amr] if t not in taken]
-        if mine:
-            task = mine[0]
+        mine = lists[amr]
+        while position[amr] < len(mine) and mine[position[amr]] in taken:
+            position[amr] += 1
+        if position[amr] < len(mine):
+            task = mine[position[amr]]
         else:
             longest = max(([t for t in other if t not in taken] for other in lists), key=len)
             task = longest[-1]

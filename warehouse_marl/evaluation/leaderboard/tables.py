@@ -131,6 +131,23 @@ def _best_known(entries: Sequence[dict], track: str) -> dict[str, float | None]:
     return best_known_means(entries) if track == "paper" else {sid: None for sid in track_scenario_ids(entries, track)}
 
 
+def _reference_row(entries: Sequence[dict], sids: Sequence[str], label: str, values: dict[str, float | None],
+                   bounds: dict[str, float | None], gap_of) -> list[str]:
+    """An unranked ranking row for reference values per scenario (the bound, the best-known): its score and, per
+    scenario, its ratio to STD and ``gap_of(sid, measure, std_mean)`` as the gap closed; "-" where it has none."""
+    ratios, per = [], []
+    for sid in sids:
+        measure, std_mean = _std_primary(entries, sid)
+        ratio = _bound_ratio(measure, std_mean, values[sid])
+        if ratio is None:
+            per += [_NONE, _NONE]
+            continue
+        ratios.append(ratio)
+        per += [_f(ratio, 3), _gap(gap_of(sid, measure, std_mean), bounds[sid])]
+    score = _f(math.fsum(ratios) / len(ratios), 3) if len(ratios) == len(sids) else _NONE
+    return [_NONE, label, _NONE, score, *per, _NONE, _NONE, _NONE]
+
+
 def _ranking_table(entries: Sequence[dict], ranked: Sequence[dict], bounds: dict[str, float | None], track: str,
                    best: dict[str, float | None] | None = None) -> tuple[list[str], list[list[str]]]:
     """The ranking's header and rows: the bound row first (if any bound), the best-known row (if any), then the
@@ -142,30 +159,12 @@ def _ranking_table(entries: Sequence[dict], ranked: Sequence[dict], bounds: dict
     header += ["ms/decision", "Package", "Date"]
     rows = []
     if any(b is not None for b in bounds.values()):
-        ratios, per = [], []
-        for sid in sids:
-            measure, std_mean = _std_primary(entries, sid)
-            ratio = _bound_ratio(measure, std_mean, bounds[sid])
-            if ratio is None:
-                per += [_NONE, _NONE]
-                continue
-            ratios.append(ratio)
-            per += [_f(ratio, 3), _gap(_bound_gap(measure, std_mean, bounds[sid]), bounds[sid])]
-        score = _f(math.fsum(ratios) / len(ratios), 3) if len(ratios) == len(sids) else _NONE
-        rows.append([_NONE, _bound_label(track), _NONE, score, *per, _NONE, _NONE, _NONE])
+        rows.append(_reference_row(entries, sids, _bound_label(track), bounds, bounds,
+                                   lambda sid, measure, std_mean: _bound_gap(measure, std_mean, bounds[sid])))
     if best and any(b is not None for b in best.values()):
-        ratios, per = [], []
-        for sid in sids:
-            measure, std_mean = _std_primary(entries, sid)
-            ratio = _bound_ratio(measure, std_mean, best[sid])
-            if ratio is None:
-                per += [_NONE, _NONE]
-                continue
-            ratios.append(ratio)
-            gap = math.nan if bounds[sid] is None else gap_closed(std_mean, best[sid], bounds[sid])
-            per += [_f(ratio, 3), _gap(gap, bounds[sid])]
-        score = _f(math.fsum(ratios) / len(ratios), 3) if len(ratios) == len(sids) else _NONE
-        rows.append([_NONE, BEST_KNOWN_LABEL, _NONE, score, *per, _NONE, _NONE, _NONE])
+        rows.append(_reference_row(
+            entries, sids, BEST_KNOWN_LABEL, best, bounds, lambda sid, measure, std_mean: math.nan
+            if bounds[sid] is None else gap_closed(std_mean, best[sid], bounds[sid])))
     for r in ranked:
         e = r["entry"]
         per = []
