@@ -46,8 +46,8 @@ def test_the_search_is_no_worse_than_its_best_start_and_its_row_checks():
     row = bk.search_seed(S2A4, SEED, 1.0, starts=starts, bound=0)
     assert row["makespan"] <= start_best and row["evaluations"] > 10 and row["source"] == "search"
     bk.check_row(S2A4, row, bounds={})
-    # the search stops at once when a start reaches the bound
-    assert bk.search_seed(S2A4, SEED, 30.0, starts=starts, bound=10**6)["evaluations"] == 3
+    # the search stops at once when a start reaches the bound: one evaluation per start, then none
+    assert bk.search_seed(S2A4, SEED, 30.0, starts=starts, bound=10**6)["evaluations"] == 2
 
 
 @pytest.mark.parametrize("budget", [0, -1.0, float("nan"), True])

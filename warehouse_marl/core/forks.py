@@ -17,9 +17,10 @@ def fork_count() -> int:
     return _forks_made
 
 
-def count_fork() -> None:
-    """Count one fork in :func:`fork_count`: for look-ahead that copies a simulation's state by other means
-    (:class:`~warehouse_marl.core.compiled.StdContinuations`)."""
+def count_fork(forks: int = 1) -> None:
+    """Count ``forks`` forks in :func:`fork_count`: for look-ahead that copies a simulation's state by other
+    means (:class:`~warehouse_marl.core.compiled.StdContinuations`, the plans of
+    :class:`~warehouse_marl.core.plan_search.PlanSearch`)."""
     global _forks_made
-    _forks_made += 1
+    _forks_made += forks
 

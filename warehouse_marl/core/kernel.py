@@ -64,6 +64,29 @@ def compiled_kernel():
     return _kernel or None
 
 
+_plan_kernel: object = None
+
+
+def plan_kernel():
+    """The compiled plan search (:mod:`warehouse_marl.core.plan_kernel`), or ``None`` where
+    :func:`compiled_kernel` is ``None``; imported (and compiled, or loaded from numba's cache) on first use, with
+    the same one-line notice where its cache is cold."""
+    global _plan_kernel
+    if compiled_kernel() is None:
+        return None
+    if _plan_kernel is None:
+        from warehouse_marl.core import plan_kernel as module
+
+        try:
+            cold = not module.anneal._cache._cache_file._load_index()
+        except Exception:  # noqa: BLE001  numba's internals moved: say nothing rather than guess
+            cold = False
+        if cold:
+            print(_kernel.COMPILE_NOTICE, file=sys.stderr, flush=True)
+        _plan_kernel = module
+    return _plan_kernel
+
+
 class KernelState:
     """A simulation's state as the compiled kernel's arrays (:mod:`warehouse_marl.core.std_kernel`), and its runs.
 

@@ -12,7 +12,8 @@ best-known makespan equals its bound is solved to proven optimality.
 
 :func:`search_seed` finds a solution: it starts from the best of the dispatches of :data:`START_POLICIES` (each
 recorded as it dispatches) and improves it by simulated annealing over plans (each AMR's task list; moves: one
-task moved, two swapped, a stretch reversed), every candidate dispatched on the compiled engine, until its time
+task moved, two swapped, a stretch reversed), every candidate followed on the compiled kernel
+(:class:`~warehouse_marl.core.plan_search.PlanSearch`), until its time
 budget is spent or the bound is reached. ``warehouse-marl best-known`` runs it per seed and keeps, per seed, the
 better of the file's solution and the new one; ``--from-entry`` offers a leaderboard entry's per-seed dispatch
 instead (recorded from its committed policy file under the harness).
@@ -39,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from warehouse_marl.core.files import atomic_write
+from warehouse_marl.core.plan_search import PlanSearch, follow_plan
 from warehouse_marl.core.replication import open_replication, run_policy
 from warehouse_marl.core.scenarios import Scenario, get_scenario, maps_dir
 from warehouse_marl.core.types import InvalidDecision, Metrics
@@ -55,6 +57,14 @@ START_POLICIES = ("std", "rollout", "rollout-flow", "plan", "rollout-of-rollout"
 START_TEMPERATURE = 3.0
 """The annealing's temperature at the start, in time steps of makespan; it falls geometrically to 2% of it at
 the end of the budget."""
+
+FLOW_WEIGHT = 0.0025
+"""The annealing's weight on the flow (the sum of the delivery times) beside the makespan: a twentieth of the
+mean delivery time of the paper's 20 tasks."""
+
+PROBE_WORK = 250_000
+"""The work (:meth:`PlanSearch.anneal <warehouse_marl.core.plan_search.PlanSearch.anneal>`'s unit) of a short
+annealing run at the start temperature that times the kernel before the budget's schedule is set."""
 
 
 class BestKnownError(ValueError):
@@ -213,48 +223,11 @@ def recorded_sequence(scenario: Scenario, seed: int, policy) -> list[int]:
 
 
 def follow(scenario: Scenario, seed: int, plan: Sequence[Sequence[int]], simulation=None) -> tuple[Metrics, list[int]]:
-    """Dispatch the seed by a plan (each AMR's task list); the metrics and the dispatch sequence it gave.
-
-    A requesting AMR takes the next task of its list not yet taken; an AMR whose list is spent while tasks are
-    left (traffic changed who finished first) takes the last untaken task of the longest remaining list.
-    """
+    """Dispatch the seed by a plan (each AMR's task list, :func:`warehouse_marl.core.plan_search.follow_plan`'s
+    rule); the metrics and the dispatch sequence it gave."""
     run = open_replication(simulation if simulation is not None else scenario.simulation(seed))
-    lists = [list(p) for p in plan]
-    position = [0] * len(lists)  # per AMR, the first entry of its list not yet known to be taken
-    taken: set[int] = set()
-    sequence: list[int] = []
-    while (amr := run.requesting_amr) is not None:
-        mine = lists[amr]
-        while position[amr] < len(mine) and mine[position[amr]] in taken:
-            position[amr] += 1
-        if position[amr] < len(mine):
-            task = mine[position[amr]]
-        else:
-            longest = max(([t for t in other if t not in taken] for other in lists), key=len)
-            task = longest[-1]
-        taken.add(task)
-        sequence.append(task)
-        run.dispatch(task)
+    sequence = follow_plan(run, plan)
     return run.metrics(), sequence
-
-
-def _neighbour(plan: list[list[int]], rng: np.random.Generator) -> list[list[int]]:
-    """A random neighbour of a plan: one task moved to another place (any AMR's list), two tasks swapped, or
-    a stretch of one AMR's list reversed."""
-    out = [list(p) for p in plan]
-    where = [(a, i) for a, p in enumerate(out) for i in range(len(p))]
-    kind = int(rng.integers(3))
-    (a, i), (b, j) = (where[k] for k in rng.choice(len(where), size=2, replace=False))
-    if kind == 0:
-        task = out[a].pop(i)
-        target = int(rng.integers(len(out)))
-        out[target].insert(int(rng.integers(len(out[target]) + 1)), task)
-    elif kind == 1:
-        out[a][i], out[b][j] = out[b][j], out[a][i]
-    else:
-        lo, hi = sorted((i, int(rng.integers(len(out[a])))))
-        out[a][lo:hi + 1] = out[a][lo:hi + 1][::-1]
-    return out
 
 
 def start_policy(name: str):
@@ -273,9 +246,10 @@ def search_seed(scenario: Scenario, seed: int, budget_s: float, starts: Sequence
 
     The search moves in the space of plans (each AMR's task list, dispatched by :func:`follow`): a move changes
     the work of one or two AMRs and leaves the others' as they were (but for traffic), which a change of the
-    dispatch sequence itself does not. It anneals on the makespan plus a twentieth of the mean delivery time
-    (which tells apart plans of equal makespan, and so leads off plateaus), from :data:`START_TEMPERATURE` down
-    to 2% of it as the budget is spent, and keeps the plan of least (makespan, flow) it met.
+    dispatch sequence itself does not. It anneals (:meth:`PlanSearch.anneal
+    <warehouse_marl.core.plan_search.PlanSearch.anneal>`) on the makespan plus :data:`FLOW_WEIGHT` times the
+    flow (which tells apart plans of equal makespan, and so leads off plateaus), from :data:`START_TEMPERATURE`
+    down to 2% of it over the work the budget holds, and keeps the plan of least (makespan, flow) it met.
 
     Args:
         scenario: A batch (paper) scenario.
@@ -301,28 +275,23 @@ def search_seed(scenario: Scenario, seed: int, budget_s: float, starts: Sequence
     if starts is None:
         starts = [recorded_sequence(scenario, seed, start_policy(name)) for name in START_POLICIES]
     sim = scenario.simulation(seed)
-    num_tasks = scenario.config.num_tasks
-    evaluations = 0
-
-    def evaluate(plan):
-        nonlocal evaluations
-        evaluations += 1
-        metrics, _ = follow(scenario, seed, plan, sim)
-        flow = _flow(metrics)
-        return (metrics.makespan, flow), metrics.makespan + flow / (20.0 * num_tasks)
-
-    plans = [replay(scenario, seed, sequence, sim)[1] for sequence in starts]
-    best_cost, best = min((evaluate(plan)[0], plan) for plan in plans)
-    current, (_, current_energy) = best, evaluate(best)
-    rng = np.random.default_rng([int(seed), 0xBE57])
-    while (spent := clock() - start) < budget_s and (bound is None or best_cost[0] > bound):
-        temperature = START_TEMPERATURE * 0.02 ** (spent / budget_s)
-        candidate = _neighbour(current, rng)
-        cost, energy = evaluate(candidate)
-        if energy <= current_energy or rng.random() < math.exp((current_energy - energy) / temperature):
-            current, current_energy = candidate, energy
-            if cost < best_cost:
-                best, best_cost = candidate, cost
+    plans = PlanSearch(sim)
+    best = min((replay(scenario, seed, sequence, sim)[1] for sequence in starts), key=plans.evaluate)
+    # The annealing's schedule runs over an amount of work: as much as the budget left holds at the speed of
+    # a short probe run (the budget also stops it, should it run slower).
+    rng_seed = int(seed) * 0x9E3779B1 + 0xBE57
+    stop_at = -1 if bound is None else int(bound)
+    evaluations = len(starts)
+    probe = clock()
+    best, (makespan, _), made, _ = plans.anneal(best, PROBE_WORK, rng_seed, START_TEMPERATURE, 1.0, FLOW_WEIGHT,
+                                                stop_at)
+    evaluations += made - 1  # its first evaluation is the best start's again
+    per_unit = max(clock() - probe, 1e-6) / PROBE_WORK
+    left = budget_s - (clock() - start)
+    if left > 0 and makespan > stop_at:
+        best, _, made, _ = plans.anneal(best, max(int(left / per_unit), 1), rng_seed + 1, START_TEMPERATURE, 0.02,
+                                        FLOW_WEIGHT, stop_at, budget_s=left)
+        evaluations += made - 1
     _, sequence = follow(scenario, seed, best, sim)
     metrics, orders = replay(scenario, seed, sequence, sim)
     return {"seed": int(seed), "makespan": int(metrics.makespan), "flow": _flow(metrics), "sequence": sequence,
