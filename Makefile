@@ -34,6 +34,7 @@ leaderboard: install  ## score both tracks' baseline entries again (after any ch
 	.venv/bin/warehouse-marl submit leaderboard/baselines/paper_dqn_shield.py --name paper-dqn-shield --overwrite --workers 2
 	.venv/bin/warehouse-marl submit leaderboard/baselines/rollout.py --name rollout --overwrite --workers 2
 	.venv/bin/warehouse-marl submit leaderboard/baselines/rollout_flow.py --name rollout-flow --overwrite --workers 2
+	.venv/bin/warehouse-marl submit leaderboard/baselines/search.py --name search --overwrite --workers 2
 	.venv/bin/warehouse-marl submit leaderboard/baselines/plan.py --name plan --overwrite --workers 2
 	.venv/bin/warehouse-marl submit leaderboard/baselines/distilled.py --name distilled --overwrite --workers 2
 	.venv/bin/warehouse-marl submit leaderboard/baselines/std.py --name std --scenario $(LIFELONG_BOARD) --overwrite --workers 2

@@ -128,20 +128,29 @@ def measure(workers: dict[str, Worker], replications: int) -> list[tuple]:
     return rows
 
 
-QUICKSTART = "warehouse-marl evaluate --scenario S2A4 --policy std,paper-dqn,rollout,distilled --replications 100 --workers 2"
+QUICKSTART = ("warehouse-marl evaluate --scenario S2A4 --policy std,paper-dqn,rollout,search,distilled --replications 100 "
+              "--workers 2")
 """The README quickstart's main job (``tests/test_docs.py`` checks that the README runs this command)."""
 
 
 def quickstart(baseline: Path, replications: int) -> dict[str, float]:
-    """Wall seconds of the quickstart's main job under each package (alternating, best of two)."""
+    """Wall seconds of the quickstart's main job under each package (alternating, best of two); the baseline runs
+    the job's policies it has (its row names them)."""
     command = [sys.executable, "-m", "warehouse_marl", *QUICKSTART.split()[1:], "--no-progress"]
     command[command.index("--replications") + 1] = str(replications)
-    best = {"baseline": float("inf"), "this checkout": float("inf")}
+    at = command.index("--policy") + 1
+    env = {**os.environ, "PYTHONPATH": str(baseline)}
+    names = "from warehouse_marl.policies import policy_names; print(','.join(policy_names()))"
+    known = subprocess.run([sys.executable, "-c", names], env=env, cwd=baseline, check=True, capture_output=True,
+                           text=True).stdout.strip().split(",")
+    old = ",".join(p for p in command[at].split(",") if p in known)
+    runs = {f"baseline ({old})": (baseline, [*command[:at], old, *command[at + 1:]]), "this checkout": (ROOT, command)}
+    best = dict.fromkeys(runs, float("inf"))
     for _ in range(2):
-        for name, path in (("baseline", baseline), ("this checkout", ROOT)):
-            env = {**os.environ, "PYTHONPATH": str(path)}
+        for name, (path, job) in runs.items():
             start = time.perf_counter()
-            subprocess.run(command, env=env, cwd=path, check=True, capture_output=True, text=True)
+            subprocess.run(job, env={**os.environ, "PYTHONPATH": str(path)}, cwd=path, check=True,
+                           capture_output=True, text=True)
             best[name] = min(best[name], time.perf_counter() - start)
     return best
 
