@@ -180,12 +180,12 @@ def test_policies_meet_the_same_arrivals_and_incidents(wmap):
 @pytest.mark.parametrize("name", policy_names())
 def test_every_registered_policy_runs_a_lifelong_replication_or_refuses(wmap, name):
     """A short lifelong replication with breakdowns that release tasks: each policy runs it to the horizon
-    with valid choices, or (``plan``, a whole-mission planner) refuses with a one-line error."""
+    with valid choices, or (``plan`` and ``search``, whole-mission planners) refuses with a one-line error."""
     if name.startswith("paper-dqn") or name == "distilled":
         pytest.importorskip("torch")
     config = lifelong_config(horizon=500, breakdowns=Disruption(0.004, 10, 60), on_breakdown="release")
     sim = Simulation(wmap, config, SEED)
-    if name == "plan":
+    if name in ("plan", "search"):
         with pytest.raises(ValueError, match="batch replications only") as info:
             sim.run(make_policy(name))
         assert "\n" not in str(info.value)

@@ -183,5 +183,5 @@ def test_bad_settings_are_refused_by_name(kwargs, message):
 
 def test_a_lifelong_request_is_refused_in_one_line():
     scenario = get_scenario("S2A4-P85-v0")
-    with pytest.raises(ValueError, match="lifelong replication has none"):
+    with pytest.raises(ValueError, match="batch replications only"):
         run_policy(scenario.simulation(1), make_policy("search"))

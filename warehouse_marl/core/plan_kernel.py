@@ -125,16 +125,22 @@ def outcome(p, per_task):
 
 
 @numba.njit(cache=True)
+def _copy_state(source, target):
+    """Copy the state arrays ``source`` into ``target`` (arrays of the same shapes)."""
+    target[0][:] = source[0]
+    target[1][...] = source[1]
+    target[2][...] = source[2]
+    target[3][:] = source[3]
+    target[4][...] = source[4]
+    target[5][:] = source[5]
+    target[6][...] = source[6]
+
+
+@numba.njit(cache=True)
 def evaluate(root, work, fixed, plans, lengths, positions):
     """``(makespan, flow, status)`` of following the plan from ``root`` (unchanged; ``work``: arrays of the same
     shapes, overwritten)."""
-    work[0][:] = root[0]
-    work[1][...] = root[1]
-    work[2][...] = root[2]
-    work[3][:] = root[3]
-    work[4][...] = root[4]
-    work[5][:] = root[5]
-    work[6][...] = root[6]
+    _copy_state(root, work)
     positions[:] = 0
     run_plan(work, fixed, plans, lengths, positions)
     makespan, flow = outcome(work[0], work[6])
@@ -313,13 +319,7 @@ def anneal(root, work, fixed, current, current_lengths, best, best_lengths, cost
     amrs, tasks, times = np.zeros(rows, np.int64), np.zeros(rows, np.int64), np.zeros(rows, np.int64)
     trial_amrs, trial_tasks, trial_times = np.zeros(rows, np.int64), np.zeros(rows, np.int64), np.zeros(rows, np.int64)
     # the current plan's trajectory, recorded: row 0 the root, the later ones in snaps
-    work[0][:] = root[0]
-    work[1][...] = root[1]
-    work[2][...] = root[2]
-    work[3][:] = root[3]
-    work[4][...] = root[4]
-    work[5][:] = root[5]
-    work[6][...] = root[6]
+    _copy_state(root, work)
     _save(work, snaps, 0)
     count = _run_recorded(work, fixed, current, current_lengths, positions, snaps, spare, owner, amrs, tasks, times,
                           0)

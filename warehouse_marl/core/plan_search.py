@@ -27,7 +27,7 @@ from warehouse_marl.core.kernel_layout import P_STATUS, STATUS_REQUEST, T_DISPAT
 from warehouse_marl.core.replication import open_replication
 from warehouse_marl.core.sim import Simulation
 
-MASK = (1 << 64) - 1
+MASK, MULTIPLIER = (1 << 64) - 1, 2685821657736338717  # xorshift64*'s, as plan_kernel draws it
 MOVES = 4  # plan_kernel.MOVES (imported here without numba)
 WORK_PER_MS = 25_000
 """Units of the annealing's work (steps simulated times AMRs plus pairs of AMRs) the compiled kernel does in a
@@ -35,7 +35,6 @@ millisecond of CPU on the machine the defaults were set on (27,000-31,000 on the
 what it does besides): the conversion of a budget in nominal milliseconds into work."""
 CHUNK = 25_000
 """Units of work between two reads of the clock under a time budget (about a millisecond)."""
-MULTIPLIER = 2685821657736338717
 
 
 def plan_choice(amr: int, plan: Sequence[Sequence[int]], assigned: np.ndarray) -> int:

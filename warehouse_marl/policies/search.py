@@ -4,7 +4,8 @@ The policy keeps a plan of the tasks left (each AMR's task list, :mod:`warehouse
 every request it forks the simulation, improves the plan by simulated annealing, every candidate plan followed
 to the replication's end in the fork (with traffic, on the compiled kernel), and dispatches the requesting AMR
 the task the best plan gives it; the rest of the plan is carried to the next request, where the search goes
-on from it. A candidate is simulated only from the first request at which it leaves the current plan. At the first request the plan is STD's own (each AMR's tasks in the order STD would give them).
+on from it. A candidate is simulated only from the first request at which it leaves the current plan. At the
+first request the plan is STD's own (each AMR's tasks in the order STD would give them).
 
 Because a batch replication is a pure function of its state and choices, the carried plan, followed from the
 next request, gives exactly the makespan it was found with: the best makespan found can only fall from one
@@ -38,6 +39,7 @@ DEFAULT_BUDGET_MS = 15.0
 DEFAULT_FLOW_WEIGHT = 0.05
 """The annealing's weight on the flow by default (chosen on 24 dev seeds of S2A4 among 0.0005 to 0.1:
 ``python benchmarks/search_dispatch.py --tune --seeds 24 --scenario S2A4-v0``)."""
+
 
 class SearchDispatch:
     """Dispatch by the best plan an annealing search finds at each request (module docstring).
@@ -79,9 +81,9 @@ class SearchDispatch:
             raise ValueError(f"search start_temperature must be > 0, got {start_temperature!r}")
         if not (isinstance(end_ratio, (int, float)) and 0 < end_ratio <= 1):
             raise ValueError(f"search end_ratio must be in (0, 1], got {end_ratio!r}")
-        self.opening_ms, self.budget_ms, self.time_limit_s = opening_ms, budget_ms, time_limit_s
         if not (isinstance(flow_weight, (int, float)) and flow_weight >= 0):
             raise ValueError(f"search flow_weight must be >= 0, got {flow_weight!r}")
+        self.opening_ms, self.budget_ms, self.time_limit_s = opening_ms, budget_ms, time_limit_s
         self.start_temperature, self.end_ratio, self.seed, self.name = start_temperature, end_ratio, seed, name
         self.flow_weight = flow_weight
         self.reset(None)
@@ -106,8 +108,8 @@ class SearchDispatch:
 
     def __call__(self, request: DispatchRequest) -> int:
         if request.config is not None and request.config.lifelong:
-            raise ValueError("search plans a batch replication's whole mission; a lifelong replication has none "
-                             "(its tasks keep arriving): use rollout there")
+            raise ValueError("search plans batch replications only (a whole mission); a lifelong replication's "
+                             "tasks keep arriving: use rollout there")
         self.decisions += 1
         ids = request.tasks.ids
         if len(ids) == 1:
