@@ -12,9 +12,9 @@ best-known makespan equals its bound is solved to proven optimality.
 
 :func:`search_seed` finds a solution: it starts from the best of the dispatches of :data:`START_POLICIES` (each
 recorded as it dispatches) and improves it by simulated annealing over plans (each AMR's task list; moves: one
-task moved, two swapped, a stretch reversed), every candidate followed on the compiled kernel
-(:class:`~warehouse_marl.core.plan_search.PlanSearch`), until its time
-budget is spent or the bound is reached. ``warehouse-marl best-known`` runs it per seed and keeps, per seed, the
+task moved, two swapped, a stretch reversed, two lists' tails exchanged), every candidate followed on the
+compiled kernel (:class:`~warehouse_marl.core.plan_search.PlanSearch`), until its time budget is spent or the
+bound is reached. ``warehouse-marl best-known`` runs it per seed and keeps, per seed, the
 better of the file's solution and the new one; ``--from-entry`` offers a leaderboard entry's per-seed dispatch
 instead (recorded from its committed policy file under the harness).
 

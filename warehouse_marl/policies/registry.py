@@ -31,9 +31,9 @@ _REGISTRY: dict[str, tuple[str | Callable[..., Policy], dict[str, Any]]] = {
     # ours: look-ahead through the simulator, base STD, makespan objective (lifelong: the revealed tasks' flow time)
     "rollout": (_ROLLOUT, {}),
     "rollout-flow": (_ROLLOUT, {"objective": "flow"}),  # ours: the same, sum-of-delivery-times objective
-    "plan": ("warehouse_marl.policies.plan:PlanDispatch", {}),
+    "plan": ("warehouse_marl.policies.plan:PlanDispatch", {}),  # ours: the optimal traffic-free plan, re-solved
     # ours: a plan of the tasks left, improved by annealing at every request (with traffic, in forks)
-    "search": ("warehouse_marl.policies.search:SearchDispatch", {}),  # ours: the optimal traffic-free plan, re-solved
+    "search": ("warehouse_marl.policies.search:SearchDispatch", {}),
     # ours: the rollout distilled into a candidate scorer (DAgger); no look-ahead at decision time
     "distilled": ("warehouse_marl.policies.distilled:DistilledDispatch", {}),
 }
