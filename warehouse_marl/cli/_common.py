@@ -244,6 +244,17 @@ def resolve_scenarios(spec: str, *, lifelong: bool = True) -> list[str]:
     return chosen
 
 
+def add_paper_seeds(parser: argparse.ArgumentParser) -> None:
+    """Add ``--scenario``, ``--seed-set`` and ``--replications``: the paper scenarios and seeds that
+    :func:`paper_scenarios_and_seeds` reads (``bounds``, ``best-known``)."""
+    parser.add_argument("--scenario", default="all", metavar="NAME[,NAME...]",
+                        help="paper scenario(s), as for evaluate (default: all)")
+    parser.add_argument("--seed-set", choices=("official", "dev"), default="official",
+                        help="the published seed set (default: official)")
+    parser.add_argument("--replications", type=_positive_int, default=100, metavar="N",
+                        help="the first N seeds of the set, 1..100 (default: 100)")
+
+
 def paper_scenarios_and_seeds(args: argparse.Namespace) -> tuple[list, dict[str, list[int]]]:
     """The paper scenarios of ``args.scenario`` (maps loaded) and each one's first ``args.replications`` seeds of
     ``args.seed_set``: what ``bounds`` and ``best-known`` work on.

@@ -10,10 +10,10 @@ from warehouse_marl.cli._common import (
     EXIT_FAILURE,
     EXIT_OK,
     PROG,
-    _positive_int,
     _positive_seconds,
     add_backend_arguments,
     add_json,
+    add_paper_seeds,
     add_progress,
     add_workers,
     backend_from_args,
@@ -34,12 +34,7 @@ def add_parser(sub) -> None:
         "bound's. --from-entry offers a leaderboard entry's dispatch instead, where it beats the file. --write "
         "keeps, per seed, the better of the shipped maps/best_known.json and the new row, each replayed first.",
     )
-    bk.add_argument("--scenario", default="all", metavar="NAME[,NAME...]",
-                    help="paper scenario(s), as for evaluate (default: all)")
-    bk.add_argument("--seed-set", choices=("official", "dev"), default="official",
-                    help="the published seed set (default: official)")
-    bk.add_argument("--replications", type=_positive_int, default=100, metavar="N",
-                    help="the first N seeds of the set, 1..100 (default: 100)")
+    add_paper_seeds(bk)
     bk.add_argument("--budget-s", type=_positive_seconds, default=60.0, metavar="S",
                     help="CPU seconds of search per seed, the start dispatchers included (default: 60)")
     bk.add_argument("--from-entry", metavar="NAME",

@@ -10,10 +10,10 @@ from warehouse_marl.cli._common import (
     EXIT_FAILURE,
     EXIT_OK,
     PROG,
-    _positive_int,
     _positive_seconds,
     add_backend_arguments,
     add_json,
+    add_paper_seeds,
     add_progress,
     add_workers,
     backend_from_args,
@@ -33,12 +33,7 @@ def add_parser(sub) -> None:
         "bound on that seed. --write stores the rows in the shipped maps/bounds.json, which the leaderboard and "
         "evaluate read.",
     )
-    bo.add_argument("--scenario", default="all", metavar="NAME[,NAME...]",
-                    help="scenario(s), as for evaluate (default: all)")
-    bo.add_argument("--seed-set", choices=("official", "dev"), default="official",
-                    help="the published seed set to bound (default: official)")
-    bo.add_argument("--replications", type=_positive_int, default=100, metavar="N",
-                    help="the first N seeds of the set, 1..100 (default: 100)")
+    add_paper_seeds(bo)
     bo.add_argument("--time-limit", type=_positive_seconds, default=60.0, metavar="S",
                     help="solver seconds per seed; a seed not solved in time keeps the best proven bound "
                     "(default: 60)")

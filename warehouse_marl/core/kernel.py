@@ -77,11 +77,7 @@ def plan_kernel():
     if _plan_kernel is None:
         from warehouse_marl.core import plan_kernel as module
 
-        try:
-            cold = not module.anneal._cache._cache_file._load_index()
-        except Exception:  # noqa: BLE001  numba's internals moved: say nothing rather than guess
-            cold = False
-        if cold:
+        if _kernel.cache_is_warm(module.anneal) is False:
             print(_kernel.COMPILE_NOTICE, file=sys.stderr, flush=True)
         _plan_kernel = module
     return _plan_kernel

@@ -47,11 +47,12 @@ COMPILE_NOTICE = ("warehouse_marl: compiling the simulator's kernel with numba (
 """The notice :func:`warehouse_marl.core.kernel.compiled_kernel` prints when :func:`cache_is_warm` is False."""
 
 
-def cache_is_warm() -> bool | None:
-    """Whether numba's on-disk cache holds :func:`run` (so its first call loads it instead of compiling); ``None``
-    where that cannot be told (it reads numba's cache index through numba internals, which may change)."""
+def cache_is_warm(function=None) -> bool | None:
+    """Whether numba's on-disk cache holds ``function`` (a compiled function; default :func:`run`), so that its
+    first call loads it instead of compiling; ``None`` where that cannot be told (it reads numba's cache index
+    through numba internals, which may change)."""
     try:
-        return bool(run._cache._cache_file._load_index())
+        return bool((function or run)._cache._cache_file._load_index())
     except Exception:  # noqa: BLE001  numba's internals moved: say nothing rather than guess
         return None
 

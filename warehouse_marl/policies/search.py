@@ -101,8 +101,9 @@ class SearchDispatch:
         if self._plan is None:
             return std
         left = set(search.unassigned)
-        carried = [[t for t in tasks if t in left] for tasks in self._plan]
-        if len(carried) != search.num_amrs or sorted(t for tasks in carried for t in tasks) != search.unassigned:
+        try:
+            carried = search.check([[t for t in tasks if t in left] for tasks in self._plan])
+        except ValueError:
             return std
         return min((carried, std), key=search.evaluate)
 
