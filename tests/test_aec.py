@@ -590,3 +590,18 @@ def test_the_wrapper_forwards_what_last_reads_and_still_refuses_it_before_reset(
     for name in ("agent_selection", "agents", "rewards", "terminations", "truncations", "infos",
                  "_cumulative_rewards"):
         assert getattr(env, name) is getattr(raw, name)
+
+
+@pytest.mark.parametrize("obs_type", ["features", "image"])
+def test_the_state_is_amr_0s_features_for_every_agent_and_needs_a_reset(obs_type):
+    env = WarehouseAecEnv("S2A3", obs_type=obs_type)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.state()
+    env.reset(seed=4)
+    features = WarehouseAecEnv("S2A3")
+    features.reset(seed=4)
+    for _ in range(5):  # the state moves with the replication, whoever's turn it is
+        assert np.array_equal(env.state(), features.observe("amr_0")["observation"])
+        action = int(np.flatnonzero(env.action_mask())[0])
+        env.step(action)
+        features.step(action)

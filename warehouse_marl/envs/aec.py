@@ -132,6 +132,9 @@ class WarehouseAecEnv(WarehouseBase, pettingzoo.AECEnv):
 
     An invalid action also costs the acting AMR ``invalid_action_penalty``.
 
+    ``state()`` is the global state for centralised critics (MAPPO), the same for every agent: ``amr_0``'s
+    ``"features"`` vector, every AMR's block in AMR order and every task slot's, whatever ``obs_type``.
+
     ## Starting State
 
     ``reset(seed=s)`` starts replication ``s`` of the scenario: exactly the
@@ -240,7 +243,8 @@ class WarehouseAecEnv(WarehouseBase, pettingzoo.AECEnv):
       ``metrics`` dict at the end, ``action_mask`` in ``infos``, all-zero masks
       for agents whose turn it is not, ``obs_format``. After 0.1.0 (same id, same numbers): with numba,
       the replication runs compiled (``CompiledRun``) and ``sim`` is a snapshot built when read; the mask
-      in ``infos`` with ``obs_format="box"`` only.
+      in ``infos`` with ``obs_format="box"`` only. Later (same id, same numbers): ``state()``, as the
+      Parallel env has it.
     """
 
     metadata = {

@@ -226,6 +226,13 @@ class WarehouseBase:
         """Where each block of the ``"features"`` vector sits: ``"global"``, ``"amr<k>"``, ``"task<k>"``."""
         return self._features.slices()
 
+    def state(self) -> np.ndarray:
+        """The global state for centralised critics: ``amr_0``'s ``"features"`` vector (every AMR's block, in
+        AMR order, and every task slot's), whatever ``obs_type``; the same for every agent."""
+        if self._run is None:
+            raise RuntimeError("state() needs reset() first")
+        return self._features.encode(self._run, 0, self._slot_tasks if self.lifelong else None)
+
     def final_metrics(self) -> dict[str, Any]:
         """The replication's metrics as plain numbers (final once the episode ended)."""
         metrics = self._run.metrics()

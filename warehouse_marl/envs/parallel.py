@@ -183,10 +183,6 @@ class WarehouseParallelEnv(WarehouseBase, pettingzoo.ParallelEnv):
             self.agents = []
         return observations, rewards, terminations, truncations, infos
 
-    def state(self) -> np.ndarray:
-        """The global state for centralised critics: ``amr_0``'s features (every AMR's block and every task's)."""
-        return self._features.encode(self._run, 0, self._slot_tasks if self.lifelong else None)
-
     # ----------------------------------------------------------------- internals
     def _epoch(self) -> list[int]:
         """The AMRs asking now, in the order they are served (the pending request's queue)."""
