@@ -194,7 +194,7 @@ def _subparsers():
 
 
 SUBCOMMANDS = ("evaluate", "scenarios", "submit", "leaderboard", "verify", "render", "train", "soup", "train-dispatcher",
-               "bounds", "best-known")
+               "train-marl", "bounds", "best-known")
 
 
 def test_the_subcommands_are_the_documented_ones():

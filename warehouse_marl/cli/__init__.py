@@ -18,6 +18,8 @@ Subcommands:
 * ``train``: train the paper's DQN (:mod:`warehouse_marl.rl.train`).
 * ``train-dispatcher``: distil the rollout into the ``distilled`` dispatcher, a network that decides
   without look-ahead (:mod:`warehouse_marl.rl.distill`).
+* ``train-marl``: train IPPO or MAPPO from the env's reward, one network shared by every AMR
+  (:mod:`warehouse_marl.rl.marl`).
 * ``soup``: average the weights of fine-tuned runs into one model
   (:mod:`warehouse_marl.rl.soup`).
 * ``bounds``: per-seed lower bounds on makespan, the exact traffic-free optimum
@@ -34,12 +36,12 @@ Examples::
     warehouse-marl leaderboard
 
 Bad arguments print one line on stderr and exit with status 2. ``evaluate``, ``submit``, ``leaderboard
---check-sample``, ``verify``, ``bounds`` and ``best-known`` take ``--backend ray`` (``--address``, ``--max-retries``): the same
-runs on a Ray cluster (:mod:`warehouse_marl.evaluation.backends`, ``docs/distributed.md``).
+--check-sample``, ``verify``, ``bounds``, ``best-known``, ``train-dispatcher`` and ``train-marl`` take ``--backend
+ray`` (``--address``, ``--max-retries``): the same runs on a Ray cluster (:mod:`warehouse_marl.evaluation.backends`,
+``docs/distributed.md``).
 
-Each subcommand family is a module here (:mod:`.evaluate`, :mod:`.board`,
-:mod:`.render`, :mod:`.train`, :mod:`.distill`, :mod:`.bounds`, :mod:`.best_known`) that adds its subparsers and
-handlers; :mod:`._common` holds what they share. A handler imports what its
+Each subcommand family is a module here (:mod:`.evaluate`, :mod:`.board`, :mod:`.render`, :mod:`.train`,
+:mod:`.distill`, :mod:`.marl`, :mod:`.bounds`, :mod:`.best_known`) that adds its subparsers and handlers; :mod:`._common` holds what they share. A handler imports what its
 subcommand needs when it runs, so importing this package and building the
 parser loads none of gymnasium, pettingzoo, torch, matplotlib or pygame (a
 test checks it). Building the parser does read the submission limits'
@@ -53,7 +55,7 @@ import argparse
 import sys
 from typing import Sequence
 
-from warehouse_marl.cli import best_known, board, bounds, distill, evaluate, render, train
+from warehouse_marl.cli import best_known, board, bounds, distill, evaluate, marl, render, train
 from warehouse_marl.cli._common import (
     EXIT_FAILURE,
     EXIT_INTERRUPTED,
@@ -80,6 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_parser(sub)
     train.add_parsers(sub)  # train, soup
     distill.add_parser(sub)  # train-dispatcher
+    marl.add_parser(sub)  # train-marl
     bounds.add_parser(sub)
     best_known.add_parser(sub)
     return parser

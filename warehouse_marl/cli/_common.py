@@ -120,14 +120,16 @@ def add_run_folder(parser: argparse.ArgumentParser) -> None:
 _DEFAULT_MAX_RETRIES = 3  # warehouse_marl.evaluation.backends.DEFAULT_MAX_RETRIES (not imported: --help stays light)
 
 
-def add_backend_arguments(parser: argparse.ArgumentParser, what: str = "the replications") -> None:
-    """Add ``--backend``, ``--address`` and ``--max-retries`` (read back with :func:`backend_from_args`)."""
+def add_backend_arguments(parser: argparse.ArgumentParser, what: str = "the replications",
+                          task: str = "scenario, policy and seed") -> None:
+    """Add ``--backend``, ``--address`` and ``--max-retries`` (read back with :func:`backend_from_args`);
+    ``what`` runs, one Ray task per ``task``."""
     parser.add_argument(
         "--backend",
         choices=("process", "ray"),
         default="process",
         help=f"where {what} run: 'process', this machine's processes (--workers); 'ray', one Ray task per "
-        "scenario, policy and seed on a Ray cluster's CPUs (pip install \"warehouse-marl[ray]\"; see "
+        f"{task} on a Ray cluster's CPUs (pip install \"warehouse-marl[ray]\"; see "
         "docs/distributed.md); the results are identical (default: process)",
     )
     parser.add_argument(
