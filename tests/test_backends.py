@@ -351,3 +351,17 @@ def test_a_harness_serves_several_runs_with_run_policy_files_numbers(tiny):
     assert not scratch.exists()  # closed: the workers stopped, the scratch folder removed
     with pytest.raises(RuntimeError, match="closed"):
         harness.run([(0, seeds[0])])
+
+
+def test_train_marl_shards_on_ray_equal_this_process(local_ray, tmp_path):
+    pytest.importorskip("sb3_contrib")
+    from warehouse_marl.rl.marl import train_marl
+    from warehouse_marl.rl.marl_config import MarlConfig
+
+    config = MarlConfig(algo="mappo", scenarios=("S2A4-v0",), decisions=200, num_envs=4, shards=2, n_steps=200,
+                        batch_size=100, n_epochs=1, eval_every=200, eval_seeds=2, stats_decisions=50, hidden=8)
+    pool = backends.RayPool(backends.RayBackend(), "train-marl shards")
+    here = train_marl(config, tmp_path / "here", seed=0, progress=False)
+    there = train_marl(config, tmp_path / "ray", seed=0, progress=False, mapper=pool.map)
+    points = [[{k: v for k, v in row.items() if k != "wall_s"} for row in run["curve"]] for run in (here, there)]
+    assert points[0] == points[1] and len(points[0]) == 2

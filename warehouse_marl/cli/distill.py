@@ -3,16 +3,22 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from warehouse_marl.cli._common import (
+    EXIT_FAILURE,
     EXIT_OK,
+    PROG,
     UsageError,
     _non_negative_int,
     _positive_int,
     _seed,
+    add_backend_arguments,
     add_progress,
     add_run_folder,
     add_workers,
+    backend_from_args,
+    backend_session,
     resolve_scenarios,
 )
 
@@ -67,7 +73,9 @@ def add_parser(sub) -> None:
     td.add_argument("--refit-clip", type=float, default=30.0,
                     help="the refit's targets clip each candidate's value at the best plus this many makespan "
                     "steps, > 0 (default: 30)")
-    add_workers(td, "processes labelling and evaluating; labelling scales with cores", default=2, metavar=None)
+    add_workers(td, "processes labelling and evaluating; labelling scales with cores (with --backend ray: not "
+                "used)", default=2, metavar=None)
+    add_backend_arguments(td, "the labelling and scoring jobs", "job of ten seeds")
     td.add_argument("--threads", type=_positive_int, default=1, help="torch CPU threads for the fit (default: 1)")
     td.add_argument("--seed", type=_seed, default=0, help="seed of the network, batches and DAgger draws (default: 0)")
     td.add_argument("--resume", action="store_true",
@@ -79,10 +87,15 @@ def add_parser(sub) -> None:
 def _cmd_train_dispatcher(args: argparse.Namespace) -> int:
     # torch: imported when the subcommand runs, not with the parser.
     from warehouse_marl.cli.train import _command_line
+    from warehouse_marl.evaluation.backends import BackendError, RayPool, ReplicationFailed
     from warehouse_marl.policies.lookahead import Rollout
     from warehouse_marl.rl.distill import train_dispatcher
     from warehouse_marl.rl.distill_config import DistillConfig
 
+    workers = args.workers
+    if args.backend == "ray":
+        args.workers = 1  # --workers is the process pool's; its default of 2 is not an error with Ray
+    backend = backend_from_args(args)
     scenarios = resolve_scenarios(args.scenario, lifelong=False)
     samples = args.teacher_samples if args.teacher_samples is not None else (8 if args.teacher_jitter else 1)
     try:
@@ -91,14 +104,19 @@ def _cmd_train_dispatcher(args: argparse.Namespace) -> int:
                                learning_rate=args.learning_rate, temperature=args.temperature, loss=args.loss,
                                teacher_jitter=args.teacher_jitter, teacher_samples=samples,
                                eval_seeds=args.eval_seeds, refit_members=args.refit_members,
-                               refit_epochs=args.refit_epochs, refit_clip=args.refit_clip, workers=args.workers,
+                               refit_epochs=args.refit_epochs, refit_clip=args.refit_clip, workers=workers,
                                threads=args.threads,
                                seed=args.seed)
         teacher = Rollout(jitter=config.teacher_jitter, samples=config.teacher_samples)
-        meta = train_dispatcher(config, args.out, teacher, resume=args.resume, progress=not args.no_progress,
-                                command=_command_line())
+        pool = None if backend is None else RayPool(backend, "train-dispatcher jobs")
+        with backend_session(backend):
+            meta = train_dispatcher(config, args.out, teacher, resume=args.resume, progress=not args.no_progress,
+                                    command=_command_line(), pool=pool)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
+    except (BackendError, ReplicationFailed) as exc:
+        print(f"{PROG} train-dispatcher: error: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
     cost = meta["training_cost"]
     shipped = f"Best round {meta['best_round']}" if meta["refit"] is None else meta["shipped"].capitalize()
     print(f"Trained {config.rounds} rounds on {', '.join(scenarios)} in {cost['wall_s'] / 60:.1f} min "

@@ -47,9 +47,9 @@ import re
 import socket
 import sys
 import time
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterator, Sequence
 
 from warehouse_marl._version import __version__
 from warehouse_marl.core.scenarios import Scenario
@@ -359,6 +359,31 @@ def run_tasks(
             return _gather(ray, refs, bar, on_error)
 
 
+class RayPool:
+    """A training command's workers as Ray tasks: ``map`` is ``WorkerPool.map``
+    (:mod:`warehouse_marl.rl.distill_pool`) with one task per job; call it inside a :func:`ray_session` (the
+    session, and Ray's worker processes, then serve every ``map`` of the run).
+
+    Args:
+        backend: The cluster and the retries.
+        what: What the jobs are, to name a failed one (e.g. ``"train-marl shards"``).
+    """
+
+    def __init__(self, backend: RayBackend, what: str):
+        self.backend, self.what = backend, what
+
+    def map(self, fn: Callable, jobs: Sequence[tuple], progress=None) -> list:
+        """``[fn(*job) for job in jobs]``, in order, one Ray task each; ``progress`` (a tqdm bar) counts them."""
+        labels = [(self.what, fn.__name__, k) for k in range(len(jobs))]
+        results = run_tasks(self.backend, fn, jobs, labels, progress=False)
+        if progress is not None:
+            progress.update(len(jobs))
+        return results
+
+    def close(self) -> None:
+        """Nothing to stop: the session owns the workers."""
+
+
 def _star(job: tuple):
     fn, args = job
     return fn(*args)
@@ -510,7 +535,7 @@ def _close_hosts(ray, hosts: list, timeout_s: float = 30.0) -> None:
 
 
 __all__ = [
-    "BACKENDS", "DEFAULT_MAX_RETRIES", "RAY_INSTALL", "BackendError", "RayBackend", "ReplicationFailed",
+    "BACKENDS", "DEFAULT_MAX_RETRIES", "RAY_INSTALL", "BackendError", "RayBackend", "RayPool", "ReplicationFailed",
     "cluster_cpus", "failure_reason", "import_ray", "ray_session", "resolve_backend", "run_policy_file_on_ray",
     "run_tasks",
 ]

@@ -102,6 +102,7 @@ def train_dispatcher(
     progress: bool = True,
     command: str = "",
     teacher_name: str = "rollout",
+    pool=None,
 ) -> dict:
     """Run the distillation (module docstring) into ``out``; the best round's dev results.
 
@@ -115,6 +116,9 @@ def train_dispatcher(
         progress: A tqdm bar on stderr.
         command: The command line, recorded in ``config.json``.
         teacher_name: The teacher's name, recorded in ``config.json``.
+        pool: What runs the labelling and scoring jobs, an object with :class:`WorkerPool`'s ``map`` and
+            ``close`` (e.g. :class:`~warehouse_marl.evaluation.backends.RayPool`; default: a ``WorkerPool`` of
+            ``config.workers`` processes). The labels do not depend on it.
 
     Raises:
         ValueError: ``out`` holds a run and ``resume`` is false, or ``resume`` finds no checkpoint or
@@ -161,7 +165,7 @@ def train_dispatcher(
         best = json.loads(ckpt["best"]) if ckpt["best"] else None
         parts = [Labels.load(round_path(out, r)) for r in range(start_round)]
     eval_seeds = {sc.id: dev_split(sc.id, config.eval_seeds)[0] for sc in scenarios}
-    pool = WorkerPool(config.workers)
+    pool = WorkerPool(config.workers) if pool is None else pool
     started = time.perf_counter() - elapsed
     try:
         std_dev = evaluate_dev(pool, scenarios, eval_seeds, None)
