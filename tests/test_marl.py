@@ -238,3 +238,9 @@ def test_sharded_sampling_is_the_same_in_this_process_and_in_worker_processes(tm
     with pytest.raises(ValueError, match="multiple of shards"):
         MarlConfig(**{**TINY, "shards": 2, "num_envs": 3})
 
+
+
+def test_scenarios_one_network_cannot_read_together_are_refused_before_anything_is_written(tmp_path):
+    with pytest.raises(ValueError, match=r"task slots differ \({'S2A4-v0': 20, 'W500A50-v0': 200}\)"):
+        train_marl(MarlConfig(scenarios=("S2A4-v0", "W500A50-v0"), num_envs=2), tmp_path / "run")
+    assert not (tmp_path / "run").exists()

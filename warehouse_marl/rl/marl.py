@@ -232,16 +232,15 @@ def train_marl(config: MarlConfig, out: str | os.PathLike, seed: int = 0, *, res
         _check_resumable(json.loads(run_file.read_text()), run, run_file)
     elif run_file.exists():
         raise ValueError(f"{out}: already holds a run (run.json); pass --resume to continue it or pick another --out")
-    out.mkdir(parents=True, exist_ok=True)
-    _write_json(run_file, run)
-    th.set_num_threads(config.torch_threads)
-
-    sampler = make_sampler(config, scenarios, seed * SEED_STRIDE + STATS_OFFSET)
+    sampler = make_sampler(config, scenarios, seed * SEED_STRIDE + STATS_OFFSET)  # checks the scenarios fit one net
     layout = sampler.layout
     if config.shards:
         sharded = ShardedSampler([s.id for _, s in zip(range(config.num_envs), itertools.cycle(scenarios))],
                                  config.reward, sampler.observers[0].state_amrs, config.shards, seed * SEED_STRIDE,
                                  mapper)
+    out.mkdir(parents=True, exist_ok=True)
+    _write_json(run_file, run)
+    th.set_num_threads(config.torch_threads)
 
     vec = DummyVecEnv([lambda: _Spaces(layout)])
     if resume:

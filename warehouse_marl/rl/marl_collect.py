@@ -152,9 +152,9 @@ class VectorSampler:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         self.envs = [makers[k % len(makers)]() for k in range(num_envs)]
         self.observers = [Observer(env, encoder, state_amrs) for env in self.envs]
-        layouts = {observer.layout for observer in self.observers}
-        if len(layouts) > 1:
-            raise ValueError(f"the envs' observations differ in layout: {sorted(map(str, layouts))}")
+        if len({observer.layout for observer in self.observers}) > 1:
+            slots = {env.unwrapped.scenario.id: observer.layout.slots for env, observer in zip(self.envs, self.observers)}
+            raise ValueError(f"one network cannot read these scenarios together: their task slots differ ({slots})")
         self.layout = self.observers[0].layout
         self.next_seed = int(seed_start)
         self._games: list = [None] * num_envs
