@@ -3,7 +3,7 @@ PY := .venv/bin/python
 # The lifelong track's ranked scenarios (warehouse_marl.evaluation.leaderboard.TRACK_SCENARIOS["lifelong"]).
 LIFELONG_BOARD := S1A3-P85-v0,S2A4-P70-v0,S2A4-P85-v0,S2A4-P95-v0,S2A8-P85B-v0,S2A8-K12-v0
 
-.PHONY: install test evaluate bench calibrate maps leaderboard bounds best-known headroom results site clean
+.PHONY: install test evaluate bench calibrate maps leaderboard bounds best-known headroom results marl site clean
 
 .venv:
 	python3 -m venv .venv
@@ -37,11 +37,15 @@ leaderboard: install  ## score both tracks' baseline entries again (after any ch
 	.venv/bin/warehouse-marl submit leaderboard/baselines/search.py --name search --overwrite --workers 2
 	.venv/bin/warehouse-marl submit leaderboard/baselines/plan.py --name plan --overwrite --workers 2
 	.venv/bin/warehouse-marl submit leaderboard/baselines/distilled.py --name distilled --overwrite --workers 2
+	.venv/bin/warehouse-marl submit leaderboard/baselines/ippo.py --name ippo --overwrite --workers 2
+	.venv/bin/warehouse-marl submit leaderboard/baselines/mappo.py --name mappo --overwrite --workers 2
 	.venv/bin/warehouse-marl submit leaderboard/baselines/std.py --name std --scenario $(LIFELONG_BOARD) --overwrite --workers 2
 	.venv/bin/warehouse-marl submit leaderboard/baselines/fcfs.py --name fcfs --scenario $(LIFELONG_BOARD) --overwrite --workers 2
 	.venv/bin/warehouse-marl submit leaderboard/baselines/std_age.py --name std-age --scenario $(LIFELONG_BOARD) --overwrite --workers 2
 	.venv/bin/warehouse-marl submit leaderboard/baselines/rollout.py --name rollout --scenario $(LIFELONG_BOARD) --overwrite --workers 2
 	.venv/bin/warehouse-marl submit leaderboard/baselines/distilled.py --name distilled --scenario $(LIFELONG_BOARD) --overwrite --workers 2
+	.venv/bin/warehouse-marl submit leaderboard/baselines/ippo.py --name ippo --scenario $(LIFELONG_BOARD) --overwrite --workers 2
+	.venv/bin/warehouse-marl submit leaderboard/baselines/mappo.py --name mappo --scenario $(LIFELONG_BOARD) --overwrite --workers 2
 	$(PY) tools/results_doc.py
 
 bounds: install  ## recompute the shipped per-seed lower bounds (maps/bounds.json) on the official seeds
@@ -57,6 +61,11 @@ headroom: install  ## the look-ahead baselines against STD on the official seeds
 
 results: install  ## docs/results.md and the README's results table, from leaderboard/entries and maps/bounds.json (seconds)
 	$(PY) tools/results_doc.py
+
+marl: install  ## train IPPO and MAPPO, 3 seeds on both tracks (runs/marl/; about 15 min a run on one core, two at a time), then ship them and write their model cards
+	for t in paper lifelong; do for s in 0 1 2; do for a in ippo mappo; do echo "$$a $$t $$s"; done; done; done | \
+	  xargs -P 2 -L 1 sh -c '.venv/bin/warehouse-marl train-marl --algo $$0 --track $$1 --seed $$2 --out runs/marl/$$0-$$1-s$$2 --no-progress'
+	$(PY) tools/marl_card.py --ship runs/marl
 
 site: install  ## the leaderboard as a static web site in site/ (docs/site.md) and its screenshots docs/site_index.png, docs/site_rollout.png (needs Chromium: tools/install_browser.sh)
 	.venv/bin/warehouse-marl leaderboard --html site

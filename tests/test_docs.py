@@ -14,7 +14,8 @@ ROOT = Path(__file__).resolve().parent.parent
 TOOL = ROOT / "tools" / "results_doc.py"
 PAGES = [ROOT / "README.md", ROOT / "CONTRIBUTING.md", *sorted((ROOT / "docs").glob("*.md")),
          ROOT / "benchmarks" / "README.md", ROOT / "baselines" / "paper_dqn" / "README.md",
-         ROOT / "baselines" / "distilled" / "README.md",
+         ROOT / "baselines" / "distilled" / "README.md", ROOT / "baselines" / "ippo" / "README.md",
+         ROOT / "baselines" / "mappo" / "README.md",
          ROOT / "leaderboard" / "README.md", ROOT / "maps" / "README.md"]
 LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)\)")
 
@@ -26,6 +27,12 @@ def _tool(*args):
 def test_results_page_and_readme_table_are_fresh():
     result = _tool("--check")
     assert result.returncode == 0, f"{result.stderr}run: python tools/results_doc.py (make results)"
+
+
+def test_the_marl_model_cards_are_fresh():
+    result = subprocess.run([sys.executable, str(ROOT / "tools" / "marl_card.py"), "--check"], capture_output=True,
+                            text=True, cwd=ROOT)
+    assert result.returncode == 0, f"{result.stderr}run: python tools/marl_card.py"
 
 
 def test_check_fails_on_a_stale_copy_and_writing_restores_it(tmp_path):

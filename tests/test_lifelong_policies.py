@@ -181,7 +181,7 @@ def test_policies_meet_the_same_arrivals_and_incidents(wmap):
 def test_every_registered_policy_runs_a_lifelong_replication_or_refuses(wmap, name):
     """A short lifelong replication with breakdowns that release tasks: each policy runs it to the horizon
     with valid choices, or (``plan`` and ``search``, whole-mission planners) refuses with a one-line error."""
-    if name.startswith("paper-dqn") or name == "distilled":
+    if name.startswith("paper-dqn") or name in ("distilled", "ippo", "mappo"):
         pytest.importorskip("torch")
     config = lifelong_config(horizon=500, breakdowns=Disruption(0.004, 10, 60), on_breakdown="release")
     sim = Simulation(wmap, config, SEED)

@@ -55,6 +55,13 @@ def test_wheel_ships_each_model_and_nothing_else_of_baselines(wheel):
     for name in distilled:
         assert archive.read(name) == (ROOT / name.replace("warehouse_marl/", "", 1)).read_bytes()
     shipped = [n for n in shipped if n not in distilled]
+    # ippo's and mappo's models, one per track, with the recipe train-marl reads (no curves, card or figure)
+    marl = [f"warehouse_marl/baselines/{a}/{t}/{f}" for a in ("ippo", "mappo") for t in ("paper", "lifelong")
+            for f in (*SHIPPED_MODEL_FILES, "recipe.json")]
+    assert sorted(n for n in shipped if n.split("/")[2] in ("ippo", "mappo")) == sorted(marl)
+    for name in marl:
+        assert archive.read(name) == (ROOT / name.replace("warehouse_marl/", "", 1)).read_bytes()
+    shipped = [n for n in shipped if n not in marl]
     # Only paper_dqn/<map>/model.pt and config.json: no logs, figures or earlier training stages.
     for name in shipped:
         parts = name.split("/")
@@ -69,8 +76,8 @@ def test_wheel_ships_each_model_and_nothing_else_of_baselines(wheel):
     # Nothing else large: the weights are the only files above LARGE_BYTES.
     large = [i.filename for i in archive.infolist() if i.file_size > LARGE_BYTES]
     assert sorted(large) == sorted([f"warehouse_marl/baselines/paper_dqn/{f.name}/model.pt" for f in folders]
-                                   + [n for n in distilled if n.endswith("model.pt") and archive.getinfo(n).file_size
-                                      > LARGE_BYTES])
+                                   + [n for n in distilled + marl if n.endswith("model.pt")
+                                      and archive.getinfo(n).file_size > LARGE_BYTES])
 
 
 @pytest.mark.slow

@@ -147,7 +147,7 @@ def test_pettingzoo_aec_env_steps_in_its_spaces_and_pickles(aec_id):
 @pytest.mark.parametrize("name", POLICIES)
 def test_policy_runs_a_short_replication_the_same_way_twice(name):
     """One S1A2 replication capped at 200 steps, twice from fresh instances: identical metrics."""
-    if name.startswith("paper-dqn") or name == "distilled":
+    if name.startswith("paper-dqn") or name in ("distilled", "ippo", "mappo"):
         pytest.importorskip("torch")
     base = get_scenario("S1A2")
     scenario = dataclasses.replace(base, config=dataclasses.replace(base.config, max_steps=200))

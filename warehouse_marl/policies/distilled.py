@@ -56,4 +56,48 @@ class DistilledDispatch(ScorerPolicy):
         super().__init__(scorer, CandidateEncoder(self.config["candidate_features"]), name=name)
 
 
-__all__ = ["DistilledDispatch", "models_dir"]
+class RewardTrainedDispatch:
+    """The shipped IPPO or MAPPO networks as a dispatcher: ``make_policy("ippo")``, ``make_policy("mappo")``.
+
+    The candidate scorer and decision rule of ``distilled``, learnt from the env's reward alone by
+    ``warehouse-marl train-marl`` (no teacher, no look-ahead): one network per track,
+    ``baselines/<algo>/paper/`` for batch requests and ``baselines/<algo>/lifelong/`` for lifelong ones
+    (the model cards: ``baselines/ippo/README.md``, ``baselines/mappo/README.md``).
+
+    Args:
+        algo: ``"ippo"`` or ``"mappo"`` (the folder under ``baselines/``).
+
+    Attributes:
+        paper, lifelong: The two tracks' :class:`DistilledDispatch` (``lifelong`` is ``None`` where its model is
+            not shipped; a lifelong request is then refused).
+    """
+
+    def __init__(self, algo: str):
+        if algo not in ("ippo", "mappo"):
+            raise ValueError(f"algo must be 'ippo' or 'mappo', got {algo!r}")
+        self.name = algo
+        folder = shipped_models_dir(algo)
+        self.paper = DistilledDispatch(folder / "paper", name=algo)
+        lifelong = folder / "lifelong"
+        self.lifelong = DistilledDispatch(lifelong, name=algo) if (lifelong / "model.pt").is_file() else None
+
+    @property
+    def decisions(self) -> int:
+        """Requests answered this replication."""
+        return self.paper.decisions + (self.lifelong.decisions if self.lifelong else 0)
+
+    def reset(self, rng) -> None:
+        """Start a replication (the policy is deterministic)."""
+        for policy in (self.paper, self.lifelong):
+            if policy is not None:
+                policy.reset(rng)
+
+    def __call__(self, request) -> int:
+        if not request.config.lifelong:
+            return self.paper(request)
+        if self.lifelong is None:
+            raise ValueError(f"{self.name} has no lifelong model (baselines/{self.name}/lifelong/model.pt)")
+        return self.lifelong(request)
+
+
+__all__ = ["DistilledDispatch", "RewardTrainedDispatch", "models_dir"]

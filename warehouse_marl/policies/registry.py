@@ -36,6 +36,9 @@ _REGISTRY: dict[str, tuple[str | Callable[..., Policy], dict[str, Any]]] = {
     "search": ("warehouse_marl.policies.search:SearchDispatch", {}),
     # ours: the rollout distilled into a candidate scorer (DAgger); no look-ahead at decision time
     "distilled": ("warehouse_marl.policies.distilled:DistilledDispatch", {}),
+    # ours: the same scorer learnt from the env's reward alone by PPO, every AMR one agent (train-marl)
+    "ippo": ("warehouse_marl.policies.distilled:RewardTrainedDispatch", {"algo": "ippo"}),
+    "mappo": ("warehouse_marl.policies.distilled:RewardTrainedDispatch", {"algo": "mappo"}),
 }
 
 
