@@ -112,6 +112,9 @@ def test_derived_seeds_for_custom_names():
 
 # --------------------------------------------------------------------------- RNG hygiene
 _ALLOWED_NP_RANDOM = {"default_rng", "SeedSequence", "Generator", "PCG64"}
+# Saving and restoring the global state draws nothing: train-marl's checkpoints carry sb3's own draws from it (the
+# minibatch shuffles), so that a resumed run is the uninterrupted one.
+_STATE_ONLY = {"rl/marl.py": {"get_state", "set_state"}}
 _NP_RANDOM_CALL = re.compile(r"\b(?:np|numpy)\.random\.(\w+)\s*\(")
 
 
@@ -123,7 +126,8 @@ def test_package_uses_no_global_rng():
         for lineno, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
             code = line.split("#", 1)[0]
             for match in _NP_RANDOM_CALL.finditer(code):
-                if match.group(1) not in _ALLOWED_NP_RANDOM:
+                allowed = _ALLOWED_NP_RANDOM | _STATE_ONLY.get(path.relative_to(PACKAGE).as_posix(), set())
+                if match.group(1) not in allowed:
                     problems.append(f"{path.relative_to(PACKAGE)}:{lineno}: np.random.{match.group(1)}(")
             if re.match(r"\s*(import random\b|from random import)", code):
                 problems.append(f"{path.relative_to(PACKAGE)}:{lineno}: {code.strip()}")
