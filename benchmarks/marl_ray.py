@@ -18,7 +18,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import itertools
 import time
 
 import torch as th
@@ -31,16 +30,15 @@ from warehouse_marl.policies import make_policy
 from warehouse_marl.policies.models import shipped_models_dir
 from warehouse_marl.rl.distill_data import label_replications
 from warehouse_marl.rl.distill_pool import WorkerPool, chunks
-from warehouse_marl.rl.marl import _Spaces, input_stats, make_sampler
-from warehouse_marl.rl.marl_collect import ShardedSampler, TorchBatchPolicy
+from warehouse_marl.rl.marl import _Spaces, input_stats, make_sampler, make_sharded_sampler
+from warehouse_marl.rl.marl_collect import TorchBatchPolicy
 from warehouse_marl.rl.marl_config import MarlConfig
 from warehouse_marl.rl.marl_policy import CandidatePolicy, policy_kwargs
 from warehouse_marl.rl.marl_ppo import MarlPPO
 
 
 def _sampling(mapper, policy, config: MarlConfig, rollouts: int) -> tuple[float, list]:
-    ids = [s for _, s in zip(range(config.num_envs), itertools.cycle(config.scenarios))]
-    sampler = ShardedSampler(ids, config.reward, 0, 2, seed_base=123, mapper=mapper)
+    sampler = make_sharded_sampler(config, [get_scenario(s) for s in config.scenarios], 123, mapper)
     started = time.perf_counter()
     reps = [sampler.collect(policy, config.n_steps) for _ in range(rollouts)]
     return time.perf_counter() - started, [(r.seed, r.metrics["makespan"], [s[2] for s in r.steps[0]])

@@ -27,7 +27,7 @@ comes from ``stats_decisions`` decisions of random dispatching on training seeds
 from __future__ import annotations
 
 import csv
-import itertools
+import io
 import json
 import os
 import time
@@ -41,11 +41,12 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from warehouse_marl._version import __version__
 from warehouse_marl.core import Simulation
+from warehouse_marl.core.files import atomic_write
 from warehouse_marl.core.measures import PRIMARY_MEASURES
 from warehouse_marl.core.replication import run_policy
 from warehouse_marl.core.scenarios import Scenario, get_scenario
 from warehouse_marl.envs.aec import WarehouseAecEnv
-from warehouse_marl.envs.candidates import CONTEXT_FEATURES, CandidateEncoder
+from warehouse_marl.envs.candidates import CANDIDATE_FEATURES, CONTEXT_FEATURES, CandidateEncoder
 from warehouse_marl.rl.distill import dev_split
 from warehouse_marl.rl.distill_data import ScorerPolicy
 from warehouse_marl.rl.marl_collect import Replication, ShardedSampler, VectorSampler
@@ -78,22 +79,27 @@ def _scenarios(config: MarlConfig) -> list[Scenario]:
     return scenarios
 
 
-def measure_of(scenario: Scenario) -> str:
-    """The measure a run ranks ``scenario`` by: its primary measure (makespan; lifelong: ``flow_mean`` or
-    ``throughput``)."""
-    return scenario.primary
-
-
 def ratio_to(value: float, baseline: float, measure: str) -> float:
     """``value`` against ``baseline`` on ``measure``, below 1 when better (throughput: ``baseline / value``)."""
     return baseline / value if PRIMARY_MEASURES[measure] == "higher" else value / baseline
 
 
+def _state_amrs(config: MarlConfig, scenarios: list[Scenario]) -> int:
+    """The AMR blocks of the observations' global state: the largest fleet for MAPPO, none for IPPO."""
+    return max(s.config.num_amrs for s in scenarios) if CRITICS[config.algo] == "state" else 0
+
+
 def make_sampler(config: MarlConfig, scenarios: list[Scenario], seed_start: int) -> VectorSampler:
     """The recipe's vector of AEC envs (``num_envs``, the scenarios in turn)."""
     makers = [lambda s=s: WarehouseAecEnv(s, reward=config.reward) for s in scenarios]
-    state_amrs = max(s.config.num_amrs for s in scenarios) if CRITICS[config.algo] == "state" else 0
-    return VectorSampler(makers, CandidateEncoder(), state_amrs, config.num_envs, seed_start)
+    return VectorSampler(makers, CandidateEncoder(), _state_amrs(config, scenarios), config.num_envs, seed_start)
+
+
+def make_sharded_sampler(config: MarlConfig, scenarios: list[Scenario], seed_base: int,
+                         mapper: Callable | None = None) -> ShardedSampler:
+    """The recipe's rollouts as ``config.shards`` shards of the same envs (:class:`ShardedSampler`)."""
+    ids = [scenarios[k % len(scenarios)].id for k in range(config.num_envs)]
+    return ShardedSampler(ids, config.reward, _state_amrs(config, scenarios), config.shards, seed_base, mapper)
 
 
 def _uniform(rng: np.random.Generator):
@@ -143,12 +149,12 @@ def _dev_runs(policy, scenario: Scenario, seeds: int) -> list[dict]:
 
 def dev_evaluation(scorer: NumpyScorer, scenarios: list[Scenario], seeds: int, baseline: dict) -> dict:
     """The greedy scorer on the first ``seeds`` dev seeds of each scenario: per scenario its mean primary
-    measure (:func:`measure_of`; batch scenarios also MFT) and its ratio to ``baseline`` (STD's mean of the
+    measure (``Scenario.primary``: makespan, lifelong flow_mean or throughput; batch scenarios also MFT) and its ratio to ``baseline`` (STD's mean of the
     measure, :func:`ratio_to`), and the mean ratio."""
     policy = ScorerPolicy(scorer, CandidateEncoder(), name="marl")
     row: dict = {}
     for scenario in scenarios:
-        measure = measure_of(scenario)
+        measure = scenario.primary
         runs = _dev_runs(policy, scenario, seeds)
         mine = float(np.mean([r[measure] for r in runs]))
         row[f"{scenario.id}_{measure}"] = round(mine, 3)
@@ -160,28 +166,29 @@ def dev_evaluation(scorer: NumpyScorer, scenarios: list[Scenario], seeds: int, b
 
 
 def std_baseline(scenarios: list[Scenario], seeds: int) -> dict[str, float]:
-    """STD's mean primary measure (:func:`measure_of`) on the first ``seeds`` dev seeds of each scenario."""
-    return {s.id: float(np.mean([r[measure_of(s)] for r in _dev_runs(None, s, seeds)]))
+    """STD's mean primary measure (``Scenario.primary``) on the first ``seeds`` dev seeds of each scenario."""
+    return {s.id: float(np.mean([r[s.primary] for r in _dev_runs(None, s, seeds)]))
             for s in scenarios}
 
 
 def write_scorer(folder: Path, state: dict, config: MarlConfig, seed: int, extra: dict) -> None:
     """The actor as a scorer folder: ``model.pt`` and ``config.json`` (:func:`~.scorer_files.load_scorer`)."""
     folder.mkdir(parents=True, exist_ok=True)
-    tmp = folder / "model.pt.tmp"
-    th.save(state, tmp)
-    os.replace(tmp, folder / "model.pt")
-    encoder = CandidateEncoder()
+    atomic_write(folder / "model.pt", _torch_bytes(state))
     meta = {"arch": ARCH, "name": config.algo, "learning": "reward (no teacher, no look-ahead)",
-            "candidate_features": list(encoder.features), "context_features": list(CONTEXT_FEATURES),
+            "candidate_features": list(CANDIDATE_FEATURES), "context_features": list(CONTEXT_FEATURES),
             "recipe": config.to_dict(), "training_seed": seed, **extra}
     _write_json(folder / "config.json", meta)
 
 
+def _torch_bytes(obj) -> bytes:
+    buffer = io.BytesIO()
+    th.save(obj, buffer)
+    return buffer.getvalue()
+
+
 def _write_json(path: Path, data) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(tmp, path)
+    atomic_write(path, json.dumps(data, indent=2) + "\n")
 
 
 def _summary(replications: list[Replication], scenarios: list[Scenario]) -> float | None:
@@ -235,9 +242,7 @@ def train_marl(config: MarlConfig, out: str | os.PathLike, seed: int = 0, *, res
     sampler = make_sampler(config, scenarios, seed * SEED_STRIDE + STATS_OFFSET)  # checks the scenarios fit one net
     layout = sampler.layout
     if config.shards:
-        sharded = ShardedSampler([s.id for _, s in zip(range(config.num_envs), itertools.cycle(scenarios))],
-                                 config.reward, sampler.observers[0].state_amrs, config.shards, seed * SEED_STRIDE,
-                                 mapper)
+        sharded = make_sharded_sampler(config, scenarios, seed * SEED_STRIDE, mapper)
     out.mkdir(parents=True, exist_ok=True)
     _write_json(run_file, run)
     th.set_num_threads(config.torch_threads)
@@ -284,10 +289,11 @@ def train_marl(config: MarlConfig, out: str | os.PathLike, seed: int = 0, *, res
             best, best_state = row, scorer
         name = f"checkpoints/{row['decisions']}"
         (out / "checkpoints").mkdir(exist_ok=True)
-        model.save(out / f"{name}.tmp.zip")
-        os.replace(out / f"{name}.tmp.zip", out / f"{name}.zip")
-        th.save({"torch": th.get_rng_state(), "numpy": np.random.get_state(), "best": best_state}, out / f"{name}.tmp")
-        os.replace(out / f"{name}.tmp", out / f"{name}.pt")
+        zipped = io.BytesIO()
+        model.save(zipped)
+        atomic_write(out / f"{name}.zip", zipped.getvalue())
+        atomic_write(out / f"{name}.pt", _torch_bytes({"torch": th.get_rng_state(), "numpy": np.random.get_state(),
+                                                        "best": best_state}))
         _write_json(ckpt_file, {"decisions": row["decisions"], "model": f"{name}.zip", "state": f"{name}.pt",
                                 "next_seed": model.sampler.next_seed, "wall_s": round(wall, 1), "curve": curve})
         for old in (out / "checkpoints").iterdir():
@@ -330,13 +336,12 @@ def _check_resumable(saved: dict, now: dict, path: Path) -> None:
 
 
 def _write_curve(path: Path, curve: list[dict]) -> None:
-    tmp = path.with_suffix(".csv.tmp")
-    with tmp.open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(curve[0]))
-        writer.writeheader()
-        writer.writerows(curve)
-    os.replace(tmp, path)
+    text = io.StringIO(newline="")
+    writer = csv.DictWriter(text, fieldnames=list(curve[0]))
+    writer.writeheader()
+    writer.writerows(curve)
+    atomic_write(path, text.getvalue())
 
 
 __all__ = ["MAX_RUN_SEED", "SEED_STRIDE", "STATS_OFFSET", "dev_evaluation", "input_stats", "make_sampler",
-           "measure_of", "std_baseline", "train_marl", "write_scorer"]
+           "make_sharded_sampler", "ratio_to", "std_baseline", "train_marl", "write_scorer"]

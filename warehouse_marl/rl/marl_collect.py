@@ -72,7 +72,7 @@ class Observer:
     """
 
     def __init__(self, env: WarehouseAecEnv, encoder: CandidateEncoder, state_amrs: int = 0):
-        self.env, self.encoder, self.state_amrs = env, encoder, state_amrs
+        self.env, self.encoder = env, encoder
         base = env.unwrapped
         if state_amrs and state_amrs < base.num_amrs:
             raise ValueError(f"state_amrs ({state_amrs}) is less than the fleet of {base.scenario.id} "
